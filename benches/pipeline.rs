@@ -8,7 +8,7 @@ use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::collision::{capsules_into, pair_distance, pairs};
 use viapoint::core::kinematics::forward;
 use viapoint::core::mobility::{mobility, TaskPoint};
-use viapoint::core::planner::plan;
+use viapoint::core::plan::plan;
 use viapoint::core::skeleton::builtin;
 
 const SCENES: &[(&str, &str)] = &[

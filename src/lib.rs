@@ -13,12 +13,11 @@
 //! - [`core::spline`] — clamped C2 cubic interpolation of keyframes.
 //! - [`core::collision`] — obstacles and capsule distance queries (parry3d).
 //! - [`core::mobility`] — inertia, Jacobian, mobility matrix W, ellipsoid, divergence.
-//! - [`core::candidates`] — candidate intermediate postures by regularised IK.
-//! - [`core::planner`] — detect, correct, insert, repeat, verify.
+//! - [`core::plan`] — the pipeline, one stage per file: detect, dominant, task, candidates, select, verify.
 //! - [`core::scene`], [`core::limits`], [`core::error`] — inputs, bounds, errors.
 //!
 //! The contract and its shells:
-//! - [`api`] — JSON request/response shapes and validation, shared by both shells.
+//! - [`api`] — the contract: request shapes and validation, the typed answer ([`api::response`]), problems; shared by both shells.
 //! - [`cli`] — `viapoint plan` and `viapoint mobility`.
 //! - [`service`] — the HTTP service (axum, tokio); the only module that knows them.
 

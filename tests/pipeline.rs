@@ -9,7 +9,7 @@ use serde_json::Value;
 use std::time::Instant;
 use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::kinematics::forward;
-use viapoint::core::planner::{plan, VERIFY_CLEARANCE_FRACTION};
+use viapoint::core::plan::{plan, verify::VERIFY_CLEARANCE_FRACTION};
 use viapoint::core::skeleton::{builtin, Skeleton};
 use viapoint::core::spline::Spline;
 
@@ -176,8 +176,8 @@ fn an_expired_deadline_answers_unresolved_with_reason_deadline() {
     let mut scene = engine.scene(req, Instant::now()).unwrap();
     scene.options.deadline = Some(Instant::now());
     let p = plan(&scene);
-    assert_eq!(p.status, "unresolved");
-    assert!(p.unresolved.iter().all(|u| u.reason == "deadline"), "{:?}", p.unresolved);
+    assert_eq!(p.verdict, viapoint::core::plan::Verdict::Unresolved);
+    assert!(p.unresolved.iter().all(|u| u.reason == viapoint::core::plan::Reason::Deadline), "{:?}", p.unresolved);
     assert!(!p.unresolved.is_empty());
 }
 

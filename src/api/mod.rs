@@ -7,15 +7,17 @@
 //! (`serde_path_to_error`), so a client learns *where* its request is wrong.
 
 pub mod problem;
+pub mod response;
 
 use crate::core::collision::{Obstacle, ObstacleSpec};
 use crate::core::kinematics::forward;
 use crate::core::limits::Limits;
 use crate::core::mobility::{mobility, TaskPoint};
-use crate::core::planner::{plan, Plan};
+use crate::core::plan::plan;
 use crate::core::scene::{self, Keyframe, Options, Scene};
 use crate::core::skeleton::{self, Skeleton, SkeletonSpec};
 use problem::{prefixed, Problem};
+use response::Plan;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
@@ -244,7 +246,7 @@ impl Engine {
     /// See [`Engine::scene`].
     pub fn plan_request(&self, req: PlanRequest, started: Instant) -> Result<Plan, Problem> {
         let scene = self.scene(req, started)?;
-        let mut p = plan(&scene);
+        let mut p = Plan::from_outcome(&scene.skeleton, &scene.obstacles, plan(&scene));
         p.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok(p)
     }
@@ -660,7 +662,7 @@ mod tests {
     #[test]
     fn a_valid_request_plans() {
         let p = Engine::default().plan_bytes(format!("{{{KF}}}").as_bytes()).unwrap();
-        assert_eq!(p.status, "collision_free");
+        assert_eq!(p.status, crate::core::plan::Verdict::CollisionFree);
         assert_eq!(p.keyframes.len(), 2);
     }
 }

@@ -10,7 +10,7 @@
 use crate::core::error::{Error, Errors};
 use crate::core::kinematics::Frames;
 use crate::core::limits::Limits;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{Limb, Skeleton};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::query::{self, PointQuery, Ray, RayCast};
@@ -443,6 +443,12 @@ pub struct Capsule {
 }
 
 impl Capsule {
+    /// The capsule of `limb` when its carrying joint's world frame is `frame`:
+    /// the one place a limb capsule is built.
+    pub fn of(limb: &Limb, frame: &Isometry3<f64>) -> Capsule {
+        Capsule { a: frame * limb.start, b: frame * limb.end, r: limb.radius }
+    }
+
     /// Signed distance between two capsules: segment distance minus radii.
     pub fn distance(&self, other: &Capsule) -> f64 {
         let s1 = Segment::new(self.a, self.b);
@@ -496,11 +502,7 @@ fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
 /// World capsules of every limb at the given frames, into `out`.
 pub fn capsules_into(sk: &Skeleton, frames: &Frames, out: &mut Vec<Capsule>) {
     out.clear();
-    out.extend(sk.limbs.iter().map(|l| Capsule {
-        a: frames.point(l.joint, &l.start),
-        b: frames.point(l.joint, &l.end),
-        r: l.radius,
-    }));
+    out.extend(sk.limbs.iter().map(|l| Capsule::of(l, &frames.joint[l.joint])));
 }
 
 // ---------------------------------------------------------------------------

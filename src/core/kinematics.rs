@@ -65,14 +65,46 @@ fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
         Some(p) => out.joint[p],
         None => Isometry3::identity(),
     };
+    out.joint[j] = joint_frame(sk, pose, j, parent, Some(&mut out.dof_axis));
+}
+
+/// The world frame of joint `j` from its parent's: `parent · Translate(offset)
+/// · Rot(axis₁, q₁) · Rot(axis₂, q₂) · …`. With `axes`, also records each of
+/// its DOFs' world axis. The one place a joint transform is composed.
+fn joint_frame(
+    sk: &Skeleton,
+    pose: &[f64],
+    j: usize,
+    parent: Isometry3<f64>,
+    mut axes: Option<&mut [Vector3<f64>]>,
+) -> Isometry3<f64> {
+    let joint = &sk.joints[j];
     let mut iso = parent * Translation3::from(joint.offset);
     for (k, dof) in joint.dofs.iter().enumerate() {
         let i = joint.first_dof + k;
-        out.dof_axis[i] = iso.rotation * dof.axis.into_inner();
-        let r = UnitQuaternion::from_axis_angle(&dof.axis, pose[i].to_radians());
-        iso.rotation *= r;
+        if let Some(axes) = axes.as_deref_mut() {
+            axes[i] = iso.rotation * dof.axis.into_inner();
+        }
+        iso.rotation *= UnitQuaternion::from_axis_angle(&dof.axis, pose[i].to_radians());
     }
-    out.joint[j] = iso;
+    iso
+}
+
+/// The joints from the root down to `joint`, root first.
+pub fn chain(sk: &Skeleton, joint: usize) -> Vec<usize> {
+    let mut c = vec![joint];
+    while let Some(p) = c.last().and_then(|&j| sk.joints[j].parent) {
+        c.push(p);
+    }
+    c.reverse();
+    c
+}
+
+/// The world frame at the end of `chain` (a root-first run of [`chain`])
+/// starting from `start`, the frame of the joint above its first element:
+/// forward kinematics of one limb without the rest of the body.
+pub fn chain_frame(sk: &Skeleton, pose: &[f64], chain: &[usize], start: Isometry3<f64>) -> Isometry3<f64> {
+    chain.iter().fold(start, |iso, &j| joint_frame(sk, pose, j, iso, None))
 }
 
 /// Linear velocity of a world point carried by joint `carrier` when DOF `dof`
@@ -100,6 +132,30 @@ mod tests {
     fn approx(a: Point3<f64>, b: [f64; 3]) {
         let d = (a - Point3::from(b)).norm();
         assert!(d < 1e-12, "{a:?} vs {b:?}");
+    }
+
+    #[test]
+    fn one_chain_gives_the_frames_of_the_whole_body() {
+        let sk = builtin("adult-50th").unwrap();
+        let mut q = vec![0.0; sk.dof_count];
+        for (i, v) in q.iter_mut().enumerate() {
+            *v = 7.0 + 3.0 * i as f64;
+        }
+        let f = forward(&sk, &q);
+        for j in 0..sk.joints.len() {
+            let c = chain(&sk, j);
+            assert_eq!(c.last(), Some(&j));
+            assert!(sk.joints[c[0]].parent.is_none(), "starts at the root");
+            let iso = chain_frame(&sk, &q, &c, Isometry3::identity());
+            assert!((iso.translation.vector - f.joint[j].translation.vector).norm() < 1e-12);
+            assert!(iso.rotation.angle_to(&f.joint[j].rotation) < 1e-12);
+            // Starting part-way down with the frame reached there.
+            if c.len() > 2 {
+                let mid = chain_frame(&sk, &q, &c[..2], Isometry3::identity());
+                let rest = chain_frame(&sk, &q, &c[2..], mid);
+                assert!((rest.translation.vector - iso.translation.vector).norm() < 1e-12);
+            }
+        }
     }
 
     #[test]

@@ -23,7 +23,8 @@ pub const TAU: f64 = 0.05;
 pub const PINV_RELATIVE_CUTOFF: f64 = 1e-9;
 
 /// Which point of the arm the mobility is computed for (paper section 3.1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum TaskPoint {
     /// The distal end of the hand limb (of the forearm where there is no hand).
     Hand,
@@ -42,7 +43,8 @@ impl TaskPoint {
 }
 
 /// Shape of the mobility ellipsoid and what it prefers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Ellipsoid {
     /// All eigenvalues within τ: every direction is as stable (divergence 0).
     Sphere,

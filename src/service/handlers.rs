@@ -7,8 +7,8 @@
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
 use crate::api::problem::Problem;
+use crate::api::response::Plan;
 use crate::api::{BatchItem, Engine};
-use crate::core::planner::Plan;
 use crate::service::app::AppState;
 use crate::service::body::JsonBody;
 use crate::service::errors::ApiError;
@@ -63,23 +63,15 @@ struct Answer {
 
 impl Answer {
     fn plan(p: &Plan) -> Self {
-        Self { body: to_json(p), outcome: plan_outcome(p) }
+        Self { body: to_json(p), outcome: Outcome::of_plan(p) }
     }
 
     fn item(item: &BatchItem) -> Self {
         let outcome = match item {
-            BatchItem::Plan(p) => plan_outcome(p),
+            BatchItem::Plan(p) => Outcome::of_plan(p),
             BatchItem::Error(_) => Outcome::Invalid,
         };
         Self { body: to_json(item), outcome }
-    }
-}
-
-fn plan_outcome(p: &Plan) -> Outcome {
-    Outcome::Planned {
-        status: p.status,
-        unresolved: p.unresolved.iter().map(|u| u.reason).collect(),
-        candidates: p.stats.candidates_evaluated,
     }
 }
 

@@ -7,6 +7,8 @@
 //! templates (`/v1/skeletons/{name}`), never raw paths, so a scanner
 //! probing random URLs cannot blow up the series count.
 
+use crate::api::response::Plan;
+use crate::core::plan::{Reason, Verdict};
 use prometheus_client::encoding::EncodeLabelSet;
 use prometheus_client::metrics::counter::Counter;
 use prometheus_client::metrics::family::Family;
@@ -63,6 +65,32 @@ pub enum Outcome {
     Invalid,
     /// The plan panicked.
     Failed,
+}
+
+impl Outcome {
+    /// What a computed plan counts as: its verdict, the reasons of what it
+    /// left unresolved, the candidates it weighed. Label values are the
+    /// contract's names (docs/contract.md §4), matched exhaustively.
+    pub fn of_plan(p: &Plan) -> Self {
+        Outcome::Planned {
+            status: match p.status {
+                Verdict::CollisionFree => "collision_free",
+                Verdict::Unresolved => "unresolved",
+            },
+            unresolved: p
+                .unresolved
+                .iter()
+                .map(|u| match u.reason {
+                    Reason::NoValidCandidate => "no_valid_candidate",
+                    Reason::KeyframeCollides => "keyframe_collides",
+                    Reason::NotCorrectable => "not_correctable",
+                    Reason::LimitReached => "limit_reached",
+                    Reason::Deadline => "deadline",
+                })
+                .collect(),
+            candidates: p.stats.candidates_evaluated,
+        }
+    }
 }
 
 /// Seconds; 5 ms to ~41 s in doublings: a small scene plans in

@@ -11,10 +11,13 @@
 
 use super::proto;
 use crate::api::problem::Problem;
+use crate::api::response::{CorrectionOut, Plan, PoseOut, UnresolvedOut};
 use crate::api::{self, MobilityResponse, SkeletonRef};
 use crate::core::collision::{ObstacleSpec, ShapeSpec};
 use crate::core::error::{FieldError, MAX_REPORTED_ERRORS};
-use crate::core::planner::{self, Plan, PoseOut};
+use crate::core::mobility::{Ellipsoid, TaskPoint};
+use crate::core::plan::candidates::Status;
+use crate::core::plan::{Reason, Verdict, WarningKind};
 use crate::core::skeleton::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 use std::collections::BTreeMap;
 
@@ -300,11 +303,19 @@ fn pose_out(p: &PoseOut) -> BTreeMap<String, proto::Angles> {
     p.0.iter().map(|(j, a)| (j.clone(), proto::Angles { degrees: a.clone() })).collect()
 }
 
-fn ellipsoid(name: Option<&str>) -> proto::Ellipsoid {
+fn ellipsoid(e: Ellipsoid) -> proto::Ellipsoid {
+    match e {
+        Ellipsoid::Axis => proto::Ellipsoid::Axis,
+        Ellipsoid::Plane => proto::Ellipsoid::Plane,
+        Ellipsoid::Sphere => proto::Ellipsoid::Sphere,
+    }
+}
+
+fn ellipsoid_named(name: &str) -> proto::Ellipsoid {
     match name {
-        Some("axis") => proto::Ellipsoid::Axis,
-        Some("plane") => proto::Ellipsoid::Plane,
-        Some("sphere") => proto::Ellipsoid::Sphere,
+        "axis" => proto::Ellipsoid::Axis,
+        "plane" => proto::Ellipsoid::Plane,
+        "sphere" => proto::Ellipsoid::Sphere,
         _ => proto::Ellipsoid::Unspecified,
     }
 }
@@ -318,9 +329,8 @@ fn index(i: usize) -> u32 {
 pub fn plan(p: &Plan) -> proto::Plan {
     proto::Plan {
         status: match p.status {
-            "collision_free" => proto::PlanStatus::CollisionFree,
-            "unresolved" => proto::PlanStatus::Unresolved,
-            _ => proto::PlanStatus::Unspecified,
+            Verdict::CollisionFree => proto::PlanStatus::CollisionFree,
+            Verdict::Unresolved => proto::PlanStatus::Unresolved,
         } as i32,
         keyframes: p
             .keyframes
@@ -339,8 +349,7 @@ pub fn plan(p: &Plan) -> proto::Plan {
             .iter()
             .map(|w| proto::Warning {
                 kind: match w.kind {
-                    "limit_overshoot" => proto::WarningKind::LimitOvershoot,
-                    _ => proto::WarningKind::Unspecified,
+                    WarningKind::LimitOvershoot => proto::WarningKind::LimitOvershoot,
                 } as i32,
                 joint: w.joint.clone(),
                 dof: w.dof.clone(),
@@ -358,16 +367,15 @@ pub fn plan(p: &Plan) -> proto::Plan {
     }
 }
 
-fn correction(c: &planner::Correction) -> proto::Correction {
+fn correction(c: &CorrectionOut) -> proto::Correction {
     proto::Correction {
         time: c.time,
         arm: c.arm.clone(),
         limb: c.limb.clone(),
         obstacle: c.obstacle.clone(),
         task: match c.task {
-            "hand" => proto::Task::Hand,
-            "elbow" => proto::Task::Elbow,
-            _ => proto::Task::Unspecified,
+            TaskPoint::Hand => proto::Task::Hand,
+            TaskPoint::Elbow => proto::Task::Elbow,
         } as i32,
         interval: interval(c.interval),
         selected: index(c.selected),
@@ -378,15 +386,14 @@ fn correction(c: &planner::Correction) -> proto::Correction {
             .map(|k| proto::Candidate {
                 pose: pose_out(&k.pose),
                 status: match k.status {
-                    "valid" => proto::CandidateStatus::Valid,
-                    "collides" => proto::CandidateStatus::Collides,
-                    "joint_limit" => proto::CandidateStatus::JointLimit,
-                    "too_far" => proto::CandidateStatus::TooFar,
-                    _ => proto::CandidateStatus::Unspecified,
+                    Status::Valid => proto::CandidateStatus::Valid,
+                    Status::Collides => proto::CandidateStatus::Collides,
+                    Status::JointLimit => proto::CandidateStatus::JointLimit,
+                    Status::TooFar => proto::CandidateStatus::TooFar,
                 } as i32,
                 reason: k.reason.clone(),
                 divergence_deg: k.divergence_deg,
-                ellipsoid: ellipsoid(k.ellipsoid) as i32,
+                ellipsoid: k.ellipsoid.map_or(proto::Ellipsoid::Unspecified, ellipsoid) as i32,
                 eigenvalues: k.eigenvalues.map(|e| e.to_vec()).unwrap_or_default(),
                 distance: k.distance,
             })
@@ -394,7 +401,7 @@ fn correction(c: &planner::Correction) -> proto::Correction {
     }
 }
 
-fn unresolved(u: &planner::Unresolved) -> proto::Unresolved {
+fn unresolved(u: &UnresolvedOut) -> proto::Unresolved {
     use proto::UnresolvedReason as R;
     proto::Unresolved {
         arm: u.arm.clone(),
@@ -402,12 +409,11 @@ fn unresolved(u: &planner::Unresolved) -> proto::Unresolved {
         obstacle: u.obstacle.clone(),
         interval: interval(u.interval),
         reason: match u.reason {
-            "no_valid_candidate" => R::NoValidCandidate,
-            "keyframe_collides" => R::KeyframeCollides,
-            "not_correctable" => R::NotCorrectable,
-            "limit_reached" => R::LimitReached,
-            "deadline" => R::Deadline,
-            _ => R::Unspecified,
+            Reason::NoValidCandidate => R::NoValidCandidate,
+            Reason::KeyframeCollides => R::KeyframeCollides,
+            Reason::NotCorrectable => R::NotCorrectable,
+            Reason::LimitReached => R::LimitReached,
+            Reason::Deadline => R::Deadline,
         } as i32,
     }
 }
@@ -422,7 +428,7 @@ pub fn mobility(m: &MobilityResponse) -> proto::MobilityResponse {
         mobility: rows(&m.mobility),
         eigenvalues: m.eigenvalues.to_vec(),
         eigenvectors: m.eigenvectors.iter().map(|&v| vec3(v)).collect(),
-        ellipsoid: ellipsoid(Some(m.ellipsoid)) as i32,
+        ellipsoid: ellipsoid_named(m.ellipsoid) as i32,
         preferred_axis: Some(vec3(m.preferred_axis)),
         plane_normal: m.plane_normal.map(vec3),
         positions: Some(proto::Positions {

@@ -11,7 +11,6 @@ use super::proto::{self, planner_server::Planner};
 use super::status::{Call, Failure};
 use crate::api::problem::Problem;
 use crate::api::Engine;
-use crate::core::planner::Plan;
 use crate::service::app::AppState;
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
@@ -52,14 +51,6 @@ impl PlannerService {
     }
 }
 
-fn outcome(p: &Plan) -> Outcome {
-    Outcome::Planned {
-        status: p.status,
-        unresolved: p.unresolved.iter().map(|u| u.reason).collect(),
-        candidates: p.stats.candidates_evaluated,
-    }
-}
-
 /// Of the time left of a call's gRPC deadline when a worker takes its job,
 /// the planner may use this fraction; the rest is for the final check,
 /// the conversion and the trip back, so the answer (with reason
@@ -92,7 +83,7 @@ fn plan_job(
     let mut req = convert::plan_request(msg)?;
     cap_deadline(&mut req.options, deadline)?;
     let plan = engine.plan_request(req, started)?;
-    Ok((convert::plan(&plan), outcome(&plan)))
+    Ok((convert::plan(&plan), Outcome::of_plan(&plan)))
 }
 
 /// Runs one plan on the pool and counts its outcome.

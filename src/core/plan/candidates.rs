@@ -1,4 +1,5 @@
-//! Candidate intermediate postures (SPEC section 3 step 5; paper section 4.2).
+//! Step 5, candidate intermediate postures, with their mobility (step 6)
+//! (paper section 4.2; docs/contract.md §3).
 //!
 //! The paper takes its candidate set from an earlier paper we cannot read;
 //! this is our design (docs/method.md). From the interpolated posture q* at
@@ -58,7 +59,8 @@ pub const IK_DAMPING: f64 = 1e-4;
 pub const IK_MAX_STEP: f64 = 0.35;
 
 /// Why a candidate was kept or discarded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Clear of collisions, within limits and within proximity.
     Valid,
@@ -68,18 +70,6 @@ pub enum Status {
     JointLimit,
     /// The task limb does not pass within `proximity` of the obstacle.
     TooFar,
-}
-
-impl Status {
-    /// The contract's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Status::Valid => "valid",
-            Status::Collides => "collides",
-            Status::JointLimit => "joint_limit",
-            Status::TooFar => "too_far",
-        }
-    }
 }
 
 /// One weighed posture and its diagnostics.
@@ -109,7 +99,7 @@ pub struct Candidate {
 }
 
 /// Everything the generator needs about one correction.
-pub struct Task<'a> {
+pub struct Setup<'a> {
     /// The skeleton.
     pub sk: &'a Skeleton,
     /// The arm being corrected.
@@ -146,7 +136,7 @@ pub struct Counters {
     pub queries: u64,
 }
 
-impl Task<'_> {
+impl Setup<'_> {
     fn target(&self, caps: &[Capsule]) -> Target<'_> {
         match self.other {
             Other::Obstacle(o) => Target::Obstacle(&self.obstacles[o]),
@@ -157,7 +147,7 @@ impl Task<'_> {
 
 /// Builds and checks the candidate set. Returns the candidates in
 /// generation order and whether the deadline cut the set short.
-pub fn generate(task: &Task, counters: &mut Counters) -> (Vec<Candidate>, bool) {
+pub fn generate(task: &Setup, counters: &mut Counters) -> (Vec<Candidate>, bool) {
     let sk = task.sk;
     let mut frames = crate::core::kinematics::forward(sk, task.q_star);
     let mut caps = Vec::with_capacity(sk.limbs.len());
@@ -308,7 +298,7 @@ pub fn solve_ik(
 
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
-    task: &Task,
+    task: &Setup,
     pose: Vec<f64>,
     goal: Point3<f64>,
     ik_residual: f64,
@@ -325,11 +315,7 @@ fn evaluate(
     caps.extend_from_slice(base_caps);
     for &l in &task.arm.limbs {
         let limb = &sk.limbs[l];
-        caps[l] = Capsule {
-            a: frames.point(limb.joint, &limb.start),
-            b: frames.point(limb.joint, &limb.end),
-            r: limb.radius,
-        };
+        caps[l] = Capsule::of(limb, &frames.joint[limb.joint]);
     }
     let target = task.target(caps);
     counters.queries += 1;

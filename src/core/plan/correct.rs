@@ -1,0 +1,73 @@
+//! Steps 4–7 for one dominant collision (paper section 4.2): at TCol, the
+//! task, the candidate postures with their mobility, and the selection of
+//! the via posture.
+
+use crate::core::collision::{capsules_into, Other, Pair};
+use crate::core::kinematics::forward;
+use crate::core::plan::candidates::{self, Status};
+use crate::core::plan::detect::Interval;
+use crate::core::plan::outcome::Correction;
+use crate::core::plan::Planner;
+use crate::core::spline::Spline;
+
+impl Planner<'_> {
+    /// Corrects `iv` at `t_col`: the correction's record and the full pose
+    /// of the chosen posture. `None` when no candidate is valid.
+    pub(super) fn correct(&mut self, spline: &Spline, iv: &Interval, t_col: f64) -> Option<(Correction, Vec<f64>)> {
+        let sk = self.sk;
+        let opts = &self.scene.options;
+        let arm_index = sk.arm_of_limb(iv.pair.limb).expect("pair limbs are arm limbs");
+        let arm = &sk.arms[arm_index];
+        let q_star = spline.eval(t_col);
+        let frames = forward(sk, &q_star);
+        let mut caps = Vec::new();
+        capsules_into(sk, &frames, &mut caps);
+        let task = self.task(spline, arm, iv.pair, t_col, &frames, &caps);
+
+        // Every pair that involves this arm: what a candidate must keep clear.
+        let arm_pairs: Vec<Pair> = self
+            .pairs
+            .iter()
+            .copied()
+            .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
+            .collect();
+        let setup = candidates::Setup {
+            sk,
+            arm,
+            obstacles: &self.scene.obstacles,
+            other: iv.pair.other,
+            point: task.point,
+            limb: task.extremity_limb,
+            q_star: &q_star,
+            velocity: task.velocity,
+            pairs: &arm_pairs,
+            clearance: opts.clearance,
+            proximity: opts.proximity,
+            deadline: opts.deadline,
+        };
+        let (cands, _cut) = candidates::generate(&setup, &mut self.counters);
+        tracing::debug!(
+            t_col,
+            limb = %sk.limbs[task.limb].name,
+            task = ?task.point,
+            candidates = cands.len(),
+            valid = cands.iter().filter(|c| c.status == Status::Valid).count(),
+            "correcting"
+        );
+        let selected = self.select(&cands, arm_index, t_col, spline, iv.pair.other)?;
+        let pose = cands[selected].pose.clone();
+        let correction = Correction {
+            time: t_col,
+            arm: arm_index,
+            limb: task.limb,
+            other: iv.pair.other,
+            task: task.point,
+            interval: [iv.start, iv.end],
+            selected,
+            divergence_deg: cands[selected].divergence_deg.unwrap_or(0.0),
+            evaluated: cands.len(),
+            candidates: if opts.include_candidates { cands } else { Vec::new() },
+        };
+        Some((correction, pose))
+    }
+}

@@ -1,0 +1,336 @@
+//! The collision-avoidance loop (paper section 4.1; docs/contract.md §3).
+//!
+//! Interpolate, detect, pick the dominant collision, correct it at the
+//! centre of its interval with the most stable candidate posture, insert
+//! that posture as a keyframe, and repeat; finally verify the result in
+//! continuous time. The paper's `CheckAndCorrect` recursion becomes a loop
+//! over the whole animation: after each insertion the spline is rebuilt and
+//! every interval checked again, which corrects both halves the recursion
+//! would visit and also any collision the new keyframe causes elsewhere.
+//!
+//! One stage per file, in pipeline order:
+//! - [`detect`] — steps 1–2: samples, colliding intervals;
+//! - [`dominant`] — step 3: the collision to correct first;
+//! - [`task`] — step 4: which extremity to keep clear;
+//! - [`correct`] — steps 4–7 for one collision, in order;
+//! - [`candidates`] — step 5: the postures weighed, with their mobility (step 6);
+//! - [`select`] — step 7: which posture becomes the via point;
+//! - this file — step 8: insertion and the loop's limits;
+//! - [`verify`] — step 9: continuous-time certificate;
+//! - [`warnings`] — limit overshoots for the animator;
+//! - [`outcome`] — the records the plan returns.
+
+pub mod candidates;
+pub mod correct;
+pub mod detect;
+pub mod dominant;
+pub mod outcome;
+pub mod select;
+pub mod task;
+pub mod verify;
+pub mod warnings;
+
+use crate::core::collision::{capsules_into, pairs, Pair};
+use crate::core::kinematics::{chain, forward_into, Frames};
+use crate::core::scene::{Keyframe, Scene};
+use crate::core::skeleton::Skeleton;
+use crate::core::spline::Spline;
+use candidates::Counters;
+use detect::Interval;
+pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind};
+use std::time::Instant;
+
+/// Two keyframes closer than this fraction of the animation's span are the
+/// same instant for insertion: a correction there replaces, not adds. A
+/// thousandth of the span is below one frame at any `frames` the limits
+/// allow, so two keys this close could not be told apart when played.
+pub const SAME_TIME_FRACTION: f64 = 1e-3;
+
+/// Loop iterations are capped at this multiple of `max_keyframes_inserted`:
+/// replacing an inserted keyframe (a second arm corrected at the same TCol)
+/// or giving up on a contact does not count as an insertion, so the cap
+/// keeps those bounded too. Each insertion can need at most one attempt per
+/// arm plus one give-up: three.
+const ITERATION_FACTOR: usize = 3;
+
+/// Iterations allowed on top of [`ITERATION_FACTOR`]·max: with
+/// `max_keyframes_inserted = 0` the loop must still be able to give up on
+/// the contacts it finds (marking each) and reach the final report; four
+/// covers two arms × (not correctable, no valid candidate).
+const ITERATION_SLACK: usize = 4;
+
+/// Plans a collision-free animation for `scene` (docs/contract.md §3).
+///
+/// Deterministic: the same scene gives the same outcome, except where the
+/// deadline in `scene.options` cuts the work short.
+pub fn plan(scene: &Scene) -> Outcome {
+    Planner::new(scene).run()
+}
+
+/// A keyframe while planning.
+#[derive(Debug, Clone)]
+struct Key {
+    time: f64,
+    pose: Vec<f64>,
+    correction: Option<usize>,
+    /// The joints an input keyframe named; `None` when inserted.
+    given: Option<Vec<usize>>,
+}
+
+/// A collision given up on: the pair, the span of time it covers (grown
+/// as later detections of the same contact overlap it) and why.
+#[derive(Debug, Clone, Copy)]
+struct Marker {
+    pair: Pair,
+    span: (f64, f64),
+    reason: Reason,
+}
+
+/// The state one plan shares across its stages.
+pub(crate) struct Planner<'a> {
+    scene: &'a Scene,
+    sk: &'a Skeleton,
+    /// Every checked pair (each arm limb against each obstacle, and the
+    /// self-collision pairs when on), in a fixed order.
+    pairs: Vec<Pair>,
+    /// Joint chain root → carrier for each limb, for cheap single-limb FK.
+    chains: Vec<Vec<usize>>,
+    /// Per limb and DOF: bound on the distance from the DOF's joint to any
+    /// point of the limb (0 when the DOF does not move the limb).
+    levers: Vec<Vec<f64>>,
+    counters: Counters,
+    markers: Vec<Marker>,
+    /// Detection times: `frames` even samples, first and last keyframe included.
+    samples: Vec<f64>,
+    /// Last keyframe time minus first, seconds.
+    span: f64,
+    /// Lower bounds of each pair's distance at each sample of the last
+    /// detection, `[sample · pairs + pair]`: verification starts from them.
+    sample_distances: Vec<f64>,
+}
+
+impl<'a> Planner<'a> {
+    fn new(scene: &'a Scene) -> Self {
+        let sk = &*scene.skeleton;
+        let pairs = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
+        let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+        let levers = verify::lever_arms(sk, &chains);
+        let first = scene.keyframes[0].time;
+        let last = scene.keyframes[scene.keyframes.len() - 1].time;
+        let samples = detect::sample_times(first, last, scene.options.frames);
+        let sample_distances = vec![0.0; samples.len() * pairs.len()];
+        Self {
+            scene,
+            sk,
+            pairs,
+            chains,
+            levers,
+            counters: Counters::default(),
+            markers: Vec::new(),
+            samples,
+            span: last - first,
+            sample_distances,
+        }
+    }
+
+    fn expired(&self) -> bool {
+        self.scene.options.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    fn run(mut self) -> Outcome {
+        let opts = &self.scene.options;
+        let mut keys: Vec<Key> = self
+            .scene
+            .keyframes
+            .iter()
+            .map(|k| Key { time: k.time, pose: k.pose.clone(), correction: None, given: Some(k.given.clone()) })
+            .collect();
+        self.mark_colliding_keyframes(&self.scene.keyframes);
+
+        let mut corrections: Vec<Correction> = Vec::new();
+        let mut inserted = 0usize;
+        let mut stop: Option<Reason> = None;
+        let mut iterations = 0u64;
+        let mut clean = false;
+        let cap = ITERATION_FACTOR * opts.max_keyframes_inserted + ITERATION_SLACK;
+        loop {
+            let spline = build_spline(&keys);
+            if self.expired() {
+                stop = Some(Reason::Deadline);
+                break;
+            }
+            let mut intervals = self.detect(&spline);
+            if intervals.iter().any(|iv| iv.unfinished) {
+                stop = Some(Reason::Deadline);
+                break;
+            }
+            // A contact given up on stays given up on as it grows or shifts.
+            for iv in &intervals {
+                if let Some(m) = self.markers.iter_mut().find(|m| m.pair == iv.pair && overlaps(m.span, iv.outer)) {
+                    m.span = (m.span.0.min(iv.outer.0), m.span.1.max(iv.outer.1));
+                }
+            }
+            intervals.retain(|iv| !self.is_marked(iv));
+            if intervals.is_empty() {
+                // Nothing at the samples: look between them.
+                match self.verify(&spline) {
+                    Some(iv) if iv.unfinished => {
+                        stop = Some(Reason::Deadline);
+                        break;
+                    }
+                    Some(iv) => intervals.push(iv),
+                    None => {
+                        // With nothing given up on, nothing was filtered out: the spline is clear.
+                        clean = self.markers.is_empty();
+                        break;
+                    }
+                }
+            }
+            if iterations as usize >= cap {
+                stop = Some(Reason::LimitReached);
+                break;
+            }
+            iterations += 1;
+            let dominant = dominant::select_dominant(self.sk, &self.scene.obstacles, intervals);
+            let t_col = 0.5 * (dominant.start + dominant.end);
+            let same = SAME_TIME_FRACTION * self.span;
+            let existing = keys.iter().position(|k| (k.time - t_col).abs() <= same);
+            if let Some(k) = existing {
+                if keys[k].given.is_some() {
+                    self.mark(dominant.pair, dominant.outer, Reason::NotCorrectable);
+                    continue;
+                }
+            } else if inserted >= opts.max_keyframes_inserted {
+                stop = Some(Reason::LimitReached);
+                break;
+            }
+            let t_col = existing.map_or(t_col, |k| keys[k].time);
+            let Some((correction, pose)) = self.correct(&spline, &dominant, t_col) else {
+                if self.expired() {
+                    stop = Some(Reason::Deadline);
+                    break;
+                }
+                self.mark(dominant.pair, dominant.outer, Reason::NoValidCandidate);
+                continue;
+            };
+            let index = corrections.len();
+            let arm = correction.arm;
+            corrections.push(correction);
+            match existing {
+                Some(k) => {
+                    // Take the new arm's posture, keep the other arm's correction.
+                    for &j in &self.sk.arms[arm].joints {
+                        let joint = &self.sk.joints[j];
+                        let r = joint.first_dof..joint.first_dof + joint.dofs.len();
+                        keys[k].pose[r.clone()].copy_from_slice(&pose[r]);
+                    }
+                    keys[k].correction = Some(index);
+                }
+                None => {
+                    let at = keys.partition_point(|k| k.time < t_col);
+                    keys.insert(at, Key { time: t_col, pose, correction: Some(index), given: None });
+                    inserted += 1;
+                }
+            }
+        }
+
+        // Report what remains on the final animation.
+        let spline = build_spline(&keys);
+        let mut unresolved = Vec::new();
+        // The loop's last detection and verification were of this very
+        // spline; when they found nothing at all there is nothing to redo.
+        let mut remaining = if clean { Vec::new() } else { self.detect(&spline) };
+        if !clean && remaining.is_empty() {
+            if let Some(iv) = self.verify_all(&spline) {
+                remaining.push(iv);
+            }
+        }
+        for iv in &remaining {
+            let reason = if iv.unfinished {
+                Reason::Deadline
+            } else {
+                // A contact nobody gave up on remains because the loop
+                // stopped: the reason it stopped, else its iteration cap.
+                self.marker_for(iv).map(|m| m.reason).or(stop).unwrap_or(Reason::LimitReached)
+            };
+            unresolved.push(Unresolved {
+                arm: self.sk.arm_of_limb(iv.pair.limb),
+                limb: iv.pair.limb,
+                other: iv.pair.other,
+                interval: [iv.start, iv.end],
+                reason,
+            });
+        }
+        let verdict = if unresolved.is_empty() { Verdict::CollisionFree } else { Verdict::Unresolved };
+        let warnings = warnings::limit_overshoots(self.sk, &spline);
+        let frames = opts.include_frames.then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
+        let keyframes = keys
+            .into_iter()
+            .map(|k| PlannedKey { time: k.time, pose: k.pose, given: k.given, correction: k.correction })
+            .collect();
+        Outcome {
+            verdict,
+            keyframes,
+            corrections,
+            unresolved,
+            warnings,
+            frames,
+            stats: Stats {
+                candidates_evaluated: self.counters.candidates,
+                collision_queries: self.counters.queries,
+                iterations,
+            },
+        }
+    }
+
+    fn mark(&mut self, pair: Pair, span: (f64, f64), reason: Reason) {
+        self.markers.push(Marker { pair, span, reason });
+    }
+
+    fn marker_for(&self, iv: &Interval) -> Option<&Marker> {
+        self.markers.iter().find(|m| m.pair == iv.pair && overlaps(m.span, iv.outer))
+    }
+
+    fn is_marked(&self, iv: &Interval) -> bool {
+        self.marker_for(iv).is_some()
+    }
+
+    /// Input keyframes that collide can never be fixed: mark them once.
+    fn mark_colliding_keyframes(&mut self, keyframes: &[Keyframe]) {
+        let mut frames = Frames::new(self.sk);
+        let mut caps = Vec::new();
+        for k in keyframes {
+            forward_into(self.sk, &k.pose, &mut frames);
+            capsules_into(self.sk, &frames, &mut caps);
+            for i in 0..self.pairs.len() {
+                let pair = self.pairs[i];
+                if self.distance(&pair, &caps, true) < self.scene.options.clearance {
+                    self.mark(pair, (k.time, k.time), Reason::KeyframeCollides);
+                }
+            }
+        }
+    }
+}
+
+/// Whether two closed time spans share a point.
+fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
+    a.0 <= b.1 && b.0 <= a.1
+}
+
+fn build_spline(keys: &[Key]) -> Spline {
+    let times: Vec<f64> = keys.iter().map(|k| k.time).collect();
+    let poses: Vec<&[f64]> = keys.iter().map(|k| k.pose.as_slice()).collect();
+    Spline::interpolate(&times, &poses)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_spans_overlap_when_they_share_a_point() {
+        assert!(overlaps((0.0, 1.0), (1.0, 2.0)));
+        assert!(overlaps((0.5, 0.5), (0.0, 1.0)));
+        assert!(!overlaps((0.0, 1.0), (1.0 + 1e-12, 2.0)));
+    }
+}

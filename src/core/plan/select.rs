@@ -1,0 +1,272 @@
+//! Step 7 (paper sections 4.2, 5.3; docs/contract.md §3): which valid
+//! candidate becomes the via point. "The most stable position of the arm is
+//! used to create an intermediate keyframe": with `caution` 1 the smallest
+//! divergence; with `divergence_limit_deg` the first candidate at or under
+//! it ("depending on time and precision constraints, the user can specify
+//! the tolerable divergence limit"); with `caution` below 1 a blend with the
+//! inertia-weighted path length, the "assertive" criterion of section 5.3.
+//! Near-equal scores go to the candidate closest to q*, then to generation
+//! order.
+
+use crate::core::collision::{capsules_into, Other, Pair};
+use crate::core::kinematics::{forward, forward_into, Frames};
+use crate::core::mobility::inertia;
+use crate::core::plan::candidates::{Candidate, Status};
+use crate::core::plan::{Planner, SAME_TIME_FRACTION};
+use crate::core::spline::Spline;
+use nalgebra::DVector;
+
+/// Scores closer than this (relative to their size) are ties: far below any
+/// divergence difference a viewer could see, far above rounding.
+const SCORE_TIE: f64 = 1e-12;
+
+/// Divergence of the worst kind (degrees), used for a valid candidate that
+/// has none recorded: a line's angle to a line is at most 90°.
+const WORST_DIVERGENCE_DEG: f64 = 90.0;
+
+/// Grid steps on each side of a via point for its path check.
+const PATH_CHECK_GRID: usize = 6;
+
+/// At most this many ranked candidates are tried for a clear local path.
+const PATH_CHECKS: usize = 12;
+
+/// A path-length normaliser never below this (m·kg^½): keeps the blend
+/// finite when every candidate sits on q* itself.
+const MIN_PATH_SCALE: f64 = 1e-12;
+
+/// The selection rule's parameters.
+#[derive(Debug, Clone, Copy)]
+pub struct Rule {
+    /// 1 = most stable; towards 0 the path length counts.
+    pub caution: f64,
+    /// Accept the first candidate at or under this divergence.
+    pub divergence_limit_deg: Option<f64>,
+}
+
+fn theta(c: &Candidate) -> f64 {
+    c.divergence_deg.unwrap_or(WORST_DIVERGENCE_DEG)
+}
+
+/// The valid candidates in order of preference under `rule`. `path` gives
+/// the path length of candidate `i` (only called when `caution` < 1).
+pub fn rank(cands: &[Candidate], rule: Rule, path: &mut dyn FnMut(usize) -> f64) -> Vec<usize> {
+    let valid: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].status == Status::Valid).collect();
+    let stability = |i: usize| theta(&cands[i]) / WORST_DIVERGENCE_DEG;
+    match rule.divergence_limit_deg {
+        // The first acceptable in generation order, then the rest by stability.
+        Some(limit) if rule.caution >= 1.0 => {
+            let mut under: Vec<usize> = valid.iter().copied().filter(|&i| theta(&cands[i]) <= limit).collect();
+            let mut over: Vec<usize> = valid.iter().copied().filter(|&i| theta(&cands[i]) > limit).collect();
+            sort_by_score(cands, &mut over, &stability);
+            under.extend(over);
+            under
+        }
+        limit => {
+            let mut pool: Vec<usize> = match limit {
+                Some(l) if valid.iter().any(|&i| theta(&cands[i]) <= l) => {
+                    valid.iter().copied().filter(|&i| theta(&cands[i]) <= l).collect()
+                }
+                _ => valid,
+            };
+            if rule.caution >= 1.0 {
+                sort_by_score(cands, &mut pool, &stability);
+            } else {
+                let paths: Vec<(usize, f64)> = pool.iter().map(|&i| (i, path(i))).collect();
+                let max = paths.iter().map(|p| p.1).fold(0.0, f64::max).max(MIN_PATH_SCALE);
+                let caution = rule.caution;
+                let score = |i: usize| {
+                    let p = paths.iter().find(|p| p.0 == i).map_or(0.0, |p| p.1);
+                    caution * stability(i) + (1.0 - caution) * p / max
+                };
+                sort_by_score(cands, &mut pool, &score);
+            }
+            pool
+        }
+    }
+}
+
+/// Sorts candidate indices by score; near-equal scores by deviation from
+/// q*, then index.
+fn sort_by_score(cands: &[Candidate], pool: &mut [usize], score: &dyn Fn(usize) -> f64) {
+    pool.sort_by(|&a, &b| {
+        let (sa, sb) = (score(a), score(b));
+        if (sa - sb).abs() <= SCORE_TIE * (1.0 + sa.abs().max(sb.abs())) {
+            cands[a].deviation.total_cmp(&cands[b].deviation).then(a.cmp(&b))
+        } else {
+            sa.total_cmp(&sb)
+        }
+    });
+}
+
+impl Planner<'_> {
+    /// The chosen candidate: among those ranked by [`rank`], the first whose
+    /// insertion also clears the interpolated path around it (the
+    /// neighbouring keyframe intervals, against the same obstacle) — a via
+    /// point the spline swings straight back through would only trigger a
+    /// zig-zag of further corrections. When none does, the best-ranked.
+    pub(super) fn select(
+        &mut self,
+        cands: &[Candidate],
+        arm_index: usize,
+        t_col: f64,
+        spline: &Spline,
+        other: Other,
+    ) -> Option<usize> {
+        let opts = &self.scene.options;
+        let rule = Rule { caution: opts.caution, divergence_limit_deg: opts.divergence_limit_deg };
+        let ranked = rank(cands, rule, &mut |i| self.path_length(arm_index, &cands[i].pose, t_col, spline));
+        let first = *ranked.first()?;
+        for &i in ranked.iter().take(PATH_CHECKS) {
+            if self.path_clears(&cands[i].pose, arm_index, t_col, spline, other) {
+                return Some(i);
+            }
+        }
+        Some(first)
+    }
+
+    /// Whether inserting `pose` at `t_col` leaves the arm clear of `other`
+    /// at every sample between the neighbouring keyframes.
+    fn path_clears(&mut self, pose: &[f64], arm_index: usize, t_col: f64, spline: &Spline, other: Other) -> bool {
+        let times = spline.times();
+        let same = SAME_TIME_FRACTION * self.span;
+        let mut keys: Vec<(f64, Vec<f64>)> = times.iter().map(|&t| (t, spline.eval(t))).collect();
+        match keys.iter().position(|k| (k.0 - t_col).abs() <= same) {
+            Some(k) => keys[k].1 = pose.to_vec(),
+            None => {
+                let at = keys.partition_point(|k| k.0 < t_col);
+                keys.insert(at, (t_col, pose.to_vec()));
+            }
+        }
+        let k = keys.iter().position(|k| (k.0 - t_col).abs() <= same).expect("just placed");
+        let (lo, hi) = (keys[k.saturating_sub(1)].0, keys[(k + 1).min(keys.len() - 1)].0);
+        let t: Vec<f64> = keys.iter().map(|k| k.0).collect();
+        let p: Vec<&[f64]> = keys.iter().map(|k| k.1.as_slice()).collect();
+        let trial = Spline::interpolate(&t, &p);
+        let arm = &self.sk.arms[arm_index];
+        let checks: Vec<Pair> = arm
+            .limbs
+            .iter()
+            .map(|&l| Pair { limb: l, other })
+            .filter(|p| Some(p.limb) != if let Other::Limb(b) = p.other { Some(b) } else { None })
+            .collect();
+        let mut frames = Frames::new(self.sk);
+        let mut caps = Vec::new();
+        let mut q = vec![0.0; self.sk.dof_count];
+        // The animation's own samples there, and a fixed grid on each side
+        // of the via point so that sparse `frames` still see the path.
+        let mut samples: Vec<f64> = self.samples.iter().copied().filter(|&s| s > lo && s < hi).collect();
+        for k in 1..PATH_CHECK_GRID {
+            let f = k as f64 / PATH_CHECK_GRID as f64;
+            samples.push(lo + (t_col - lo) * f);
+            samples.push(t_col + (hi - t_col) * f);
+        }
+        for s in samples {
+            trial.eval_into(s, &mut q);
+            forward_into(self.sk, &q, &mut frames);
+            capsules_into(self.sk, &frames, &mut caps);
+            for pair in &checks {
+                if self.distance(pair, &caps, false) < self.scene.options.clearance {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Inertia-weighted joint-space length K0 → candidate → K1 over the
+    /// arm's model DOFs (ds² = dqᵀ I dq, I at each leg's midpoint): a
+    /// minimum-energy proxy for the assertive criterion (paper 5.3, 6).
+    fn path_length(&self, arm_index: usize, cand: &[f64], t_col: f64, spline: &Spline) -> f64 {
+        let sk = self.sk;
+        let arm = &sk.arms[arm_index];
+        let times = spline.times();
+        let k0 = times.iter().rev().find(|&&t| t < t_col).copied().unwrap_or(times[0]);
+        let k1 = times.iter().find(|&&t| t > t_col).copied().unwrap_or(times[times.len() - 1]);
+        let leg = |a: &[f64], b: &[f64]| {
+            let mid: Vec<f64> = a.iter().zip(b).map(|(x, y)| 0.5 * (x + y)).collect();
+            let i = inertia(sk, arm, &forward(sk, &mid));
+            let dq = DVector::from_iterator(arm.dofs.len(), arm.dofs.iter().map(|&d| (b[d] - a[d]).to_radians()));
+            (dq.transpose() * i * &dq)[(0, 0)].max(0.0).sqrt()
+        };
+        let (p0, p1) = (spline.eval(k0), spline.eval(k1));
+        leg(&p0, cand) + leg(cand, &p1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    fn cand(status: Status, theta: Option<f64>, deviation: f64) -> Candidate {
+        Candidate {
+            pose: vec![],
+            status,
+            reason: None,
+            distance: 0.02,
+            divergence_deg: theta,
+            ellipsoid: None,
+            eigenvalues: None,
+            target: Point3::origin(),
+            ik_residual: 0.0,
+            deviation,
+        }
+    }
+
+    const CAUTIOUS: Rule = Rule { caution: 1.0, divergence_limit_deg: None };
+    fn no_path(_: usize) -> f64 {
+        panic!("the cautious rule needs no path length")
+    }
+
+    #[test]
+    fn the_most_stable_valid_candidate_comes_first_and_invalid_ones_never() {
+        let c = vec![
+            cand(Status::Valid, Some(30.0), 0.1),
+            cand(Status::Collides, None, 0.0),
+            cand(Status::Valid, Some(4.0), 0.5),
+            cand(Status::TooFar, None, 0.0),
+            cand(Status::Valid, Some(12.0), 0.2),
+        ];
+        assert_eq!(rank(&c, CAUTIOUS, &mut no_path), vec![2, 4, 0]);
+        assert!(rank(&[cand(Status::JointLimit, None, 0.0)], CAUTIOUS, &mut no_path).is_empty());
+    }
+
+    #[test]
+    fn a_divergence_limit_takes_the_first_acceptable_in_generation_order() {
+        let c = vec![
+            cand(Status::Valid, Some(30.0), 0.1),
+            cand(Status::Valid, Some(9.0), 0.2),
+            cand(Status::Valid, Some(2.0), 0.3),
+            cand(Status::Valid, Some(25.0), 0.4),
+        ];
+        let rule = Rule { caution: 1.0, divergence_limit_deg: Some(10.0) };
+        // 1 and 2 are acceptable: 1 first (generated first), though 2 is more stable.
+        assert_eq!(rank(&c, rule, &mut no_path), vec![1, 2, 3, 0]);
+    }
+
+    #[test]
+    fn equal_divergences_go_to_the_candidate_nearest_q_star_then_to_order() {
+        let c = vec![
+            cand(Status::Valid, Some(5.0), 0.4),
+            cand(Status::Valid, Some(5.0), 0.1),
+            cand(Status::Valid, Some(5.0), 0.1),
+        ];
+        assert_eq!(rank(&c, CAUTIOUS, &mut no_path), vec![1, 2, 0]);
+    }
+
+    #[test]
+    fn caution_blends_stability_with_the_path_length() {
+        // Candidate 0: stable, long path; 1: unstable, short path.
+        let c = vec![cand(Status::Valid, Some(0.0), 0.0), cand(Status::Valid, Some(45.0), 0.0)];
+        let path = |i: usize| if i == 0 { 2.0 } else { 1.0 };
+        // Scores: caution·θ/90 + (1 − caution)·path/max.
+        // caution 1 → 0 then 0.5: stable first.
+        assert_eq!(rank(&c, CAUTIOUS, &mut no_path), vec![0, 1]);
+        // caution 0 → 1.0 vs 0.5: the short path first.
+        assert_eq!(rank(&c, Rule { caution: 0.0, divergence_limit_deg: None }, &mut |i| path(i)), vec![1, 0]);
+        // caution 0.6 → 0.4 vs 0.3 + 0.2 = 0.5: stable first again.
+        assert_eq!(rank(&c, Rule { caution: 0.6, divergence_limit_deg: None }, &mut |i| path(i)), vec![0, 1]);
+        // caution 0.4 → 0.6 vs 0.2 + 0.3 = 0.5: the short path.
+        assert_eq!(rank(&c, Rule { caution: 0.4, divergence_limit_deg: None }, &mut |i| path(i)), vec![1, 0]);
+    }
+}

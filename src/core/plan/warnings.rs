@@ -1,0 +1,87 @@
+//! Limit overshoots (docs/contract.md §3 step 9): a cubic spline through
+//! keyframes within the DOF limits can still leave them between keyframes.
+//! The animator must know, even when no collision is involved: each DOF and
+//! keyframe interval where it happens is reported with its worst angle.
+
+use crate::core::plan::outcome::{Warning, WarningKind};
+use crate::core::skeleton::Skeleton;
+use crate::core::spline::Spline;
+
+/// An excess below this (degrees) is rounding of a limit-touching extreme,
+/// not an overshoot anyone could see.
+const OVERSHOOT_EPS_DEG: f64 = 1e-9;
+
+/// How far `v` lies outside `[lo, hi]`, degrees (0 inside).
+fn excess(v: f64, lo: f64, hi: f64) -> f64 {
+    if v > hi {
+        v - hi
+    } else if v < lo {
+        lo - v
+    } else {
+        0.0
+    }
+}
+
+/// Every (DOF, keyframe interval) where the spline leaves the DOF's limits.
+pub fn limit_overshoots(sk: &Skeleton, spline: &Spline) -> Vec<Warning> {
+    let times = spline.times();
+    let mut out = Vec::new();
+    for (j, joint) in sk.joints.iter().enumerate() {
+        for (k, dof) in joint.dofs.iter().enumerate() {
+            let d = joint.first_dof + k;
+            for seg in 0..spline.segments() {
+                let mut worst: Option<f64> = None;
+                for (_, v) in spline.interior_extremes(seg, d) {
+                    let over = excess(v, dof.min_deg, dof.max_deg);
+                    if over > OVERSHOOT_EPS_DEG && worst.is_none_or(|w| over > excess(w, dof.min_deg, dof.max_deg)) {
+                        worst = Some(v);
+                    }
+                }
+                if let Some(angle) = worst {
+                    out.push(Warning {
+                        kind: WarningKind::LimitOvershoot,
+                        joint: j,
+                        dof: k,
+                        interval: [times[seg], times[seg + 1]],
+                        angle,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::skeleton::builtin;
+
+    #[test]
+    fn excess_is_the_distance_outside_the_range() {
+        assert_eq!(excess(5.0, 0.0, 150.0), 0.0);
+        assert_eq!(excess(-3.0, 0.0, 150.0), 3.0);
+        assert_eq!(excess(152.5, 0.0, 150.0), 2.5);
+    }
+
+    #[test]
+    fn an_elbow_swinging_past_its_limit_between_keys_is_reported_once_per_interval() {
+        // Elbow flexion 0 → 150 → 0 at t = 0, 0.2, 1: the clamped spline
+        // overshoots 150° in the first interval (a short, fast rise).
+        let sk = builtin("adult-50th").unwrap();
+        let arm = &sk.arms[0];
+        let d = arm.dofs[3];
+        let mut poses = vec![vec![0.0; sk.dof_count]; 3];
+        poses[1][d] = 150.0;
+        let refs: Vec<&[f64]> = poses.iter().map(|p| p.as_slice()).collect();
+        let spline = Spline::interpolate(&[0.0, 0.2, 1.0], &refs);
+        let w = limit_overshoots(&sk, &spline);
+        assert!(!w.is_empty());
+        for x in &w {
+            let dof = &sk.joints[x.joint].dofs[x.dof];
+            assert!(x.angle > dof.max_deg + OVERSHOOT_EPS_DEG || x.angle < dof.min_deg - OVERSHOOT_EPS_DEG);
+            assert_eq!(x.kind, WarningKind::LimitOvershoot);
+        }
+        assert!(w.iter().any(|x| x.joint == sk.dof_owner(d).0), "the elbow is among them: {w:?}");
+    }
+}
