@@ -995,7 +995,7 @@ components:
       required: [name, joints, limbs]
       properties:
         name: { type: string }
-        note: { type: string, description: Free text, e.g. the sources of the numbers. }
+        note: { type: string, description: 'Free text, e.g. the sources of the numbers.' }
         joints:
           type: array
           items: { $ref: '#/components/schemas/Joint' }
@@ -1031,8 +1031,8 @@ components:
         axis:
           description: Rotation axis in the joint's frame (normalised on input; not zero).
           $ref: '#/components/schemas/Vec3'
-        min: { type: number, description: Lower limit, degrees. }
-        max: { type: number, description: Upper limit, degrees. }
+        min: { type: number, description: 'Lower limit, degrees.' }
+        max: { type: number, description: 'Upper limit, degrees.' }
     Limb:
       type: object
       additionalProperties: false
@@ -1046,7 +1046,7 @@ components:
         end:
           description: Segment end in the carrying joint's frame, metres.
           $ref: '#/components/schemas/Vec3'
-        radius: { type: number, description: Collision capsule radius, metres. }
+        radius: { type: number, description: 'Collision capsule radius, metres.' }
         mass: { type: number, description: Kilograms. }
         com: { type: number, description: Centre of mass as a fraction of the way from start to end. }
         inertia:
@@ -1133,11 +1133,11 @@ components:
         time: { type: number, description: 'TCol, seconds: the centre of the collision interval, where the via point goes.' }
         arm: { type: string }
         limb: { type: string, description: The task limb (the intersected limb whose extremity is nearest the obstacle). }
-        obstacle: { type: string, description: The obstacle's id, or the body limb's name for a self-collision. }
+        obstacle: { type: string, description: "The obstacle's id, or the body limb's name for a self-collision." }
         task: { enum: [hand, elbow], description: The extremity kept clear. }
         interval: { $ref: '#/components/schemas/Interval' }
         selected: { type: integer, minimum: 0, description: 'Index into `candidates` of the chosen posture.' }
-        divergence_deg: { type: number, minimum: 0, maximum: 90, description: Divergence of the chosen posture, degrees. }
+        divergence_deg: { type: number, minimum: 0, maximum: 90, description: 'Divergence of the chosen posture, degrees.' }
         candidates:
           description: "Every candidate weighed (empty with `include_candidates: false`)."
           type: array
@@ -1166,7 +1166,7 @@ components:
               items: { type: number }
               minItems: 3
               maxItems: 3
-        distance: { type: number, description: Signed distance of the task limb to the obstacle, metres (negative = penetration). }
+        distance: { type: number, description: 'Signed distance of the task limb to the obstacle, metres (negative = penetration).' }
     Unresolved:
       type: object
       additionalProperties: false
@@ -1194,7 +1194,7 @@ components:
         joint: { type: string }
         dof: { type: string }
         interval: { $ref: '#/components/schemas/Interval' }
-        angle: { type: number, description: Worst angle reached, degrees. }
+        angle: { type: number, description: 'Worst angle reached, degrees.' }
     Frame:
       type: object
       additionalProperties: false
@@ -1282,9 +1282,9 @@ components:
           additionalProperties: false
           required: [shoulder, elbow, point]
           properties:
-            shoulder: { $ref: '#/components/schemas/Vec3', description: Shoulder joint origin, world frame, metres. }
-            elbow: { $ref: '#/components/schemas/Vec3', description: Elbow joint origin, world frame, metres. }
-            point: { $ref: '#/components/schemas/Vec3', description: The task point, world frame, metres. }
+            shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres.' }
+            elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres.' }
+            point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres.' }
     Health:
       type: object
       additionalProperties: false
@@ -1309,7 +1309,7 @@ components:
         type: { type: string, format: uri, description: 'Names the problem type, e.g. `https://viapoint.dev/problems/invalid-request`.' }
         title: { type: string, description: Short summary of the type. }
         status: { type: integer, minimum: 400, maximum: 599, description: The HTTP status. }
-        detail: { type: string, description: What went wrong and what to do about it, for a person. }
+        detail: { type: string, description: 'What went wrong and what to do about it, for a person.' }
         errors:
           description: Validation problems only; one entry per bad field (at most 50).
           type: array
