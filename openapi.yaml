@@ -744,7 +744,7 @@ components:
       minItems: 3
       maxItems: 3
     Quaternion:
-      description: A rotation `[x, y, z, w]`, normalised on input when its norm is within 1% of 1, otherwise rejected.
+      description: A rotation as a unit quaternion `[x, y, z, w]`, dimensionless; normalised on input when its norm is within 1% of 1, otherwise rejected.
       type: array
       items: { type: number }
       minItems: 4
@@ -756,7 +756,7 @@ components:
       minItems: 2
       maxItems: 2
     Matrix:
-      description: A matrix as an array of rows.
+      description: A matrix as an array of rows, in SI units with joint angles in radians; each use names its unit.
       type: array
       items:
         type: array
@@ -823,7 +823,7 @@ components:
           description: The shape's local origin in the world frame, metres.
           $ref: '#/components/schemas/Vec3'
         rotation:
-          description: Orientation of the local frame; identity when absent.
+          description: Orientation of the local frame, a unit quaternion; identity when absent.
           $ref: '#/components/schemas/Quaternion'
     Shape:
       description: Obstacle geometry in its local frame; every size in metres. Collision geometry is parry3d's.
@@ -901,7 +901,7 @@ components:
       additionalProperties: false
       properties:
         frames:
-          description: Samples over the animation, first and last keyframe included (2 to `--max-frames`, 2000 by default).
+          description: Number of samples over the animation, first and last keyframe included (2 to `--max-frames`, 2000 by default).
           type: integer
           minimum: 2
           default: 20
@@ -922,7 +922,7 @@ components:
           minimum: 0
           maximum: 90
         max_keyframes_inserted:
-          description: At most this many via points (up to `--max-inserted`, 32 by default).
+          description: Number of via points inserted at most (up to `--max-inserted`, 32 by default).
           type: integer
           minimum: 0
           default: 8
@@ -931,7 +931,7 @@ components:
           type: boolean
           default: true
         caution:
-          description: 1 = the paper's cautious stability criterion; lower values, down to 0, blend in the shortest inertia-weighted path.
+          description: Dimensionless weight, 0 to 1. 1 = the paper's cautious stability criterion; lower values, down to 0, blend in the shortest inertia-weighted path.
           type: number
           minimum: 0
           maximum: 1
@@ -1029,7 +1029,7 @@ components:
       properties:
         name: { type: string, description: 'Unique within the joint, e.g. `flexion`.' }
         axis:
-          description: Rotation axis in the joint's frame (normalised on input; not zero).
+          description: Rotation axis in the joint's frame, dimensionless (normalised on input; not zero).
           $ref: '#/components/schemas/Vec3'
         min: { type: number, description: 'Lower limit, degrees.' }
         max: { type: number, description: 'Upper limit, degrees.' }
@@ -1214,9 +1214,9 @@ components:
             comparing two answers.
           type: number
           minimum: 0
-        candidates_evaluated: { type: integer, minimum: 0, description: Candidate postures built and checked. }
-        collision_queries: { type: integer, minimum: 0, description: Exact distance queries. }
-        iterations: { type: integer, minimum: 0, description: Correction loop iterations. }
+        candidates_evaluated: { type: integer, minimum: 0, description: Number of candidate postures built and checked. }
+        collision_queries: { type: integer, minimum: 0, description: Number of exact distance queries. }
+        iterations: { type: integer, minimum: 0, description: Number of correction loop iterations. }
     BatchResponse:
       type: object
       additionalProperties: false
@@ -1275,7 +1275,7 @@ components:
           description: v₁, the least mobile (most stable) direction, unit vector.
           $ref: '#/components/schemas/Vec3'
         plane_normal:
-          description: v₃, only for a plane.
+          description: v₃, unit vector, only for a plane.
           $ref: '#/components/schemas/Vec3'
         positions:
           type: object
@@ -1297,9 +1297,9 @@ components:
       required: [status, workers, busy, queue]
       properties:
         status: { const: ready }
-        workers: { type: integer, minimum: 1, description: Workers of the pool. }
-        busy: { type: integer, minimum: 0, description: Workers computing now. }
-        queue: { type: integer, minimum: 0, description: Admission queue length beyond the workers. }
+        workers: { type: integer, minimum: 1, description: Number of workers of the pool. }
+        busy: { type: integer, minimum: 0, description: Number of workers computing now. }
+        queue: { type: integer, minimum: 0, description: 'Number of requests the admission queue holds beyond the workers (its capacity, `--queue`).' }
     Problem:
       description: RFC 9457 problem details.
       type: object
@@ -1308,7 +1308,7 @@ components:
       properties:
         type: { type: string, format: uri, description: 'Names the problem type, e.g. `https://viapoint.dev/problems/invalid-request`.' }
         title: { type: string, description: Short summary of the type. }
-        status: { type: integer, minimum: 400, maximum: 599, description: The HTTP status. }
+        status: { type: integer, minimum: 400, maximum: 599, description: The HTTP status code. }
         detail: { type: string, description: 'What went wrong and what to do about it, for a person.' }
         errors:
           description: Validation problems only; one entry per bad field (at most 50).
