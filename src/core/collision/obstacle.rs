@@ -1,20 +1,14 @@
-//! Collision geometry: obstacles, limb capsules and the distance queries
-//! between them (SPEC section 3 step 2). Every distance comes from parry3d;
-//! this is the only module that touches parry, so an upgrade of it (0.26+
-//! moved from nalgebra to glam) stays local.
-//!
-//! Distances are *signed*: positive is the gap between surfaces, negative
-//! the penetration depth. A limb is a capsule: its segment in world
-//! coordinates and its radius.
+//! Obstacles (docs/contract.md §2): the JSON form clients send, its
+//! validation, and the validated shape's distance, point and ray queries —
+//! all by parry3d.
 
+use super::capsule::{aabb_gap, Capsule};
 use crate::core::error::{Error, Errors};
-use crate::core::kinematics::Frames;
 use crate::core::limits::Limits;
-use crate::core::skeleton::{Limb, Skeleton};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::query::{self, PointQuery, Ray, RayCast};
-use parry3d_f64::shape::{Capsule as ParryCapsule, Segment, SharedShape};
+use parry3d_f64::query::{self, Ray, RayCast};
+use parry3d_f64::shape::{Segment, SharedShape};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -427,198 +421,6 @@ fn is_closed(indices: &[[u32; 3]]) -> bool {
     edges.values().all(|&n| n == 2)
 }
 
-// ---------------------------------------------------------------------------
-// Limb capsules
-// ---------------------------------------------------------------------------
-
-/// A limb's collision capsule in world coordinates.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Capsule {
-    /// Segment start.
-    pub a: Point3<f64>,
-    /// Segment end.
-    pub b: Point3<f64>,
-    /// Radius.
-    pub r: f64,
-}
-
-impl Capsule {
-    /// The capsule of `limb` when its carrying joint's world frame is `frame`:
-    /// the one place a limb capsule is built.
-    pub fn of(limb: &Limb, frame: &Isometry3<f64>) -> Capsule {
-        Capsule { a: frame * limb.start, b: frame * limb.end, r: limb.radius }
-    }
-
-    /// Signed distance between two capsules: segment distance minus radii.
-    pub fn distance(&self, other: &Capsule) -> f64 {
-        let s1 = Segment::new(self.a, self.b);
-        let s2 = Segment::new(other.a, other.b);
-        query::details::distance_segment_segment(&Isometry3::identity(), &s1, &s2) - self.r - other.r
-    }
-
-    /// The point of this capsule closest to `p`.
-    pub fn closest_point(&self, p: &Point3<f64>) -> Point3<f64> {
-        ParryCapsule::new(self.a, self.b, self.r).project_local_point(p, true).point
-    }
-
-    /// First hit of a ray against this capsule.
-    pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
-        ParryCapsule::new(self.a, self.b, self.r).cast_local_ray(&Ray::new(*origin, *dir), max, true)
-    }
-
-    /// How far the capsule reaches from `from` along the unit vector `u`.
-    pub fn extent(&self, from: &Point3<f64>, u: &Vector3<f64>) -> f64 {
-        (self.a - from).dot(u).max((self.b - from).dot(u)) + self.r
-    }
-
-    /// Bounding box.
-    fn aabb(&self) -> Aabb {
-        let r = Vector3::repeat(self.r);
-        Aabb::new(self.a.inf(&self.b) - r, self.a.sup(&self.b) + r)
-    }
-
-    /// A lower bound of [`Capsule::distance`] from bounding boxes.
-    pub fn distance_lower_bound(&self, other: &Capsule) -> f64 {
-        aabb_gap(&self.aabb(), &other.aabb())
-    }
-
-    /// Bounding box corners (mins, maxs).
-    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
-        let b = self.aabb();
-        (b.mins, b.maxs)
-    }
-}
-
-/// Euclidean gap between two boxes (0 when they overlap).
-fn aabb_gap(a: &Aabb, b: &Aabb) -> f64 {
-    let mut s = 0.0;
-    for k in 0..3 {
-        let g = (b.mins[k] - a.maxs[k]).max(a.mins[k] - b.maxs[k]).max(0.0);
-        s += g * g;
-    }
-    s.sqrt()
-}
-
-/// World capsules of every limb at the given frames, into `out`.
-pub fn capsules_into(sk: &Skeleton, frames: &Frames, out: &mut Vec<Capsule>) {
-    out.clear();
-    out.extend(sk.limbs.iter().map(|l| Capsule::of(l, &frames.joint[l.joint])));
-}
-
-// ---------------------------------------------------------------------------
-// What a limb can hit
-// ---------------------------------------------------------------------------
-
-/// The other side of a contact: a scene obstacle or a body limb.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Other {
-    /// Index into the request's obstacles.
-    Obstacle(usize),
-    /// Index into the skeleton's limbs (self-collision).
-    Limb(usize),
-}
-
-/// One checked pair: an arm limb and what it must keep clear of.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct Pair {
-    /// The arm limb.
-    pub limb: usize,
-    /// The obstacle or body limb.
-    pub other: Other,
-}
-
-/// Every pair the planner checks (SPEC section 3 step 2): each arm limb
-/// against each obstacle and, with self-collision, the non-adjacent limbs.
-pub fn pairs(sk: &Skeleton, obstacle_count: usize, self_collision: bool) -> Vec<Pair> {
-    let mut v = Vec::new();
-    for arm in &sk.arms {
-        for &l in &arm.limbs {
-            for o in 0..obstacle_count {
-                v.push(Pair { limb: l, other: Other::Obstacle(o) });
-            }
-        }
-    }
-    if self_collision {
-        v.extend(sk.self_pairs.iter().map(|&(a, b)| Pair { limb: a, other: Other::Limb(b) }));
-    }
-    v
-}
-
-/// Signed distance of a pair at the given capsules.
-pub fn pair_distance(pair: &Pair, caps: &[Capsule], obstacles: &[Obstacle]) -> f64 {
-    match pair.other {
-        Other::Obstacle(o) => obstacles[o].distance(&caps[pair.limb]),
-        Other::Limb(b) => caps[pair.limb].distance(&caps[b]),
-    }
-}
-
-/// [`pair_distance`] without penetration depth (see [`Obstacle::separation`]).
-pub fn pair_separation(pair: &Pair, caps: &[Capsule], obstacles: &[Obstacle]) -> f64 {
-    match pair.other {
-        Other::Obstacle(o) => obstacles[o].separation(&caps[pair.limb]),
-        Other::Limb(b) => caps[pair.limb].distance(&caps[b]),
-    }
-}
-
-/// A cheap lower bound of [`pair_distance`].
-pub fn pair_distance_lower_bound(pair: &Pair, caps: &[Capsule], obstacles: &[Obstacle]) -> f64 {
-    match pair.other {
-        Other::Obstacle(o) => obstacles[o].distance_lower_bound(&caps[pair.limb]),
-        Other::Limb(b) => caps[pair.limb].distance_lower_bound(&caps[b]),
-    }
-}
-
-/// A target the candidate generator works around: an obstacle or a body limb.
-#[derive(Debug, Clone, Copy)]
-pub enum Target<'a> {
-    /// A scene obstacle.
-    Obstacle(&'a Obstacle),
-    /// A body limb's capsule.
-    Limb(Capsule),
-}
-
-impl Target<'_> {
-    /// The point of the target closest to `p`.
-    pub fn closest_point(&self, p: &Point3<f64>) -> Point3<f64> {
-        match self {
-            Target::Obstacle(o) => o.closest_point(p),
-            Target::Limb(c) => c.closest_point(p),
-        }
-    }
-
-    /// First hit of a ray against the target.
-    pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
-        match self {
-            Target::Obstacle(o) => o.cast_ray(origin, dir, max),
-            Target::Limb(c) => c.cast_ray(origin, dir, max),
-        }
-    }
-
-    /// How far the target reaches from `from` along the unit vector `u`.
-    pub fn extent(&self, from: &Point3<f64>, u: &Vector3<f64>) -> f64 {
-        match self {
-            Target::Obstacle(o) => o.extent(from, u),
-            Target::Limb(c) => c.extent(from, u),
-        }
-    }
-
-    /// Signed distance from a limb capsule, without penetration depth
-    /// (see [`Obstacle::separation`]).
-    pub fn separation(&self, cap: &Capsule) -> f64 {
-        match self {
-            Target::Obstacle(o) => o.separation(cap),
-            Target::Limb(c) => c.distance(cap),
-        }
-    }
-
-    /// Bounding box corners.
-    pub fn bounds(&self) -> (Point3<f64>, Point3<f64>) {
-        match self {
-            Target::Obstacle(o) => o.bounds(),
-            Target::Limb(c) => c.bounds(),
-        }
-    }
-}
 
 #[cfg(test)]
 mod tests {
@@ -747,3 +549,4 @@ mod tests {
         assert!((o.iso.rotation.norm() - 1.0).abs() < 1e-12);
     }
 }
+
