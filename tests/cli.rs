@@ -1,6 +1,8 @@
 //! The command line: `viapoint plan|mobility FILE` print the service's JSON,
 //! exit 0 (also for `unresolved`), and exit 2 with a problem on stderr.
 
+mod support;
+
 use std::io::Write;
 use std::process::{Command, Output, Stdio};
 
@@ -37,8 +39,7 @@ fn plan_prints_the_plan_and_exits_zero() {
 
 #[test]
 fn a_dash_reads_standard_input() {
-    let body =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/mobility_right_hand.json")).unwrap();
+    let body = support::example("mobility_right_hand");
     let out = viapoint(&["mobility", "-"], Some(&body));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let m = json(&out.stdout);

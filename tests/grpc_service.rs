@@ -4,12 +4,15 @@
 //! overload, auth, deadlines and panics give the right status codes; health
 //! checking and reflection answer.
 
-mod service_support;
+mod support;
 
 use serde_json::{json, Map, Value};
-use service_support::{scene, slow_scene, TestServer};
 use std::collections::BTreeMap;
 use std::time::Duration;
+use support::{
+    example_names, example_value, mobility_request, scene, slow_scene, time_to_plan, until_busy, zero_elapsed_value,
+    TestServer,
+};
 use tonic::transport::Channel;
 use tonic::{Code, Request};
 use tonic_types::StatusExt;
@@ -144,7 +147,8 @@ fn name<E: std::fmt::Debug>(e: Result<E, prost::UnknownEnumValue>, prefix: &str)
     json!(snake)
 }
 
-fn plan_json(p: &proto::Plan) -> Value {
+/// A protobuf plan in the JSON contract's shape.
+fn proto_plan_json(p: &proto::Plan) -> Value {
     let mut out = Map::new();
     out.insert("status".into(), name(proto::PlanStatus::try_from(p.status), "status"));
     out.insert(
@@ -237,27 +241,8 @@ fn normalised(v: &Value) -> Value {
         }
     }
     let mut v = walk(v);
-    v["stats"]["elapsed_ms"] = json!(0.0);
+    zero_elapsed_value(&mut v);
     v
-}
-
-fn examples() -> Vec<(String, Value)> {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
-    let mut out: Vec<(String, Value)> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with("mobility"))
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap(),
-            )
-        })
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    assert!(out.len() >= 8, "the example scenes");
-    out
 }
 
 // ---------------------------------------------------------------------------
@@ -268,20 +253,23 @@ fn examples() -> Vec<(String, Value)> {
 async fn every_example_plans_over_grpc_as_over_json() {
     let s = TestServer::start(&[]).await;
     let mut grpc = client(&s).await;
-    for (file, req) in examples() {
+    let names = example_names();
+    assert!(names.len() >= 8, "the example scenes: {names:?}");
+    for file in &names {
+        let req = example_value(file);
         let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
         let mut with_frames = req.clone();
         with_frames["options"]["include_frames"] = json!(true);
         let plan = grpc.plan(plan_request(&req)).await.unwrap_or_else(|e| panic!("{file}: {e}")).into_inner();
-        assert_eq!(normalised(&plan_json(&plan)), normalised(&http), "{file}: gRPC and JSON plans differ");
+        assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "{file}: gRPC and JSON plans differ");
         // Frames too.
         let http: Value = s.post_json("/v1/plan", &with_frames).await.json().await.unwrap();
         let plan = grpc.plan(plan_request(&with_frames)).await.unwrap().into_inner();
         assert!(!plan.frames.is_empty());
-        assert_eq!(normalised(&plan_json(&plan)), normalised(&http), "{file} with frames");
+        assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "{file} with frames");
     }
     // The same through PlanBatch, in order.
-    let all: Vec<Value> = examples().into_iter().map(|(_, r)| r).collect();
+    let all: Vec<Value> = names.iter().map(|n| example_value(n)).collect();
     let http: Value = s.post_json("/v1/plan/batch", &json!({ "requests": all })).await.json().await.unwrap();
     let batch = grpc
         .plan_batch(proto::BatchRequest { requests: all.iter().map(plan_request).collect() })
@@ -291,7 +279,7 @@ async fn every_example_plans_over_grpc_as_over_json() {
     assert_eq!(batch.results.len(), all.len());
     for (i, r) in batch.results.iter().enumerate() {
         let Some(proto::batch_result::Result::Plan(p)) = &r.result else { panic!("item {i}: {r:?}") };
-        assert_eq!(normalised(&plan_json(p)), normalised(&http["results"][i]["plan"]), "batch item {i}");
+        assert_eq!(normalised(&proto_plan_json(p)), normalised(&http["results"][i]["plan"]), "batch item {i}");
     }
     s.shutdown().await;
 }
@@ -300,7 +288,7 @@ async fn every_example_plans_over_grpc_as_over_json() {
 async fn mobility_and_skeletons_match_json() {
     let s = TestServer::start(&[]).await;
     let mut grpc = client(&s).await;
-    let req = service_support::mobility_request();
+    let req = mobility_request();
     let http: Value = s.post_json("/v1/mobility", &req).await.json().await.unwrap();
     let m = grpc
         .mobility(proto::MobilityRequest {
@@ -368,7 +356,7 @@ async fn a_stream_of_100_scenes_is_answered_completely() {
     let http: Value = s.post_json("/v1/plan/batch", &json!({ "requests": scenes })).await.json().await.unwrap();
     for (i, plan) in answers.iter().enumerate() {
         let plan = plan.as_ref().unwrap();
-        assert_eq!(normalised(&plan_json(plan)), normalised(&http["results"][i]["plan"]), "scene {i}");
+        assert_eq!(normalised(&proto_plan_json(plan)), normalised(&http["results"][i]["plan"]), "scene {i}");
     }
     s.shutdown().await;
 }
@@ -457,18 +445,6 @@ async fn invalid_input_is_invalid_argument_with_the_field_paths() {
     assert!(matches!(&got["bad"], proto::plan_stream_response::Result::Error(p) if p.status == 422));
     assert!(matches!(&got["empty"], proto::plan_stream_response::Result::Error(p) if p.errors[0].path == "request"));
     s.shutdown().await;
-}
-
-/// Waits until every worker of a one-worker server is computing.
-async fn until_busy(s: &TestServer) {
-    for _ in 0..500 {
-        let ready: Value = s.get("/readyz").await.json().await.unwrap();
-        if ready["busy"] == json!(1) {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    panic!("the worker never got busy");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -616,9 +592,7 @@ async fn health_and_reflection_answer() {
 async fn the_grpc_deadline_reaches_the_planner() {
     // How long the scene takes on this build, so the test holds in release too.
     let slow = slow_scene();
-    let started = std::time::Instant::now();
-    viapoint::api::Engine::default().plan_bytes(&serde_json::to_vec(&slow).unwrap()).unwrap();
-    let full = started.elapsed();
+    let full = time_to_plan(&slow);
     let s = TestServer::start(&[]).await;
     let mut grpc = client(&s).await;
     // No options.deadline_ms and a 10 s server cap: only the call's deadline can stop it.

@@ -4,26 +4,17 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
+mod support;
+
 use proptest::prelude::*;
 use serde_json::Value;
 use std::time::Instant;
+use support::{example, example_value, plan_json};
 use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::kinematics::forward;
 use viapoint::core::planner::{plan, VERIFY_CLEARANCE_FRACTION};
 use viapoint::core::skeleton::{builtin, Skeleton};
 use viapoint::core::spline::Spline;
-
-fn example(name: &str) -> String {
-    std::fs::read_to_string(format!("{}/examples/{name}.json", env!("CARGO_MANIFEST_DIR"))).expect("example exists")
-}
-
-/// The plan as JSON, with the one wall-clock number zeroed.
-fn plan_json(body: &str) -> Value {
-    let p = Engine::default().plan_bytes(body.as_bytes()).expect("valid request");
-    let mut v = serde_json::to_value(p).expect("serialises");
-    v["stats"]["elapsed_ms"] = Value::from(0.0);
-    v
-}
 
 #[test]
 fn paper_scenes_end_collision_free_with_the_right_task() {
@@ -146,7 +137,7 @@ fn the_unsolvable_scene_reports_keyframe_collides() {
 
 #[test]
 fn divergence_limit_takes_the_first_acceptable_candidate() {
-    let mut req: Value = serde_json::from_str(&example("cy_right")).unwrap();
+    let mut req = example_value("cy_right");
     let free = plan_json(&req.to_string());
     let cands = free["corrections"][0]["candidates"].as_array().unwrap().clone();
     // A limit that the first valid candidate misses but a later one meets.
@@ -183,7 +174,7 @@ fn an_expired_deadline_answers_unresolved_with_reason_deadline() {
 
 #[test]
 fn caution_zero_prefers_short_paths() {
-    let mut req: Value = serde_json::from_str(&example("cz_right")).unwrap();
+    let mut req = example_value("cz_right");
     req["options"] = serde_json::json!({ "caution": 0.0 });
     let p = plan_json(&req.to_string());
     assert_eq!(p["status"], "collision_free", "{}", p["unresolved"]);
@@ -211,7 +202,7 @@ fn self_collision_is_checked_only_when_asked() {
 fn collisions_between_samples_are_found_and_corrected_at_their_centre() {
     // With frames = 2 only the two keyframes are sampled, and both are
     // clear: the forearm's pass through the pole lies wholly between them.
-    let mut req: Value = serde_json::from_str(&example("cy_right")).unwrap();
+    let mut req = example_value("cy_right");
     req["options"] = serde_json::json!({ "frames": 2 });
     let p = plan_json(&req.to_string());
     assert_eq!(p["status"], "collision_free", "{}", p["unresolved"]);

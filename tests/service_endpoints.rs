@@ -2,10 +2,10 @@
 //! request: the problem+json shape, the JSON paths of contract
 //! violations, request ids, auth on and off, CORS, metrics.
 
-mod service_support;
+mod support;
 
 use serde_json::{json, Value};
-use service_support::{cylinder_scene, expect_problem, mobility_request, raw_exchange, scene, TestServer};
+use support::{cylinder_scene, expect_problem, mobility_request, raw_exchange, scene, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn plan_batch_mobility_and_skeletons_answer() {
@@ -214,9 +214,8 @@ async fn request_ids_are_honoured_or_generated() {
 async fn auth_guards_v1_only_when_a_token_is_set() {
     const TOKEN: &str = "0123456789abcdef-test";
     let s = TestServer::start(&["--api-token", TOKEN]).await;
-    let body = serde_json::to_vec(&scene(4)).unwrap();
     let plan = |auth: Option<&str>| {
-        let mut r = s.client.post(s.url("/v1/plan")).header("content-type", "application/json").body(body.clone());
+        let mut r = s.json_request("/v1/plan", &scene(4));
         if let Some(a) = auth {
             r = r.header("authorization", a);
         }

@@ -3,11 +3,11 @@
 //! number of a plan) is set to 0 on both sides: concurrency, the pool and
 //! the HTTP shell change nothing in a plan.
 
-mod service_support;
+mod support;
 
-use serde_json::Value;
-use service_support::{scene, zero_elapsed, TestServer};
+use serde_json::{json, Value};
 use std::collections::HashSet;
+use support::{scene, zero_elapsed, zero_elapsed_value, TestServer};
 
 const SCENES: usize = 64;
 
@@ -15,6 +15,10 @@ const SCENES: usize = 64;
 fn zero_elapsed_rewrites_every_occurrence() {
     let t = r#"{"stats":{"elapsed_ms":12.5e-3,"x":1},"b":[{"stats":{"elapsed_ms":7}}]}"#;
     assert_eq!(zero_elapsed(t), r#"{"stats":{"elapsed_ms":0,"x":1},"b":[{"stats":{"elapsed_ms":0}}]}"#);
+    // The same on a JSON value.
+    let mut v: Value = serde_json::from_str(t).unwrap();
+    zero_elapsed_value(&mut v);
+    assert_eq!(v, json!({ "stats": { "elapsed_ms": 0.0, "x": 1 }, "b": [{ "stats": { "elapsed_ms": 0.0 } }] }));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -28,9 +32,9 @@ async fn concurrent_answers_equal_the_cli_byte_for_byte() {
     let posts: Vec<_> = scenes
         .iter()
         .map(|sc| {
-            let (client, url, body) = (s.client.clone(), s.url("/v1/plan"), serde_json::to_vec(sc).unwrap());
+            let post = s.json_request("/v1/plan", sc);
             tokio::spawn(async move {
-                let res = client.post(url).header("content-type", "application/json").body(body).send().await.unwrap();
+                let res = post.send().await.unwrap();
                 assert_eq!(res.status(), 200);
                 res.text().await.unwrap()
             })

@@ -3,35 +3,16 @@
 //! after finishing the plan in flight; slow clients cannot hold a
 //! connection; long plans are not mistaken for idleness.
 
-mod service_support;
+mod support;
 
 use serde_json::Value;
-use service_support::{raw_exchange, slow_scene, zero_elapsed, TestServer};
 use std::io::BufRead;
 use std::time::{Duration, Instant};
+use support::{raw_exchange, reference, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient, TestServer};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tower::ServiceExt;
-use viapoint::api::Engine;
 use viapoint::service::{app, Settings};
-
-fn reference(req: &Value) -> String {
-    let plan = Engine::default().plan_bytes(&serde_json::to_vec(req).unwrap()).unwrap();
-    zero_elapsed(&serde_json::to_string(&plan).unwrap())
-}
-
-/// Waits until the pool reports a busy worker.
-async fn until_busy(s: &TestServer) {
-    let started = Instant::now();
-    loop {
-        let ready: Value = s.get("/readyz").await.json().await.unwrap();
-        if ready["busy"].as_u64().unwrap() > 0 {
-            return;
-        }
-        assert!(started.elapsed() < Duration::from_secs(30), "the plan never started");
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-}
 
 /// Reads until the peer closes (Ok(0) or a reset); panics after `within`.
 async fn closed_within(stream: &mut TcpStream, within: Duration) -> Duration {
@@ -51,9 +32,9 @@ async fn graceful_shutdown_finishes_the_plan_in_flight() {
     let mut s = TestServer::start(&["--workers", "1"]).await;
     let slow = slow_scene();
     let expected = reference(&slow);
-    let (client, url, body) = (s.client.clone(), s.url("/v1/plan"), serde_json::to_vec(&slow).unwrap());
+    let post = s.json_request("/v1/plan", &slow);
     let in_flight = tokio::spawn(async move {
-        let res = client.post(url).header("content-type", "application/json").body(body).send().await.unwrap();
+        let res = post.send().await.unwrap();
         (res.status().as_u16(), res.text().await.unwrap())
     });
     until_busy(&s).await;
@@ -73,11 +54,7 @@ async fn graceful_shutdown_finishes_the_plan_in_flight() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_grace_period_bounds_shutdown() {
     let mut s = TestServer::start(&["--workers", "1", "--shutdown-grace-ms", "100"]).await;
-    let (client, url, body) = (s.client.clone(), s.url("/v1/plan"), serde_json::to_vec(&slow_scene()).unwrap());
-    let _in_flight =
-        tokio::spawn(
-            async move { client.post(url).header("content-type", "application/json").body(body).send().await },
-        );
+    let _in_flight = tokio::spawn(s.json_request("/v1/plan", &slow_scene()).send());
     until_busy(&s).await;
     let started = Instant::now();
     tokio::time::timeout(Duration::from_secs(5), s.begin_shutdown())
@@ -134,14 +111,11 @@ async fn an_idle_connection_is_closed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_trickling_body_is_408() {
     let s = TestServer::start(&["--body-timeout-ms", "300"]).await;
-    let mut stream = TcpStream::connect(s.addr).await.unwrap();
-    stream
-        .write_all(b"POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: 100\r\nconnection: close\r\n\r\n{\"keyframes\"")
-        .await
-        .unwrap();
-    let mut out = Vec::new();
-    tokio::time::timeout(Duration::from_secs(5), stream.read_to_end(&mut out)).await.expect("answered").ok();
-    let text = String::from_utf8_lossy(&out);
+    let text = raw_exchange(
+        s.addr,
+        b"POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: 100\r\nconnection: close\r\n\r\n{\"keyframes\"",
+    )
+    .await;
     assert!(text.starts_with("HTTP/1.1 408"), "{text}");
     assert!(text.contains("body-timeout"), "{text}");
     s.shutdown().await;
@@ -153,9 +127,7 @@ async fn long_plans_outlive_the_connection_timeouts() {
     // idle. The timeouts are a quarter of what the plan takes on this
     // build, so the test holds in debug and release alike.
     let body = serde_json::to_vec(&slow_scene()).unwrap();
-    let started = Instant::now();
-    Engine::default().plan_bytes(&body).unwrap();
-    let quarter = (started.elapsed() / 4).max(Duration::from_millis(10)).as_millis().to_string();
+    let quarter = (time_to_plan(&slow_scene()) / 4).max(Duration::from_millis(10)).as_millis().to_string();
     let s = TestServer::start(&["--header-timeout-ms", &quarter, "--idle-timeout-ms", &quarter]).await;
     let mut request = format!(
         "POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n",
@@ -193,34 +165,19 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     let addr = loop {
         let v = rx.recv_timeout(Duration::from_secs(30)).expect("a 'listening' log line");
         if v["fields"]["message"] == "listening" {
-            break v["fields"]["addr"].as_str().unwrap().to_string();
+            break v["fields"]["addr"].as_str().unwrap().parse().expect("a socket address");
         }
     };
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (status, text) = runtime.block_on(async {
-        let client = reqwest::Client::new();
-        let body = serde_json::to_vec(&slow_scene()).unwrap();
-        let plan = tokio::spawn({
-            let (client, addr) = (client.clone(), addr.clone());
-            async move {
-                let res = client
-                    .post(format!("http://{addr}/v1/plan"))
-                    .header("content-type", "application/json")
-                    .body(body)
-                    .send()
-                    .await
-                    .unwrap();
-                (res.status().as_u16(), res.text().await.unwrap())
-            }
+        let service = ServiceClient::at(addr);
+        let post = service.json_request("/v1/plan", &slow_scene());
+        let plan = tokio::spawn(async move {
+            let res = post.send().await.unwrap();
+            (res.status().as_u16(), res.text().await.unwrap())
         });
         // Wait for the plan to be on the worker, then SIGTERM.
-        loop {
-            let ready: Value = client.get(format!("http://{addr}/readyz")).send().await.unwrap().json().await.unwrap();
-            if ready["busy"] == 1 {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
+        until_busy(&service).await;
         let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
         assert!(killed.success());
         plan.await.unwrap()

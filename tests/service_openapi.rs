@@ -3,11 +3,13 @@
 //! against its schema, and real responses — successes and every error —
 //! validate against the schema the document gives for their status.
 
-mod service_support;
+mod support;
 
 use serde_json::{json, Value};
-use service_support::{expect_problem, mobility_request, raw_exchange, scene, slow_scene, TestServer};
-use std::time::Duration;
+use support::{
+    all_example_names, example_value, expect_problem, mobility_request, raw_exchange, scene, slow_scene, until_busy,
+    TestServer,
+};
 use viapoint::service::app::ROUTES;
 use viapoint::service::handlers::OPENAPI_YAML;
 
@@ -200,20 +202,17 @@ async fn exchange(spec: &Spec, template: &str, req: reqwest::RequestBuilder) -> 
 async fn real_responses_validate_against_the_schemas() {
     let spec = Spec::load();
     let s = TestServer::start(&["--test-hooks", "--max-body-bytes", "65536"]).await;
-    let post = |path: &str, body: &Value| {
-        s.client.post(s.url(path)).header("content-type", "application/json").body(serde_json::to_vec(body).unwrap())
-    };
 
     // Successes, with every optional part of a plan present.
     let mut full = scene(11);
     full["options"]["include_frames"] = json!(true);
-    assert_eq!(exchange(&spec, "/v1/plan", post("/v1/plan", &full)).await, 200);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &full)).await, 200);
     let batch = json!({ "requests": [scene(12), { "keyframes": [] }, scene(13)] });
-    assert_eq!(exchange(&spec, "/v1/plan/batch", post("/v1/plan/batch", &batch)).await, 200);
-    assert_eq!(exchange(&spec, "/v1/mobility", post("/v1/mobility", &mobility_request())).await, 200);
+    assert_eq!(exchange(&spec, "/v1/plan/batch", s.json_request("/v1/plan/batch", &batch)).await, 200);
+    assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &mobility_request())).await, 200);
     let mut elbow = mobility_request();
     elbow["point"] = json!("elbow");
-    assert_eq!(exchange(&spec, "/v1/mobility", post("/v1/mobility", &elbow)).await, 200);
+    assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &elbow)).await, 200);
     for (template, path) in [
         ("/v1/skeletons", "/v1/skeletons"),
         ("/v1/skeletons/{name}", "/v1/skeletons/adult-50th"),
@@ -226,13 +225,9 @@ async fn real_responses_validate_against_the_schemas() {
     }
 
     // The examples shipped with the project plan and match the schemas.
-    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/examples");
     let mut shipped = 0;
-    for entry in std::fs::read_dir(examples).into_iter().flatten().flatten() {
-        let body: Value = match std::fs::read(entry.path()).ok().and_then(|b| serde_json::from_slice(&b).ok()) {
-            Some(v) => v,
-            None => continue,
-        };
+    for name in all_example_names() {
+        let body = example_value(&name);
         let path = if body.get("keyframes").is_some() {
             "/v1/plan"
         } else if body.get("arm").is_some() {
@@ -240,10 +235,10 @@ async fn real_responses_validate_against_the_schemas() {
         } else {
             continue;
         };
-        assert_eq!(exchange(&spec, path, post(path, &body)).await, 200, "{}", entry.path().display());
+        assert_eq!(exchange(&spec, path, s.json_request(path, &body)).await, 200, "examples/{name}.json");
         shipped += 1;
     }
-    assert!(shipped > 0 || !std::path::Path::new(examples).exists(), "no example in {examples} was checked");
+    assert!(shipped > 0, "no example in examples/ was checked");
 
     // Every error the service produces.
     let plan_raw = |ct: &str, body: Vec<u8>| s.client.post(s.url("/v1/plan")).header("content-type", ct).body(body);
@@ -251,13 +246,17 @@ async fn real_responses_validate_against_the_schemas() {
     assert_eq!(exchange(&spec, "/v1/plan", plan_raw("text/plain", b"{}".to_vec())).await, 415);
     assert_eq!(exchange(&spec, "/v1/plan", plan_raw("application/json", vec![b' '; 70_000])).await, 413);
     let bad = json!({ "keyframes": [{ "time": 1, "pose": { "r_knuckle": [1] } }, { "time": 0, "pose": {} }] });
-    assert_eq!(exchange(&spec, "/v1/plan", post("/v1/plan", &bad)).await, 422);
-    assert_eq!(exchange(&spec, "/v1/plan/batch", post("/v1/plan/batch", &json!({ "requests": [] }))).await, 422);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &bad)).await, 422);
     assert_eq!(
-        exchange(&spec, "/v1/mobility", post("/v1/mobility", &json!({ "arm": "right", "point": "knee" }))).await,
+        exchange(&spec, "/v1/plan/batch", s.json_request("/v1/plan/batch", &json!({ "requests": [] }))).await,
         422
     );
-    let panic = post("/v1/plan", &scene(14)).header("x-viapoint-test-panic", "1");
+    assert_eq!(
+        exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &json!({ "arm": "right", "point": "knee" })))
+            .await,
+        422
+    );
+    let panic = s.json_request("/v1/plan", &scene(14)).header("x-viapoint-test-panic", "1");
     assert_eq!(exchange(&spec, "/v1/plan", panic).await, 500);
     assert_eq!(exchange(&spec, "/v1/skeletons/{name}", s.client.get(s.url("/v1/skeletons/giant"))).await, 404);
     for (template, path) in [("/v1/plan", "/v1/plan"), ("/healthz", "/healthz")] {
@@ -274,12 +273,7 @@ async fn real_responses_validate_against_the_schemas() {
 
     // 401 with auth on.
     let s = TestServer::start(&["--api-token", "0123456789abcdef-test"]).await;
-    let req = s
-        .client
-        .post(s.url("/v1/plan"))
-        .header("content-type", "application/json")
-        .body(serde_json::to_vec(&scene(15)).unwrap());
-    assert_eq!(exchange(&spec, "/v1/plan", req).await, 401);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &scene(15))).await, 401);
     assert_eq!(exchange(&spec, "/v1/skeletons", s.client.get(s.url("/v1/skeletons"))).await, 401);
     s.shutdown().await;
 
@@ -297,23 +291,10 @@ async fn real_responses_validate_against_the_schemas() {
 
     // 503: one worker, no queue, one slow plan in flight.
     let s = TestServer::start(&["--workers", "1", "--queue", "0"]).await;
-    let (client, url, body) = (s.client.clone(), s.url("/v1/plan"), serde_json::to_vec(&slow_scene()).unwrap());
-    let busy = tokio::spawn(async move {
-        client.post(url).header("content-type", "application/json").body(body).send().await.unwrap().status()
-    });
-    loop {
-        let ready: Value = s.get("/readyz").await.json().await.unwrap();
-        if ready["busy"] == 1 {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(5)).await;
-    }
-    let req = s
-        .client
-        .post(s.url("/v1/plan"))
-        .header("content-type", "application/json")
-        .body(serde_json::to_vec(&scene(16)).unwrap());
-    assert_eq!(exchange(&spec, "/v1/plan", req).await, 503);
+    let post = s.json_request("/v1/plan", &slow_scene());
+    let busy = tokio::spawn(async move { post.send().await.unwrap().status() });
+    until_busy(&s).await;
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &scene(16))).await, 503);
     assert_eq!(busy.await.unwrap(), 200);
     s.shutdown().await;
 }

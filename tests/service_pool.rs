@@ -3,18 +3,11 @@
 //! the compute deadline reaches the planner; a panic fails only its own
 //! request; batch items run in parallel.
 
-mod service_support;
+mod support;
 
 use serde_json::{json, Value};
-use service_support::{expect_problem, scene, slow_scene, zero_elapsed, TestServer};
 use std::time::{Duration, Instant};
-use viapoint::api::Engine;
-
-/// The CLI's answer for `req` (the CLI is a thin shell over `Engine::default`).
-fn reference(req: &Value) -> String {
-    let plan = Engine::default().plan_bytes(&serde_json::to_vec(req).unwrap()).unwrap();
-    zero_elapsed(&serde_json::to_string(&plan).unwrap())
-}
+use support::{expect_problem, reference, scene, slow_scene, zero_elapsed, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_refused_at_once_and_admitted_work_completes() {
@@ -23,10 +16,10 @@ async fn overload_is_refused_at_once_and_admitted_work_completes() {
     let expected = reference(&slow);
     let burst: Vec<_> = (0..6)
         .map(|_| {
-            let (client, url, body) = (s.client.clone(), s.url("/v1/plan"), serde_json::to_vec(&slow).unwrap());
+            let post = s.json_request("/v1/plan", &slow);
             tokio::spawn(async move {
                 let started = Instant::now();
-                let res = client.post(url).header("content-type", "application/json").body(body).send().await.unwrap();
+                let res = post.send().await.unwrap();
                 let status = res.status().as_u16();
                 let retry_after = res.headers().get("retry-after").map(|v| v.to_str().unwrap().to_string());
                 let text = res.text().await.unwrap();
@@ -99,9 +92,8 @@ async fn the_deadline_reaches_the_planner() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panic_fails_only_its_own_request() {
     let s = TestServer::start(&["--test-hooks", "--workers", "2"]).await;
-    let body = serde_json::to_vec(&scene(6)).unwrap();
     let send = |panic: Option<&'static str>| {
-        let mut r = s.client.post(s.url("/v1/plan")).header("content-type", "application/json").body(body.clone());
+        let mut r = s.json_request("/v1/plan", &scene(6));
         if let Some(v) = panic {
             r = r.header("x-viapoint-test-panic", v);
         }
@@ -122,20 +114,11 @@ async fn a_panic_fails_only_its_own_request() {
     for _ in 0..3 {
         assert_eq!(send(None).await.unwrap().status(), 200);
     }
-    let ready: Value = s.get("/readyz").await.json().await.unwrap();
-    assert_eq!(ready["busy"], json!(0));
+    assert_eq!(s.busy().await, 0);
 
     // In a batch, the panicking item is a 500 problem; the others are plans.
     let batch = json!({ "requests": [scene(7), scene(8), scene(9)] });
-    let res = s
-        .client
-        .post(s.url("/v1/plan/batch"))
-        .header("content-type", "application/json")
-        .header("x-viapoint-test-panic", "1")
-        .body(serde_json::to_vec(&batch).unwrap())
-        .send()
-        .await
-        .unwrap();
+    let res = s.json_request("/v1/plan/batch", &batch).header("x-viapoint-test-panic", "1").send().await.unwrap();
     assert_eq!(res.status(), 200);
     let out: Value = res.json().await.unwrap();
     assert!(out["results"][0]["plan"].is_object() && out["results"][2]["plan"].is_object(), "{out}");
@@ -146,15 +129,7 @@ async fn a_panic_fails_only_its_own_request() {
 
     // Without --test-hooks the header is ignored.
     let s = TestServer::start(&[]).await;
-    let res = s
-        .client
-        .post(s.url("/v1/plan"))
-        .header("content-type", "application/json")
-        .header("x-viapoint-test-panic", "1")
-        .body(body.clone())
-        .send()
-        .await
-        .unwrap();
+    let res = s.json_request("/v1/plan", &scene(6)).header("x-viapoint-test-panic", "1").send().await.unwrap();
     assert_eq!(res.status(), 200);
     s.shutdown().await;
 }
@@ -171,25 +146,12 @@ async fn batch_items_run_in_parallel_and_answer_in_order() {
         })
         .collect();
     let expected: Vec<String> = requests.iter().map(reference).collect();
-    let batch = json!({ "requests": requests });
-    let (client, url) = (s.client.clone(), s.url("/v1/plan/batch"));
-    let call = tokio::spawn(async move {
-        client
-            .post(url)
-            .header("content-type", "application/json")
-            .body(serde_json::to_vec(&batch).unwrap())
-            .send()
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap()
-    });
+    let post = s.json_request("/v1/plan/batch", &json!({ "requests": requests }));
+    let call = tokio::spawn(async move { post.send().await.unwrap().text().await.unwrap() });
     // While it runs, both workers are seen busy at once.
     let mut peak = 0;
     while !call.is_finished() {
-        let ready: Value = s.get("/readyz").await.json().await.unwrap();
-        peak = peak.max(ready["busy"].as_u64().unwrap());
+        peak = peak.max(s.busy().await);
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
     assert_eq!(peak, 2, "batch items share every worker");

@@ -1,34 +1,106 @@
-//! Helpers shared by the core-level suites: example loading and the plan
-//! as JSON with its one wall-clock number zeroed.
+//! Shared by every integration suite (`mod support;`), so no suite keeps
+//! its own copy of a helper:
+//!
+//! - here: the requests of `examples/`, plans with their one wall-clock
+//!   number (`stats.elapsed_ms`) zeroed, as JSON values and as text;
+//! - [`scenes`]: scenes built inline (a reach past a ball, the issue's
+//!   cylinder, a slow scene, a mobility request);
+//! - [`server`]: the real service on port 0 with a client and its request
+//!   helpers, waiting for a busy worker, a raw socket exchange, and the
+//!   check of a problem answer.
 #![allow(dead_code)] // each suite uses its own subset
 
+pub mod scenes;
+pub mod server;
+
+// Re-exported so suites name them `support::X`; each uses its own subset.
+#[allow(unused_imports)]
+pub use scenes::{cylinder_scene, mobility_request, scene, slow_scene};
+#[allow(unused_imports)]
+pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
+
 use serde_json::Value;
+use std::time::{Duration, Instant};
 use viapoint::api::Engine;
+
+// ---------------------------------------------------------------------------
+// examples/
+// ---------------------------------------------------------------------------
 
 /// The text of `examples/NAME.json`.
 pub fn example(name: &str) -> String {
     std::fs::read_to_string(format!("{}/examples/{name}.json", env!("CARGO_MANIFEST_DIR"))).expect("example exists")
 }
 
-/// Names of the plan requests in `examples/` (every file but the mobility
-/// request), sorted.
-pub fn example_names() -> Vec<String> {
+/// `examples/NAME.json` as JSON.
+pub fn example_value(name: &str) -> Value {
+    serde_json::from_str(&example(name)).expect("examples are JSON")
+}
+
+/// Names of every request in `examples/` (the files without `.json`), sorted.
+pub fn all_example_names() -> Vec<String> {
     let dir = format!("{}/examples", env!("CARGO_MANIFEST_DIR"));
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .expect("examples/ exists")
         .filter_map(|e| e.ok()?.file_name().into_string().ok())
         .filter_map(|f| f.strip_suffix(".json").map(str::to_owned))
-        .filter(|n| !n.starts_with("mobility"))
         .collect();
     names.sort();
     names
+}
+
+/// Names of the plan requests in `examples/` (every file but the mobility
+/// request), sorted.
+pub fn example_names() -> Vec<String> {
+    all_example_names().into_iter().filter(|n| !n.starts_with("mobility")).collect()
+}
+
+// ---------------------------------------------------------------------------
+// Plans, their wall-clock number zeroed
+// ---------------------------------------------------------------------------
+
+/// Sets every `elapsed_ms` in a JSON value (a plan, a batch answer) to 0,
+/// so answers can be compared.
+pub fn zero_elapsed_value(v: &mut Value) {
+    match v {
+        Value::Object(o) => {
+            for (k, x) in o.iter_mut() {
+                if k == "elapsed_ms" {
+                    *x = Value::from(0.0);
+                } else {
+                    zero_elapsed_value(x);
+                }
+            }
+        }
+        Value::Array(a) => a.iter_mut().for_each(zero_elapsed_value),
+        _ => {}
+    }
+}
+
+/// `stats.elapsed_ms` is the one wall-clock number of a plan: set it to 0
+/// in the raw JSON text, so answers can be compared byte for byte.
+pub fn zero_elapsed(text: &str) -> String {
+    const KEY: &str = "\"elapsed_ms\":";
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(KEY) {
+        out.push_str(&rest[..i + KEY.len()]);
+        out.push('0');
+        rest = &rest[i + KEY.len()..];
+        let end = rest
+            .find(|c: char| !(c.is_ascii_digit() || matches!(c, '.' | 'e' | 'E' | '+' | '-')))
+            .unwrap_or(rest.len());
+        rest = &rest[end..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// The plan of a request body as JSON, `stats.elapsed_ms` zeroed.
 pub fn plan_json(body: &str) -> Value {
     let p = Engine::default().plan_bytes(body.as_bytes()).expect("valid request");
     let mut v = serde_json::to_value(p).expect("serialises");
-    v["stats"]["elapsed_ms"] = Value::from(0.0);
+    zero_elapsed_value(&mut v);
     v
 }
 
@@ -37,4 +109,20 @@ pub fn plan_text(name: &str) -> String {
     let mut s = serde_json::to_string_pretty(&plan_json(&example(name))).expect("serialises");
     s.push('\n');
     s
+}
+
+/// The CLI's answer for `req` as compact text, `elapsed_ms` zeroed (the CLI
+/// is a thin shell over `Engine::default`).
+pub fn reference(req: &Value) -> String {
+    let plan = Engine::default().plan_bytes(&serde_json::to_vec(req).unwrap()).unwrap();
+    zero_elapsed(&serde_json::to_string(&plan).unwrap())
+}
+
+/// How long planning `req` takes on this build, so that timing tests hold
+/// in debug and release alike.
+pub fn time_to_plan(req: &Value) -> Duration {
+    let body = serde_json::to_vec(req).unwrap();
+    let started = Instant::now();
+    Engine::default().plan_bytes(&body).unwrap();
+    started.elapsed()
 }

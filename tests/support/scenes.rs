@@ -1,0 +1,56 @@
+//! Scenes built inline, so a suite needs no file to plan.
+
+use serde_json::{json, Value};
+
+/// A two-keyframe right-arm reach past a ball; `i` varies the ball, the
+/// reach and the options so that every `i` is a different scene.
+pub fn scene(i: usize) -> Value {
+    let dx = (i % 4) as f64 * 0.01;
+    let dz = (i / 4 % 4) as f64 * 0.01;
+    let flex = 70 + (i / 16 % 4) * 5;
+    json!({
+        "keyframes": [
+            { "time": 0, "pose": { "r_shoulder": [0, 10, 0], "r_elbow": [20, 0] } },
+            { "time": 1, "pose": { "r_shoulder": [flex, 10, 0], "r_elbow": [30, 0] } }
+        ],
+        "obstacles": [
+            { "id": "Ball", "shape": { "type": "sphere", "radius": 0.05 }, "position": [-0.30 + dx, 1.05, 0.45 + dz] }
+        ],
+        "options": { "max_keyframes_inserted": 2 }
+    })
+}
+
+/// The scene of the issue: a right arm swinging forward past a vertical cylinder.
+pub fn cylinder_scene() -> Value {
+    json!({
+        "keyframes": [
+            { "time": 0, "pose": { "r_shoulder": [0, 10, 0], "r_elbow": [20, 0] } },
+            { "time": 1, "pose": { "r_shoulder": [80, 10, 0], "r_elbow": [30, 0] } }
+        ],
+        "obstacles": [
+            { "id": "Cy", "shape": { "type": "cylinder", "radius": 0.04, "half_height": 0.2 }, "position": [-0.30, 1.0, 0.45] }
+        ],
+        "options": { "max_keyframes_inserted": 2 }
+    })
+}
+
+/// A scene that keeps a worker busy for a while (about 2 s unoptimised):
+/// a ball in the path, 63 more spheres to query, 600 samples.
+pub fn slow_scene() -> Value {
+    let mut s = scene(0);
+    let obstacles = s["obstacles"].as_array_mut().unwrap();
+    for i in 0..63 {
+        obstacles.push(json!({
+            "id": format!("s{i}"),
+            "shape": { "type": "sphere", "radius": 0.03 },
+            "position": [0.6 + 0.1 * (i % 8) as f64, 0.5 + 0.15 * (i / 8) as f64, -0.5]
+        }));
+    }
+    s["options"]["frames"] = json!(600);
+    s
+}
+
+/// A mobility request for the right hand.
+pub fn mobility_request() -> Value {
+    json!({ "pose": { "r_shoulder": [40, 20, 10], "r_elbow": [70, 0] }, "arm": "right", "point": "hand" })
+}

@@ -1,0 +1,149 @@
+//! The service over real sockets: [`TestServer`] runs it on 127.0.0.1
+//! port 0 (the library's `run` with a shutdown the test controls), and
+//! [`ServiceClient`] talks to it, or to any running instance by address.
+
+use serde_json::{json, Value};
+use std::net::SocketAddr;
+use std::ops::Deref;
+use std::time::{Duration, Instant};
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+use viapoint::service::{self, Settings};
+
+/// A client of a service listening at `addr`.
+#[derive(Debug, Clone)]
+pub struct ServiceClient {
+    /// Where the service listens.
+    pub addr: SocketAddr,
+    /// A client without a connection pool limit.
+    pub client: reqwest::Client,
+}
+
+impl ServiceClient {
+    /// A client of the service at `addr`.
+    pub fn at(addr: SocketAddr) -> Self {
+        let client = reqwest::Client::builder().timeout(Duration::from_secs(120)).build().unwrap();
+        Self { addr, client }
+    }
+
+    /// The URL of `path`.
+    pub fn url(&self, path: &str) -> String {
+        format!("http://{}{}", self.addr, path)
+    }
+
+    /// A POST of a JSON body, ready to send: add headers to it, or move it
+    /// into a task to send it concurrently with others.
+    pub fn json_request(&self, path: &str, body: &Value) -> reqwest::RequestBuilder {
+        self.client
+            .post(self.url(path))
+            .header("content-type", "application/json")
+            .body(serde_json::to_vec(body).unwrap())
+    }
+
+    /// POSTs a JSON body.
+    pub async fn post_json(&self, path: &str, body: &Value) -> reqwest::Response {
+        self.json_request(path, body).send().await.expect("request sent")
+    }
+
+    /// POSTs raw bytes with a content type.
+    pub async fn post_raw(&self, path: &str, content_type: &str, body: impl Into<reqwest::Body>) -> reqwest::Response {
+        self.client
+            .post(self.url(path))
+            .header("content-type", content_type)
+            .body(body)
+            .send()
+            .await
+            .expect("request sent")
+    }
+
+    /// GETs a path.
+    pub async fn get(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.expect("request sent")
+    }
+
+    /// Workers computing right now, as `/readyz` reports them.
+    pub async fn busy(&self) -> u64 {
+        let ready: Value = self.get("/readyz").await.json().await.expect("readiness JSON");
+        ready["busy"].as_u64().expect("readiness reports busy workers")
+    }
+}
+
+/// A service running on 127.0.0.1 on a free port; its [`ServiceClient`]
+/// methods and fields (`addr`, `client`) are reached through it.
+pub struct TestServer {
+    api: ServiceClient,
+    stop: Option<oneshot::Sender<()>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Deref for TestServer {
+    type Target = ServiceClient;
+
+    fn deref(&self) -> &ServiceClient {
+        &self.api
+    }
+}
+
+impl TestServer {
+    /// Starts the service with these `viapoint serve` flags.
+    pub async fn start(flags: &[&str]) -> Self {
+        let mut args = vec!["viapoint", "--log", "warn"];
+        args.extend_from_slice(flags);
+        let settings = Settings::from_args(args).expect("test flags parse");
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind port 0");
+        let addr = listener.local_addr().unwrap();
+        let (tx, rx) = oneshot::channel::<()>();
+        let handle = tokio::spawn(service::run(listener, settings, async move {
+            let _ = rx.await;
+        }));
+        Self { api: ServiceClient::at(addr), stop: Some(tx), handle: Some(handle) }
+    }
+
+    /// Signals shutdown and returns a handle that resolves when `run` returns.
+    pub fn begin_shutdown(&mut self) -> JoinHandle<()> {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        self.handle.take().expect("shut down once")
+    }
+
+    /// Shuts down and waits for `run` to return.
+    pub async fn shutdown(mut self) {
+        self.begin_shutdown().await.expect("the server task does not panic");
+    }
+}
+
+/// Waits until the service reports a busy worker (with one worker: until
+/// the plan sent before is computing); panics after 30 s.
+pub async fn until_busy(s: &ServiceClient) {
+    let started = Instant::now();
+    while s.busy().await == 0 {
+        assert!(started.elapsed() < Duration::from_secs(30), "the worker never got busy");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Asserts a response is a problem of `status` and returns its JSON.
+pub async fn expect_problem(res: reqwest::Response, status: u16) -> Value {
+    assert_eq!(res.status().as_u16(), status, "status of {}", res.url());
+    let ct = res.headers().get("content-type").map(|v| v.to_str().unwrap().to_string());
+    assert_eq!(ct.as_deref(), Some("application/problem+json"));
+    let p: Value = res.json().await.expect("problem JSON");
+    assert_eq!(p["status"], json!(status), "{p}");
+    assert!(p["type"].as_str().unwrap().starts_with("https://viapoint.dev/problems/"), "{p}");
+    assert!(!p["title"].as_str().unwrap().is_empty() && !p["detail"].as_str().unwrap().is_empty(), "{p}");
+    p
+}
+
+/// Writes raw bytes on a fresh connection and reads until the server
+/// closes it (send `connection: close`), as text.
+pub async fn raw_exchange(addr: SocketAddr, request: &[u8]) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let mut stream = tokio::net::TcpStream::connect(addr).await.expect("connect");
+    stream.write_all(request).await.expect("write");
+    let mut out = Vec::new();
+    // A reset after the answer (the server closing with unread input) still leaves the answer read.
+    let _ = tokio::time::timeout(Duration::from_secs(30), stream.read_to_end(&mut out)).await;
+    String::from_utf8_lossy(&out).into_owned()
+}
