@@ -7,9 +7,10 @@
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
 use crate::api::problem::Problem;
-use crate::api::{BatchItem, Engine};
+use crate::api::{BatchItem, BatchRequest, Engine};
 use crate::core::planner::Plan;
 use crate::service::app::AppState;
+use crate::service::batch::{self, plan_outcome};
 use crate::service::body::JsonBody;
 use crate::service::errors::ApiError;
 use crate::service::hooks::PanicAt;
@@ -21,8 +22,7 @@ use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::collections::BTreeMap;
-use tokio::task::JoinSet;
-use tracing::{error, Instrument};
+use tracing::error;
 
 /// The OpenAPI document, served as shipped at the repository root.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
@@ -75,14 +75,6 @@ impl Answer {
     }
 }
 
-fn plan_outcome(p: &Plan) -> Outcome {
-    Outcome::Planned {
-        status: p.status,
-        unresolved: p.unresolved.iter().map(|u| u.reason).collect(),
-        candidates: p.stats.candidates_evaluated,
-    }
-}
-
 fn to_json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     // Answers hold only finite numbers and strings: serialising cannot fail.
     serde_json::to_vec(v).expect("answers serialise")
@@ -129,8 +121,9 @@ pub async fn plan(
     }
 }
 
-/// `POST /v1/plan/batch`: one admission, then every item on the pool in
-/// parallel; answered in request order, each item a plan or a problem.
+/// `POST /v1/plan/batch`: one admission, the envelope parsed and checked
+/// on a worker, then every item on the pool in parallel ([`batch::fan_out`]);
+/// answered in request order, each item a plan or a problem.
 pub async fn batch(
     State(s): State<AppState>,
     headers: HeaderMap,
@@ -139,31 +132,26 @@ pub async fn batch(
     let ticket = s.pool.admit()?;
     let panic = PanicAt::from_headers(s.test_hooks, &headers);
     let engine = s.engine.clone();
-    let envelope = ticket.run(move || engine.batch(&body)).await??;
+    let envelope = ticket
+        .run(move || -> Result<BatchRequest, Problem> {
+            let envelope: BatchRequest = engine.parse(&body)?;
+            batch::check_envelope(envelope.requests.len(), engine.limits())?;
+            Ok(envelope)
+        })
+        .await??;
 
-    let count = envelope.requests.len();
-    // Dropping the set (the client went away) cancels the items still waiting.
-    let mut items = JoinSet::new();
-    for (i, request) in envelope.requests.into_iter().enumerate() {
-        let (ticket, engine, armed) = (ticket.clone(), s.engine.clone(), panic.item(i));
-        let job = move || {
-            PanicAt::trigger(armed);
-            Answer::item(&engine.plan_value(request))
-        };
-        items.spawn(async move { (i, ticket.run(job).await) }.in_current_span());
-    }
-    let mut results: Vec<Vec<u8>> = vec![Vec::new(); count];
-    while let Some(joined) = items.join_next().await {
-        // The task only awaits the pool, which turns a job's panic into a
-        // value, and the set is not aborted while joined.
-        let (i, result) = joined.expect("batch tasks do not panic and are not aborted");
+    let engine = s.engine.clone();
+    let job = move |request| Answer::item(&engine.plan_value(request));
+    let metrics = s.metrics.clone();
+    let settle = move |i: usize, result: Result<Answer, Panicked>| {
         let answer = result.unwrap_or_else(|panicked| {
             error!(item = i, detail = %panicked.0, "internal error in a batch item");
             Answer { body: to_json(&BatchItem::Error(Problem::internal())), outcome: Outcome::Failed }
         });
-        s.metrics.observe_plan(&answer.outcome);
-        results[i] = answer.body;
-    }
+        metrics.observe_plan(&answer.outcome);
+        answer.body
+    };
+    let results = batch::fan_out(&ticket, panic, envelope.requests, job, settle).await;
     let mut out = Vec::with_capacity(16 + results.iter().map(|r| r.len() + 1).sum::<usize>());
     out.extend_from_slice(b"{\"results\":[");
     for (i, r) in results.iter().enumerate() {

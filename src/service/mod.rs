@@ -6,6 +6,8 @@
 //! - [`settings`] — flags of `viapoint serve` and their environment twins.
 //! - [`app`] — the route table, shared state and layers ([`app::app`]).
 //! - [`handlers`] — the endpoints.
+//! - [`batch`] — the batch envelope's rules and the fan-out of its items
+//!   onto the pool, shared by the HTTP and gRPC batch calls.
 //! - [`body`] — the JSON body extractor (415, 413, 408).
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
@@ -22,6 +24,7 @@
 
 pub mod app;
 pub mod auth;
+pub mod batch;
 pub mod body;
 pub mod errors;
 pub mod grpc;

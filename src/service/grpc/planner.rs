@@ -3,19 +3,20 @@
 //! Each call does what its HTTP handler does (see `handlers`): it checks
 //! the token, takes an admission ticket from the same pool (or answers
 //! RESOURCE_EXHAUSTED at once), and runs the conversion from protobuf, the
-//! engine and the conversion back on a worker. Batch items and stream
-//! scenes share the workers exactly as HTTP batch items do.
+//! engine and the conversion back on a worker. Batch items go through the
+//! same envelope check and fan-out as HTTP batch items
+//! ([`batch`](crate::service::batch)); stream scenes share the workers alike.
 
 use super::convert;
 use super::proto::{self, planner_server::Planner};
 use super::status::{Call, Failure};
 use crate::api::problem::Problem;
 use crate::api::Engine;
-use crate::core::planner::Plan;
 use crate::service::app::AppState;
+use crate::service::batch::{self, plan_outcome};
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
-use crate::service::pool::Ticket;
+use crate::service::pool::{Panicked, Ticket};
 use std::collections::BTreeMap;
 use std::pin::Pin;
 use std::sync::Arc;
@@ -52,14 +53,6 @@ impl PlannerService {
     }
 }
 
-fn outcome(p: &Plan) -> Outcome {
-    Outcome::Planned {
-        status: p.status,
-        unresolved: p.unresolved.iter().map(|u| u.reason).collect(),
-        candidates: p.stats.candidates_evaluated,
-    }
-}
-
 /// Of the time left of a call's gRPC deadline when a worker takes its job,
 /// the planner may use this fraction; the rest is for the final check,
 /// the conversion and the trip back, so the answer (with reason
@@ -92,7 +85,7 @@ fn plan_job(
     let mut req = convert::plan_request(msg)?;
     cap_deadline(&mut req.options, deadline)?;
     let plan = engine.plan_request(req, started)?;
-    Ok((convert::plan(&plan), outcome(&plan)))
+    Ok((convert::plan(&plan), plan_outcome(&plan)))
 }
 
 /// Runs one plan on the pool and counts its outcome.
@@ -104,10 +97,16 @@ async fn run_plan(
     panic: bool,
 ) -> Result<proto::Plan, Failure> {
     let engine = state.engine.clone();
-    let result = match ticket.run(move || plan_job(&engine, msg, deadline, panic)).await {
-        Ok(r) => r,
-        Err(panicked) => Err(Failure::from(panicked)),
-    };
+    settle_plan(state, ticket.run(move || plan_job(&engine, msg, deadline, panic)).await)
+}
+
+/// What became of a plan job on the pool: the plan, or why it failed;
+/// counts its outcome.
+fn settle_plan(
+    state: &AppState,
+    ran: Result<Result<(proto::Plan, Outcome), Failure>, Panicked>,
+) -> Result<proto::Plan, Failure> {
+    let result = ran.unwrap_or_else(|panicked| Err(Failure::from(panicked)));
     match result {
         Ok((plan, outcome)) => {
             state.metrics.observe_plan(&outcome);
@@ -151,33 +150,19 @@ impl Planner for PlannerService {
             call.authorize()?;
             let ticket = self.state.pool.admit()?;
             let requests = req.into_inner().requests;
-            // The same envelope rules, and words, as the JSON side's.
-            let max = self.state.engine.limits().max_batch;
-            if requests.is_empty() {
-                return Err(Problem::field("requests", "a batch needs at least one request").into());
-            }
-            if requests.len() > max {
-                return Err(
-                    Problem::field("requests", format!("{} requests; the limit is {max}", requests.len())).into()
-                );
-            }
-            let count = requests.len();
-            // Dropping the set (the client went away) cancels the items still waiting.
-            let mut items = JoinSet::new();
-            for (i, msg) in requests.into_iter().enumerate() {
-                let (state, ticket, deadline, panic) =
-                    (self.state.clone(), ticket.clone(), call.deadline, call.panic.item(i));
-                items
-                    .spawn(async move { (i, run_plan(&state, &ticket, msg, deadline, panic).await) }.in_current_span());
-            }
-            let mut results = vec![proto::BatchResult::default(); count];
-            while let Some(joined) = items.join_next().await {
-                let (i, result) = joined.expect("batch tasks do not panic and are not aborted");
-                results[i].result = Some(match result {
+            batch::check_envelope(requests.len(), self.state.engine.limits())?;
+            let (engine, deadline) = (self.state.engine.clone(), call.deadline);
+            // The hook is armed by the fan-out, per item.
+            let job = move |msg| plan_job(&engine, msg, deadline, false);
+            let state = self.state.clone();
+            let settle = move |_: usize, ran| {
+                let result = Some(match settle_plan(&state, ran) {
                     Ok(plan) => proto::batch_result::Result::Plan(plan),
                     Err(f) => proto::batch_result::Result::Error(item_problem(&f, "a batch item")),
                 });
-            }
+                proto::BatchResult { result }
+            };
+            let results = batch::fan_out(&ticket, call.panic, requests, job, settle).await;
             Ok(proto::BatchResponse { results })
         };
         let result = work.instrument(call.span.clone()).await;
