@@ -10,8 +10,8 @@ use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Duration;
 use support::{
-    example_names, example_value, mobility_request, scene, slow_scene, time_to_plan, until_busy, zero_elapsed_value,
-    TestServer,
+    example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan, until_busy,
+    zero_elapsed_value, TestServer,
 };
 use tonic::transport::Channel;
 use tonic::{Code, Request};
@@ -444,6 +444,30 @@ async fn invalid_input_is_invalid_argument_with_the_field_paths() {
     assert!(matches!(got["ok2"], proto::plan_stream_response::Result::Plan(_)));
     assert!(matches!(&got["bad"], proto::plan_stream_response::Result::Error(p) if p.status == 422));
     assert!(matches!(&got["empty"], proto::plan_stream_response::Result::Error(p) if p.errors[0].path == "request"));
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_batch_envelope_refuses_alike_over_grpc_and_json() {
+    let s = TestServer::start(&["--max-batch", "2"]).await;
+    let mut grpc = client(&s).await;
+    for n in [0, 3] {
+        let scenes: Vec<Value> = (0..n).map(scene).collect();
+        let p = expect_problem(s.post_json("/v1/plan/batch", &json!({ "requests": scenes })).await, 422).await;
+        let requests = scenes.iter().map(plan_request).collect();
+        let err = grpc.plan_batch(proto::BatchRequest { requests }).await.unwrap_err();
+        assert_eq!(err.code(), Code::InvalidArgument, "{n} requests: {err:?}");
+        let field = &p["errors"][0];
+        assert_eq!(
+            err.message(),
+            format!("{}: {}", field["path"].as_str().unwrap(), field["reason"].as_str().unwrap())
+        );
+    }
+    // Within the limit, both plan.
+    let two = json!({ "requests": [scene(0), scene(1)] });
+    assert_eq!(s.post_json("/v1/plan/batch", &two).await.status(), 200);
+    let requests = vec![plan_request(&scene(0)), plan_request(&scene(1))];
+    assert_eq!(grpc.plan_batch(proto::BatchRequest { requests }).await.unwrap().into_inner().results.len(), 2);
     s.shutdown().await;
 }
 
