@@ -7,6 +7,17 @@
 //! Its smallest-eigenvalue direction is the direction the arm is least
 //! sensitive to perturbations along: the *preferred axis* of the
 //! sensitivity model of Sabes et al. (paper section 2).
+//!
+//! W is a property of the posture, not of the angles that name it. The
+//! shoulder's three Euler-type DOFs are singular where two of their axes
+//! line up (abduction ±90° for the built-in figure): there the chart loses
+//! a direction and J I⁺ Jᵀ in joint coordinates would jump. So W is
+//! computed in coordinates regular everywhere — the shoulder's world angular
+//! velocity ω (three components) plus the elbow's flexion rate. Wherever the
+//! chart is regular, q̇ ↦ (ω, θ̇) is invertible (ω = B(q)·q̇ₛ) and
+//! W = J I⁻¹ Jᵀ is the same in both (J = J_ω T, I = Tᵀ I_ω T); at the
+//! singular pose only the regular form is right. `inertia` and `jacobian`
+//! are still reported in joint coordinates, the ones the contract names.
 
 use crate::core::kinematics::{point_jacobian_column, Frames};
 use crate::core::skeleton::{Arm, Skeleton};
@@ -106,12 +117,8 @@ pub fn jacobian(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> 
     j
 }
 
-/// The arm's inertia matrix I(q) (equations 4–8) over its model DOFs.
-///
-/// Every limb the arm carries contributes, with the wrist frozen: the hand
-/// moves rigidly with the forearm ("hands are seen as extensions of
-/// forearms", section 3.2). Summing the forearm and hand separately with the
-/// same angular Jacobian equals treating them as one rigid limb.
+/// The arm's inertia matrix I(q) (equations 4–8) over its model DOFs, in
+/// joint coordinates.
 pub fn inertia(sk: &Skeleton, arm: &Arm, frames: &Frames) -> DMatrix<f64> {
     let n = arm.dofs.len();
     let i4 = inertia4(sk, arm, frames);
@@ -121,18 +128,71 @@ pub fn inertia(sk: &Skeleton, arm: &Arm, frames: &Frames) -> DMatrix<f64> {
 /// [`inertia`] in fixed 4×4 storage: an arm has at most 3 shoulder DOFs and
 /// the elbow's flexion; unused rows and columns stay zero.
 fn inertia4(sk: &Skeleton, arm: &Arm, frames: &Frames) -> Matrix4<f64> {
+    inertia_in(sk, arm, frames, &joint_columns(sk, arm, frames))
+}
+
+/// One generalised coordinate of the arm: turning about `axis` (world, unit)
+/// through `origin` moves every limb carried by `carries`.
+#[derive(Debug, Clone, Copy)]
+struct Column {
+    axis: Vector3<f64>,
+    origin: Point3<f64>,
+    /// The joint whose subtree this coordinate moves.
+    carries: usize,
+}
+
+/// The arm's model DOFs as coordinates (joint coordinates, the chart).
+fn joint_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; 4] {
+    let mut cols = [None; 4];
+    for (k, &d) in arm.dofs.iter().enumerate().take(4) {
+        let (owner, _) = sk.dof_owner(d);
+        cols[k] = Some(Column { axis: frames.dof_axis[d], origin: frames.origin(owner), carries: owner });
+    }
+    cols
+}
+
+/// Coordinates regular at every posture: for a shoulder of three DOFs whose
+/// consecutive axes are not parallel (a ball joint in some Euler order), the
+/// world angular velocity about x, y and z, then the elbow's flexion; for
+/// any other shoulder, the joint coordinates themselves.
+fn regular_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; 4] {
+    let mut cols = joint_columns(sk, arm, frames);
+    let shoulder = &sk.joints[arm.shoulder];
+    let axes: Vec<Vector3<f64>> = shoulder.dofs.iter().map(|d| d.axis.into_inner()).collect();
+    let ball = axes.len() == 3
+        && axes[0].cross(&axes[1]).norm() > BALL_AXIS_SINE
+        && axes[1].cross(&axes[2]).norm() > BALL_AXIS_SINE;
+    if ball && arm.dofs.len() == 4 {
+        let origin = frames.origin(arm.shoulder);
+        for (k, axis) in [Vector3::x(), Vector3::y(), Vector3::z()].into_iter().enumerate() {
+            cols[k] = Some(Column { axis, origin, carries: arm.shoulder });
+        }
+    }
+    cols
+}
+
+/// Consecutive shoulder axes whose cross product is longer than this (the
+/// sine of their angle) make a ball joint: a tenth of a radian and more.
+const BALL_AXIS_SINE: f64 = 0.1;
+
+/// I(q) in the given coordinates (equations 4–8).
+///
+/// Every limb the arm carries contributes, with the wrist frozen: the hand
+/// moves rigidly with the forearm ("hands are seen as extensions of
+/// forearms", section 3.2). Summing the forearm and hand separately with the
+/// same angular Jacobian equals treating them as one rigid limb.
+fn inertia_in(sk: &Skeleton, arm: &Arm, frames: &Frames, cols: &[Option<Column>; 4]) -> Matrix4<f64> {
     let mut i_mat = Matrix4::<f64>::zeros();
     for &l in &arm.limbs {
         let limb = &sk.limbs[l];
         let c = frames.point(limb.joint, &limb.com);
         let mut a = Matrix3x4::<f64>::zeros();
         let mut b = Matrix3x4::<f64>::zeros();
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            let (owner, _) = sk.dof_owner(d);
-            if sk.is_ancestor_or_self(owner, limb.joint) {
-                // Equation 5: A = ∂c/∂q; equation 6: B = the DOF's world axis.
-                a.set_column(k, &frames.dof_axis[d].cross(&(c - frames.origin(owner))));
-                b.set_column(k, &frames.dof_axis[d]);
+        for (k, col) in cols.iter().enumerate() {
+            if let Some(col) = col.filter(|col| sk.is_ancestor_or_self(col.carries, limb.joint)) {
+                // Equation 5: A = ∂c/∂q; equation 6: B = the coordinate's world axis.
+                a.set_column(k, &col.axis.cross(&(c - col.origin)));
+                b.set_column(k, &col.axis);
             }
         }
         // D in world coordinates: R D_local Rᵀ.
@@ -144,32 +204,25 @@ fn inertia4(sk: &Skeleton, arm: &Arm, frames: &Frames) -> Matrix4<f64> {
     (i_mat + i_mat.transpose()) * 0.5
 }
 
-/// Moore–Penrose pseudo-inverse of a symmetric positive semi-definite
-/// matrix, eigenvalues below [`PINV_RELATIVE_CUTOFF`]·λmax counting as zero.
-pub fn pinv_symmetric(m: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = m.nrows();
-    let eig = SymmetricEigen::new(m.clone());
-    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    let mut inv = DMatrix::zeros(n, n);
-    // Also catches NaN: no mass anywhere means no mobility to speak of.
-    if max.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return inv;
-    }
-    for k in 0..n {
-        let l = eig.eigenvalues[k];
-        if l > PINV_RELATIVE_CUTOFF * max {
-            let v = eig.eigenvectors.column(k);
-            inv += v * v.transpose() / l;
+/// The task point's Jacobian in the given coordinates.
+fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; 4], carrier: usize, p: &Point3<f64>) -> Matrix3x4<f64> {
+    let mut j = Matrix3x4::<f64>::zeros();
+    for (k, col) in cols.iter().enumerate() {
+        if let Some(col) = col.filter(|col| sk.is_ancestor_or_self(col.carries, carrier)) {
+            j.set_column(k, &col.axis.cross(&(p - col.origin)));
         }
     }
-    inv
+    j
 }
 
-/// [`pinv_symmetric`] for fixed 4×4 storage (zero padding stays zero).
-fn pinv_symmetric4(m: &Matrix4<f64>) -> Matrix4<f64> {
+/// Moore–Penrose pseudo-inverse of a symmetric positive semi-definite
+/// matrix, eigenvalues below [`PINV_RELATIVE_CUTOFF`]·λmax counting as zero
+/// (fixed 4×4 storage; zero padding stays zero).
+pub fn pinv_symmetric(m: &Matrix4<f64>) -> Matrix4<f64> {
     let eig = SymmetricEigen::new(*m);
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
     let mut inv = Matrix4::zeros();
+    // Also catches NaN: no mass anywhere means no mobility to speak of.
     if max.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return inv;
     }
@@ -183,17 +236,21 @@ fn pinv_symmetric4(m: &Matrix4<f64>) -> Matrix4<f64> {
     inv
 }
 
+/// W = J I⁺ Jᵀ in coordinates regular at every posture.
+pub fn mobility_matrix(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> Matrix3<f64> {
+    let cols = regular_columns(sk, arm, frames);
+    let (p, carrier) = task_point(sk, arm, frames, point);
+    let j = jacobian_in(sk, &cols, carrier, &p);
+    let w = j * pinv_symmetric(&inertia_in(sk, arm, frames, &cols)) * j.transpose();
+    (w + w.transpose()) * 0.5
+}
+
 /// Computes the arm's mobility for a task point at the given frames.
 pub fn mobility(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> Mobility {
     let n = arm.dofs.len();
     let i4 = inertia4(sk, arm, frames);
     let jacobian = jacobian(sk, arm, frames, point);
-    let mut j4 = Matrix3x4::<f64>::zeros();
-    for c in 0..n {
-        j4.set_column(c, &jacobian.column(c));
-    }
-    let w4 = j4 * pinv_symmetric4(&i4) * j4.transpose();
-    let w = (w4 + w4.transpose()) * 0.5;
+    let w = mobility_matrix(sk, arm, frames, point);
     let inertia = DMatrix::from_fn(n, n, |r, c| i4[(r, c)]);
     let (eigenvalues, eigenvectors) = sorted_eigen(&w);
     let ellipsoid = classify(&eigenvalues);
@@ -396,8 +453,102 @@ mod tests {
             assert!(m.w.iter().all(|x| x.is_finite()));
             assert!(m.eigenvalues.iter().all(|x| x.is_finite()));
             // The pseudo-inverse satisfies I Y I = I.
-            let y = pinv_symmetric(&i);
-            assert!((&i * &y * &i - &i).abs().max() < 1e-9 * max);
+            let i4 = Matrix4::from_fn(|r, c| if r < 4 && c < 4 { i[(r, c)] } else { 0.0 });
+            let y = pinv_symmetric(&i4);
+            assert!((i4 * y * i4 - i4).abs().max() < 1e-9 * max);
+        }
+    }
+
+    /// W the way the paper writes it, in joint coordinates: J I⁺ Jᵀ.
+    fn chart_w(sk: &Skeleton, arm: &Arm, f: &Frames, point: TaskPoint) -> Matrix3<f64> {
+        let j = jacobian(sk, arm, f, point);
+        let i = inertia(sk, arm, f);
+        let n = arm.dofs.len();
+        let mut j4 = Matrix3x4::zeros();
+        let mut i4 = Matrix4::zeros();
+        for r in 0..n {
+            j4.set_column(r, &j.column(r));
+            for c in 0..n {
+                i4[(r, c)] = i[(r, c)];
+            }
+        }
+        j4 * pinv_symmetric(&i4) * j4.transpose()
+    }
+
+    #[test]
+    fn regular_coordinates_give_the_joint_coordinates_w_at_regular_poses() {
+        let sk = builtin("adult-50th").unwrap();
+        let mut rng = Rng(7);
+        let mut checked = 0;
+        for _ in 0..200 {
+            let q = random_pose(&sk, &mut rng);
+            for arm in &sk.arms {
+                // Away from the chart's singularity (abduction ±90°).
+                if (q[arm.dofs[1]].abs() - 90.0).abs() < 5.0 {
+                    continue;
+                }
+                let f = forward(&sk, &q);
+                for point in [TaskPoint::Hand, TaskPoint::Elbow] {
+                    let a = mobility_matrix(&sk, arm, &f, point);
+                    let b = chart_w(&sk, arm, &f, point);
+                    let scale = b.norm().max(1e-12);
+                    assert!((a - b).norm() < 1e-9 * scale, "{} {point:?} at {q:?}: {a} vs {b}", arm.name);
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 500, "{checked}");
+    }
+
+    #[test]
+    fn w_is_continuous_through_the_shoulder_gimbal_pose() {
+        // r_shoulder [30, ±90, 20], elbow 60: at abduction exactly ±90° the
+        // flexion and rotation axes line up; W must not notice.
+        let sk = builtin("adult-50th").unwrap();
+        for arm in &sk.arms {
+            for base in [90.0, -90.0] {
+                let at = |abd: f64| {
+                    let mut q = vec![0.0; sk.dof_count];
+                    q[arm.dofs[0]] = 30.0;
+                    q[arm.dofs[1]] = abd;
+                    q[arm.dofs[2]] = 20.0;
+                    q[arm.dofs[3]] = 60.0;
+                    mobility(&sk, arm, &forward(&sk, &q), TaskPoint::Hand)
+                };
+                let (below, on, above) = (at(base - 0.01), at(base), at(base + 0.01));
+                for k in 0..3 {
+                    let l = on.eigenvalues[k];
+                    assert!(
+                        (below.eigenvalues[k] - l).abs() < 1e-3 * l,
+                        "{} λ{k}: {} vs {l}",
+                        arm.name,
+                        below.eigenvalues[k]
+                    );
+                    assert!(
+                        (above.eigenvalues[k] - l).abs() < 1e-3 * l,
+                        "{} λ{k}: {} vs {l}",
+                        arm.name,
+                        above.eigenvalues[k]
+                    );
+                }
+                assert!((below.w - on.w).norm() < 1e-3 * on.w.norm());
+                // The chart form really is singular there: it drops a direction.
+                let chart = chart_w(
+                    &sk,
+                    arm,
+                    &forward(&sk, &{
+                        let mut q = vec![0.0; sk.dof_count];
+                        q[arm.dofs[0]] = 30.0;
+                        q[arm.dofs[1]] = base;
+                        q[arm.dofs[2]] = 20.0;
+                        q[arm.dofs[3]] = 60.0;
+                        q
+                    }),
+                    TaskPoint::Hand,
+                );
+                let (chart_l, _) = sorted_eigen(&chart);
+                assert!(chart_l[0] < 0.5 * on.eigenvalues[0], "chart λ1 {} vs {}", chart_l[0], on.eigenvalues[0]);
+            }
         }
     }
 

@@ -74,7 +74,6 @@ where
     answers.into_iter().map(|a| a.expect("every item is answered once")).collect()
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -85,4 +85,3 @@ pub fn capsules_into(sk: &Skeleton, frames: &Frames, out: &mut Vec<Capsule>) {
     out.clear();
     out.extend(sk.limbs.iter().map(|l| Capsule::of(l, &frames.joint[l.joint])));
 }
-

@@ -421,7 +421,6 @@ fn is_closed(indices: &[[u32; 3]]) -> bool {
     edges.values().all(|&n| n == 2)
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -549,4 +548,3 @@ mod tests {
         assert!((o.iso.rotation.norm() - 1.0).abs() < 1e-12);
     }
 }
-
