@@ -1,6 +1,7 @@
 //! The planning core: a pure, deterministic library (no HTTP, no async).
 pub mod collision;
 pub mod error;
+pub mod ik;
 pub mod kinematics;
 pub mod limits;
 pub mod mobility;
