@@ -18,7 +18,9 @@ pub struct Keyframe {
     pub given: Vec<usize>,
 }
 
-/// Planner options with their defaults (SPEC section 2, "Options").
+/// Planner options (SPEC section 2, "Options"). [`Options::default`] is
+/// the one place their defaults are written: the request layer fills every
+/// option a client leaves out from it.
 #[derive(Debug, Clone)]
 pub struct Options {
     /// Samples over the animation, first and last keyframe included.
@@ -46,12 +48,15 @@ pub struct Options {
 
 /// Default `frames`: the paper's 20 (section 5.1).
 pub const DEFAULT_FRAMES: usize = 20;
-/// Default `clearance`, metres.
+/// Default `clearance`, metres (5 mm; docs/skeleton.md sizes the built-in
+/// figure's rest pose against it).
 pub const DEFAULT_CLEARANCE: f64 = 0.005;
 /// Default `proximity`, metres.
 pub const DEFAULT_PROXIMITY: f64 = 0.10;
 /// Default `max_keyframes_inserted`.
 pub const DEFAULT_MAX_INSERTED: usize = 8;
+/// Default `caution`: 1, the paper's criterion (the most stable candidate).
+pub const DEFAULT_CAUTION: f64 = 1.0;
 
 impl Default for Options {
     fn default() -> Self {
@@ -62,13 +67,28 @@ impl Default for Options {
             divergence_limit_deg: None,
             max_keyframes_inserted: DEFAULT_MAX_INSERTED,
             self_collision: true,
-            caution: 1.0,
+            caution: DEFAULT_CAUTION,
             deadline: None,
             include_frames: false,
             include_candidates: true,
         }
     }
 }
+
+// The bounds of the options a client may set (the size limits, such as the
+// most `frames`, are the service's: see [`crate::core::limits`]).
+
+/// Fewest `frames`: the first and the last keyframe.
+pub const MIN_FRAMES: usize = 2;
+/// Largest `clearance`, metres: a metre is more than an arm's length, so a
+/// larger value is a unit slip (millimetres for metres).
+pub const MAX_CLEARANCE_M: f64 = 1.0;
+/// Largest `proximity`, metres: an arm reaches under a metre from the
+/// shoulder, so a task point 2 m from the obstacle is no longer near it.
+pub const MAX_PROXIMITY_M: f64 = 2.0;
+/// Largest `divergence_limit_deg`: a divergence is the angle between a
+/// direction and an axis or plane, at most 90° by construction.
+pub const MAX_DIVERGENCE_LIMIT_DEG: f64 = 90.0;
 
 /// A validated planning problem.
 #[derive(Debug, Clone)]
