@@ -87,11 +87,6 @@ impl Errors {
         }
     }
 
-    /// Whether nothing is wrong so far.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-
     /// How many errors are recorded (to tell whether a step added any).
     pub fn len(&self) -> usize {
         self.0.len()
@@ -337,6 +332,6 @@ mod tests {
         let mut e = Errors::default();
         e.push("a", "b");
         assert!(e.check().is_err());
-        assert!(e.is_empty(), "check hands the errors over");
+        assert!(e.0.is_empty(), "check hands the errors over");
     }
 }

@@ -203,6 +203,6 @@ mod tests {
         let perp = 3.0 * (3.0 * 0.01 + 4.0) / 12.0;
         let axial = 3.0 * 0.01 / 2.0;
         assert!((cyl - Matrix3::from_diagonal(&Vector3::new(perp, axial, perp))).abs().max() < 1e-15);
-        assert!(e.is_empty());
+        assert!(e.0.is_empty());
     }
 }
