@@ -3,12 +3,18 @@
 //! skeletons. Shared by the CLI and the HTTP service; knows nothing of
 //! either (no HTTP, no async).
 //!
-//! Raw bytes are parsed here with JSON paths on every error
-//! (`serde_path_to_error`), so a client learns *where* its request is wrong.
+//! Raw bytes are parsed in [`request`] with JSON paths on every error, so a
+//! client learns *where* its request is wrong; the [`Engine`] then checks
+//! the rules JSON cannot express (known names, DOF counts, time order,
+//! bounds) with the same paths.
 
 pub mod problem;
+pub mod request;
 
-use crate::core::collision::{Obstacle, ObstacleSpec};
+pub use request::{parse_json, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
+
+use crate::core::collision::Obstacle;
+use crate::core::error::{did_you_mean, Errors};
 use crate::core::kinematics::forward;
 use crate::core::limits::Limits;
 use crate::core::mobility::{mobility, TaskPoint};
@@ -17,7 +23,7 @@ use crate::core::scene::{self, Keyframe, Options, Scene};
 use crate::core::skeleton::{self, Skeleton, SkeletonSpec};
 use problem::{prefixed, Problem};
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -30,97 +36,8 @@ pub const DEFAULT_SKELETON: &str = "adult-50th";
 /// decimal round trips in client code.
 const KEYFRAME_LIMIT_SLACK_DEG: f64 = 1e-6;
 
-// ---------------------------------------------------------------------------
-// Request shapes
-// ---------------------------------------------------------------------------
-
-/// `POST /v1/plan` body.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlanRequest {
-    /// A built-in name or a full skeleton; `adult-50th` when absent.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub skeleton: Option<SkeletonRef>,
-    /// At least two keyframes, times strictly increasing.
-    pub keyframes: Vec<KeyframeSpec>,
-    /// The obstacle scene.
-    #[serde(default)]
-    pub obstacles: Vec<ObstacleSpec>,
-    /// Planner options.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub options: Option<OptionsSpec>,
-}
-
-/// A skeleton by name or inline.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(untagged)]
-pub enum SkeletonRef {
-    /// A built-in skeleton's name.
-    Name(String),
-    /// A full skeleton object.
-    Inline(Box<SkeletonSpec>),
-}
-
-/// A keyframe in JSON form: angles in degrees, one array per joint.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct KeyframeSpec {
-    /// Seconds.
-    pub time: f64,
-    /// `{ joint: [angle per DOF] }`; missing joints are at rest.
-    pub pose: BTreeMap<String, Vec<f64>>,
-}
-
-/// Planner options in JSON form (SPEC section 2); every field optional.
-#[derive(Debug, Clone, Default, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct OptionsSpec {
-    /// Samples over the animation (default 20).
-    pub frames: Option<usize>,
-    /// Metres (default 0.005).
-    pub clearance: Option<f64>,
-    /// Metres (default 0.10).
-    pub proximity: Option<f64>,
-    /// Degrees; absent = the most stable candidate.
-    pub divergence_limit_deg: Option<f64>,
-    /// Default 8.
-    pub max_keyframes_inserted: Option<usize>,
-    /// Default true.
-    pub self_collision: Option<bool>,
-    /// 0..1, default 1.
-    pub caution: Option<f64>,
-    /// Milliseconds, capped by the server's limit.
-    pub deadline_ms: Option<u64>,
-    /// Default false.
-    pub include_frames: Option<bool>,
-    /// Default true.
-    pub include_candidates: Option<bool>,
-}
-
-/// `POST /v1/mobility` body.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct MobilityRequest {
-    /// Skeleton (default `adult-50th`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub skeleton: Option<SkeletonRef>,
-    /// Pose, degrees.
-    #[serde(default)]
-    pub pose: BTreeMap<String, Vec<f64>>,
-    /// Arm name.
-    pub arm: String,
-    /// `hand` or `elbow`.
-    pub point: String,
-}
-
-/// `POST /v1/plan/batch` body.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BatchRequest {
-    /// Plan requests, kept as raw JSON so each is validated on its own:
-    /// one bad scene does not fail the others.
-    pub requests: Vec<serde_json::Value>,
-}
+/// The task points of a mobility request, as JSON names them.
+const TASK_POINTS: [&str; 2] = ["hand", "elbow"];
 
 // ---------------------------------------------------------------------------
 // Answers
@@ -207,11 +124,13 @@ impl Engine {
         &self.limits
     }
 
-    /// Parses raw JSON into `T` with the JSON path of any error.
+    /// Parses a raw JSON request body into `T` with the JSON path of any
+    /// error (see [`parse_json`]).
     ///
     /// # Errors
-    /// 400 for text that is not JSON; 422 for JSON of the wrong shape or
-    /// with NaN, infinite or out-of-range numbers.
+    /// 400 for text that is not JSON, wherever the mistake is; 422 for JSON
+    /// that is not an object, of the wrong shape, or with NaN, infinite or
+    /// out-of-range numbers.
     pub fn parse<T: DeserializeOwned>(&self, body: &[u8]) -> Result<T, Problem> {
         parse_json(body)
     }
@@ -224,7 +143,7 @@ impl Engine {
         let sk = self.skeleton(req.skeleton)?;
         let options = self.options(req.options.unwrap_or_default(), started)?;
         let keyframes = self.keyframes(&sk, &req.keyframes)?;
-        let obstacles = Obstacle::from_specs(&req.obstacles, &self.limits).map_err(|e| prefixed(e, ""))?;
+        let obstacles = Obstacle::from_specs(&req.obstacles, &self.limits).map_err(Problem::from)?;
         Ok(Scene { skeleton: sk, keyframes, obstacles, options })
     }
 
@@ -252,9 +171,7 @@ impl Engine {
     /// One batch element: a JSON value that should be a plan request.
     pub fn plan_value(&self, v: serde_json::Value) -> BatchItem {
         let started = Instant::now();
-        let parsed: Result<PlanRequest, Problem> = serde_path_to_error::deserialize(v)
-            .map_err(|e| Problem::field(path_or_root(e.path().to_string()), clean(e.inner().to_string())));
-        match parsed.and_then(|r| self.plan_request(r, started)) {
+        match request::from_value::<PlanRequest>(v).and_then(|r| self.plan_request(r, started)) {
             Ok(p) => BatchItem::Plan(Box::new(p)),
             Err(p) => BatchItem::Error(p),
         }
@@ -297,21 +214,27 @@ impl Engine {
             "hand" => TaskPoint::Hand,
             "elbow" => TaskPoint::Elbow,
             other => {
-                return Err(Problem::field("point", format!("unknown point '{other}'; use \"hand\" or \"elbow\"")))
+                return Err(Problem::field(
+                    "point",
+                    format!("unknown point '{other}'; use \"hand\" or \"elbow\"{}", did_you_mean(other, TASK_POINTS)),
+                ))
             }
         };
         let Some(a) = sk.arm_index(&req.arm) else {
-            let known: Vec<&str> = sk.arms.iter().map(|a| a.name.as_str()).collect();
+            let known: Vec<&str> = sk.arm_names().names().collect();
             return Err(Problem::field(
                 "arm",
-                format!("unknown arm '{}'; this skeleton has: {}", req.arm, known.join(", ")),
+                format!(
+                    "unknown arm '{}'; this skeleton has: {}{}",
+                    req.arm,
+                    known.join(", "),
+                    sk.arm_names().suggestion(&req.arm)
+                ),
             ));
         };
-        let mut e = Vec::new();
+        let mut e = Errors::default();
         let (pose, _) = pose_vector(&sk, &req.pose, "pose", &mut e);
-        if !e.is_empty() {
-            return Err(Problem::invalid(e));
-        }
+        e.finish()?;
         let arm = &sk.arms[a];
         let frames = forward(&sk, &pose);
         let m = mobility(&sk, arm, &frames, point);
@@ -363,8 +286,9 @@ impl Engine {
                 Problem::field(
                     "skeleton",
                     format!(
-                        "unknown skeleton '{n}'; built-in: {} (or send a skeleton object)",
-                        skeleton::BUILTIN_NAMES.join(", ")
+                        "unknown skeleton '{n}'; built-in: {} (or send a skeleton object){}",
+                        skeleton::BUILTIN_NAMES.join(", "),
+                        did_you_mean(&n, skeleton::BUILTIN_NAMES.iter().copied())
                     ),
                 )
             }),
@@ -378,42 +302,49 @@ impl Engine {
         }
     }
 
+    /// The options of a request: each one given is checked against its
+    /// bounds, each one left out is [`Options::default`]'s.
     fn options(&self, o: OptionsSpec, started: Instant) -> Result<Options, Problem> {
+        use scene::{MAX_CLEARANCE_M, MAX_DIVERGENCE_LIMIT_DEG, MAX_PROXIMITY_M, MIN_FRAMES};
         let l = &self.limits;
         let d = Options::default();
-        let mut e = Vec::new();
-        let mut bad = |p: &str, r: String| e.push(crate::core::error::FieldError::new(format!("options.{p}"), r));
-        let frames = o.frames.unwrap_or(scene::DEFAULT_FRAMES);
-        if !(2..=l.max_frames).contains(&frames) {
-            bad("frames", format!("must be 2 to {}, got {frames}", l.max_frames));
+        let mut e = Errors::default();
+        let frames = o.frames.unwrap_or(d.frames);
+        if !(MIN_FRAMES..=l.max_frames).contains(&frames) {
+            e.push("options.frames", format!("must be {MIN_FRAMES} to {}, got {frames}", l.max_frames));
         }
         let clearance = o.clearance.unwrap_or(d.clearance);
-        if !(clearance.is_finite() && (0.0..=1.0).contains(&clearance)) {
-            bad("clearance", format!("must be 0 to 1 metres, got {clearance}"));
+        if !(clearance.is_finite() && (0.0..=MAX_CLEARANCE_M).contains(&clearance)) {
+            e.push("options.clearance", format!("must be 0 to {MAX_CLEARANCE_M} metres, got {clearance}"));
         }
         let proximity = o.proximity.unwrap_or(d.proximity);
-        if !(proximity.is_finite() && proximity > clearance && proximity <= 2.0) {
-            bad("proximity", format!("must exceed clearance ({clearance}) and be at most 2 metres, got {proximity}"));
+        if !(proximity.is_finite() && proximity > clearance && proximity <= MAX_PROXIMITY_M) {
+            e.push(
+                "options.proximity",
+                format!("must exceed clearance ({clearance}) and be at most {MAX_PROXIMITY_M} metres, got {proximity}"),
+            );
         }
-        if let Some(t) = o.divergence_limit_deg {
-            if !(t.is_finite() && (0.0..=90.0).contains(&t)) {
-                bad("divergence_limit_deg", format!("must be 0 to 90 degrees, got {t}"));
+        let divergence_limit_deg = o.divergence_limit_deg.or(d.divergence_limit_deg);
+        if let Some(t) = divergence_limit_deg {
+            if !(t.is_finite() && (0.0..=MAX_DIVERGENCE_LIMIT_DEG).contains(&t)) {
+                e.push(
+                    "options.divergence_limit_deg",
+                    format!("must be 0 to {MAX_DIVERGENCE_LIMIT_DEG} degrees, got {t}"),
+                );
             }
         }
         let max_ins = o.max_keyframes_inserted.unwrap_or(d.max_keyframes_inserted);
         if max_ins > l.max_inserted {
-            bad("max_keyframes_inserted", format!("must be at most {}, got {max_ins}", l.max_inserted));
+            e.push("options.max_keyframes_inserted", format!("must be at most {}, got {max_ins}", l.max_inserted));
         }
-        let caution = o.caution.unwrap_or(1.0);
+        let caution = o.caution.unwrap_or(d.caution);
         if !(caution.is_finite() && (0.0..=1.0).contains(&caution)) {
-            bad("caution", format!("must be 0 to 1, got {caution}"));
+            e.push("options.caution", format!("must be 0 to 1, got {caution}"));
         }
         if o.deadline_ms == Some(0) {
-            bad("deadline_ms", "must be at least 1 millisecond".into());
+            e.push("options.deadline_ms", "must be at least 1 millisecond");
         }
-        if !e.is_empty() {
-            return Err(Problem::invalid(e));
-        }
+        e.finish()?;
         let asked = o.deadline_ms.map(Duration::from_millis);
         let budget = match (asked, self.max_deadline) {
             (Some(a), Some(m)) => Some(a.min(m)),
@@ -423,18 +354,17 @@ impl Engine {
             frames,
             clearance,
             proximity,
-            divergence_limit_deg: o.divergence_limit_deg,
+            divergence_limit_deg,
             max_keyframes_inserted: max_ins,
-            self_collision: o.self_collision.unwrap_or(true),
+            self_collision: o.self_collision.unwrap_or(d.self_collision),
             caution,
-            deadline: budget.and_then(|b| started.checked_add(b)),
-            include_frames: o.include_frames.unwrap_or(false),
-            include_candidates: o.include_candidates.unwrap_or(true),
+            deadline: budget.and_then(|b| started.checked_add(b)).or(d.deadline),
+            include_frames: o.include_frames.unwrap_or(d.include_frames),
+            include_candidates: o.include_candidates.unwrap_or(d.include_candidates),
         })
     }
 
     fn keyframes(&self, sk: &Skeleton, specs: &[KeyframeSpec]) -> Result<Vec<Keyframe>, Problem> {
-        let mut e = Vec::new();
         if specs.len() < 2 {
             return Err(Problem::field("keyframes", format!("at least two keyframes are needed, got {}", specs.len())));
         }
@@ -444,51 +374,45 @@ impl Engine {
                 format!("{} keyframes; the limit is {}", specs.len(), self.limits.max_keyframes),
             ));
         }
+        let mut e = Errors::default();
         let mut out = Vec::with_capacity(specs.len());
         for (i, k) in specs.iter().enumerate() {
             if !k.time.is_finite() || k.time.abs() > self.limits.max_abs_coordinate {
-                e.push(crate::core::error::FieldError::new(
+                e.push(
                     format!("keyframes[{i}].time"),
                     format!("must be a finite number of seconds within ±{}", self.limits.max_abs_coordinate),
-                ));
+                );
             } else if i > 0 && specs[i - 1].time.is_finite() && k.time <= specs[i - 1].time {
-                e.push(crate::core::error::FieldError::new(
+                e.push(
                     format!("keyframes[{i}].time"),
                     format!("times must strictly increase: {} follows {}", k.time, specs[i - 1].time),
-                ));
+                );
             }
             let (pose, given) = pose_vector(sk, &k.pose, &format!("keyframes[{i}].pose"), &mut e);
             out.push(Keyframe { time: k.time, pose, given });
         }
-        if !e.is_empty() {
-            e.truncate(crate::core::error::MAX_REPORTED_ERRORS);
-            return Err(Problem::invalid(e));
-        }
-        Ok(out)
+        e.finish_with(out).map_err(Problem::from)
     }
 }
 
 /// A pose object into a pose vector (degrees) and the joints it gave, in
-/// skeleton order; every angle must be finite and within its DOF's limits.
-fn pose_vector(
-    sk: &Skeleton,
-    pose: &BTreeMap<String, Vec<f64>>,
-    path: &str,
-    e: &mut Vec<crate::core::error::FieldError>,
-) -> (Vec<f64>, Vec<usize>) {
-    use crate::core::error::FieldError;
+/// skeleton order; every joint must exist (an unknown one is reported with
+/// the closest names), have one angle per DOF, each finite and within its
+/// DOF's limits.
+fn pose_vector(sk: &Skeleton, pose: &BTreeMap<String, Vec<f64>>, path: &str, e: &mut Errors) -> (Vec<f64>, Vec<usize>) {
     let mut q = vec![0.0; sk.dof_count];
     let mut given = Vec::with_capacity(pose.len());
     for (name, angles) in pose {
         let p = format!("{path}.{name}");
         let Some(j) = sk.joint_index(name) else {
-            e.push(FieldError::new(p, format!("unknown joint '{name}' in skeleton '{}'", sk.name)));
+            let hint = sk.joint_names().suggestion(name);
+            e.push(p, format!("unknown joint '{name}' in skeleton '{}'{hint}", sk.name));
             continue;
         };
         let joint = &sk.joints[j];
         if angles.len() != joint.dofs.len() {
             let names: Vec<&str> = joint.dofs.iter().map(|d| d.name.as_str()).collect();
-            e.push(FieldError::new(
+            e.push(
                 p,
                 format!(
                     "joint '{name}' has {} DOFs ({}), so it needs {} angles; got {}",
@@ -497,94 +421,24 @@ fn pose_vector(
                     joint.dofs.len(),
                     angles.len()
                 ),
-            ));
+            );
             continue;
         }
         given.push(j);
         for (k, (&a, dof)) in angles.iter().zip(&joint.dofs).enumerate() {
             if !a.is_finite() {
-                e.push(FieldError::new(format!("{p}[{k}]"), "must be a finite number of degrees"));
+                e.push(format!("{p}[{k}]"), "must be a finite number of degrees");
             } else if a < dof.min_deg - KEYFRAME_LIMIT_SLACK_DEG || a > dof.max_deg + KEYFRAME_LIMIT_SLACK_DEG {
-                e.push(FieldError::new(
+                e.push(
                     format!("{p}[{k}]"),
                     format!("{a}° is outside the limits [{}, {}] of {name}.{}", dof.min_deg, dof.max_deg, dof.name),
-                ));
+                );
             }
             q[joint.first_dof + k] = a;
         }
     }
     given.sort_unstable();
     (q, given)
-}
-
-fn path_or_root(p: String) -> String {
-    if p == "." || p.is_empty() {
-        "$".into()
-    } else {
-        p
-    }
-}
-
-/// serde's messages end with " at line L column C"; the path says more.
-fn clean(msg: String) -> String {
-    match msg.find(" at line ") {
-        Some(i) => msg[..i].to_string(),
-        None => msg,
-    }
-}
-
-/// Parses JSON bytes into `T`, classifying failures (see [`Engine::parse`]).
-pub fn parse_json<T: DeserializeOwned>(body: &[u8]) -> Result<T, Problem> {
-    let de = &mut serde_json::Deserializer::from_slice(body);
-    let result: Result<T, _> = serde_path_to_error::deserialize(de);
-    match result {
-        Ok(v) => Ok(v),
-        Err(err) => {
-            let path = path_or_root(err.path().to_string());
-            let inner = err.into_inner();
-            let msg = inner.to_string();
-            use serde_json::error::Category;
-            match inner.classify() {
-                Category::Data => Err(Problem::field(path, clean(msg))),
-                Category::Syntax | Category::Eof | Category::Io => {
-                    // JSON has no NaN or Infinity; some encoders emit them
-                    // anyway, and numbers beyond f64 overflow. Both are valid
-                    // intent with an invalid number: say so, as a 422.
-                    if msg.starts_with("number out of range") {
-                        return Err(Problem::field(path, "number out of range: numbers must be finite"));
-                    }
-                    let at = offset_of(body, inner.line(), inner.column());
-                    let rest = &body[at.min(body.len())..];
-                    let rest = rest.trim_ascii_start();
-                    for token in [&b"NaN"[..], b"Infinity", b"-Infinity", b"+Infinity", b"-NaN"] {
-                        if rest.starts_with(token) || (at > 0 && body[at - 1..].starts_with(token)) {
-                            return Err(Problem::field(
-                                path,
-                                "NaN and infinite numbers are not allowed: every number must be finite",
-                            ));
-                        }
-                    }
-                    Err(Problem::malformed(format!("the body is not valid JSON: {msg}")))
-                }
-            }
-        }
-    }
-}
-
-/// Byte offset of a 1-based line and column, as serde_json reports them.
-fn offset_of(body: &[u8], line: usize, column: usize) -> usize {
-    let mut l = 1;
-    let mut start = 0;
-    for (i, &b) in body.iter().enumerate() {
-        if l == line {
-            break;
-        }
-        if b == b'\n' {
-            l += 1;
-            start = i + 1;
-        }
-    }
-    (start + column).saturating_sub(1)
 }
 
 #[cfg(test)]
@@ -655,6 +509,49 @@ mod tests {
             assert_eq!(p.errors[0].path, path, "{body}: {p:?}");
             assert!(p.errors[0].reason.contains(reason), "{body}: {p:?}");
         }
+    }
+
+    #[test]
+    fn unknown_names_suggest_the_closest() {
+        let cases = [
+            (
+                r#"{"keyframes":[{"time":0,"pose":{"r_sholder":[1,2,3]}},{"time":1,"pose":{}}]}"#.to_string(),
+                "keyframes[0].pose.r_sholder",
+                "unknown joint 'r_sholder' in skeleton 'adult-50th'; did you mean 'r_shoulder'?",
+            ),
+            (
+                format!(r#"{{{KF},"skeleton":"adult-50"}}"#),
+                "skeleton",
+                "unknown skeleton 'adult-50'; built-in: adult-50th (or send a skeleton object); did you mean \
+                 'adult-50th'?",
+            ),
+            (
+                format!(r#"{{{KF},"skeleton":"giant"}}"#),
+                "skeleton",
+                "unknown skeleton 'giant'; built-in: adult-50th (or send a skeleton object)",
+            ),
+        ];
+        for (body, path, reason) in cases {
+            let p = problem(&body);
+            assert_eq!((p.status, p.errors[0].path.as_str(), p.errors[0].reason.as_str()), (422, path, reason));
+        }
+        let engine = Engine::default();
+        let mobility = |body: &str| engine.mobility_bytes(body.as_bytes()).unwrap_err().errors[0].reason.clone();
+        assert_eq!(
+            mobility(r#"{"arm":"rigth","point":"hand"}"#),
+            "unknown arm 'rigth'; this skeleton has: right, left; did you mean 'right'?"
+        );
+        assert_eq!(
+            mobility(r#"{"arm":"right","point":"hnd"}"#),
+            "unknown point 'hnd'; use \"hand\" or \"elbow\"; did you mean 'hand'?"
+        );
+    }
+
+    #[test]
+    fn absent_options_are_the_core_defaults() {
+        let engine = Engine::default();
+        let o = engine.options(OptionsSpec::default(), Instant::now()).unwrap();
+        assert_eq!(format!("{o:?}"), format!("{:?}", Options::default()));
     }
 
     #[test]
