@@ -13,58 +13,47 @@ use super::proto;
 use crate::api::problem::Problem;
 use crate::api::{self, MobilityResponse, SkeletonRef};
 use crate::core::collision::{ObstacleSpec, ShapeSpec};
-use crate::core::error::{FieldError, MAX_REPORTED_ERRORS};
+use crate::core::error::{Errors, NOT_FINITE};
 use crate::core::planner::{self, Plan, PoseOut};
 use crate::core::skeleton::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 use std::collections::BTreeMap;
 
-const NOT_FINITE: &str = "NaN and infinite numbers are not allowed: every number must be finite";
+// The field errors of one request gather in the core's accumulator, as the
+// JSON side's do; these helpers add what only protobuf needs.
 
-/// Field errors gathered while converting one request.
-#[derive(Default)]
-struct Errors(Vec<FieldError>);
+/// `v`, recording a NaN or infinity at `path` as the JSON side records NaN text.
+fn num(e: &mut Errors, path: impl FnOnce() -> String, v: f64) -> f64 {
+    if !v.is_finite() {
+        e.push(path(), NOT_FINITE);
+    }
+    v
+}
 
-impl Errors {
-    fn push(&mut self, path: impl Into<String>, reason: impl Into<String>) {
-        if self.0.len() < MAX_REPORTED_ERRORS {
-            self.0.push(FieldError::new(path, reason));
+/// Each of `vs` must be finite (`path[i]`).
+fn nums(e: &mut Errors, path: &str, vs: &[f64]) {
+    for (i, &v) in vs.iter().enumerate() {
+        num(e, || format!("{path}[{i}]"), v);
+    }
+}
+
+/// A required `Vec3` message as JSON's `[x, y, z]`.
+fn vec3_in(e: &mut Errors, path: &str, v: Option<&proto::Vec3>) -> [f64; 3] {
+    match v {
+        None => {
+            e.push(path, "required: set this Vec3 {x, y, z}");
+            [0.0; 3]
+        }
+        Some(v) => {
+            let a = [v.x, v.y, v.z];
+            nums(e, path, &a);
+            a
         }
     }
+}
 
-    fn num(&mut self, path: impl FnOnce() -> String, v: f64) -> f64 {
-        if !v.is_finite() {
-            self.push(path(), NOT_FINITE);
-        }
-        v
-    }
-
-    fn nums(&mut self, path: &str, vs: &[f64]) {
-        for (i, &v) in vs.iter().enumerate() {
-            self.num(|| format!("{path}[{i}]"), v);
-        }
-    }
-
-    fn vec3(&mut self, path: &str, v: Option<&proto::Vec3>) -> [f64; 3] {
-        match v {
-            None => {
-                self.push(path, "required: set this Vec3 {x, y, z}");
-                [0.0; 3]
-            }
-            Some(v) => {
-                let a = [v.x, v.y, v.z];
-                self.nums(path, &a);
-                a
-            }
-        }
-    }
-
-    fn done<T>(self, value: T) -> Result<T, Problem> {
-        if self.0.is_empty() {
-            Ok(value)
-        } else {
-            Err(Problem::invalid(self.0))
-        }
-    }
+/// `value`, or every recorded error as a 422.
+fn done<T>(e: Errors, value: T) -> Result<T, Problem> {
+    e.finish_with(value).map_err(Problem::from)
 }
 
 fn join(prefix: &str, field: &str) -> String {
@@ -90,11 +79,14 @@ pub fn plan_request(r: proto::PlanRequest) -> Result<api::PlanRequest, Problem> 
         .keyframes
         .into_iter()
         .enumerate()
-        .map(|(i, k)| api::KeyframeSpec { time: e.num(|| format!("keyframes[{i}].time"), k.time), pose: pose(k.pose) })
+        .map(|(i, k)| api::KeyframeSpec {
+            time: num(&mut e, || format!("keyframes[{i}].time"), k.time),
+            pose: pose(k.pose),
+        })
         .collect();
     let obstacles = r.obstacles.into_iter().enumerate().map(|(i, o)| obstacle(&mut e, i, o)).collect();
     let options = r.options.map(|o| options(&mut e, o));
-    e.done(api::PlanRequest { skeleton, keyframes, obstacles, options })
+    done(e, api::PlanRequest { skeleton, keyframes, obstacles, options })
 }
 
 /// A mobility request, as the JSON side would have parsed it.
@@ -113,7 +105,7 @@ pub fn mobility_request(r: proto::MobilityRequest) -> Result<api::MobilityReques
             ""
         }
     };
-    e.done(api::MobilityRequest { skeleton, pose, arm: r.arm, point: point.to_string() })
+    done(e, api::MobilityRequest { skeleton, pose, arm: r.arm, point: point.to_string() })
 }
 
 /// Angles are checked by the engine (finite, within limits), with the JSON paths.
@@ -140,7 +132,7 @@ fn skeleton(e: &mut Errors, path: &str, s: proto::Skeleton) -> SkeletonSpec {
         .map(|(i, j)| {
             let p = format!("{path}.joints[{i}]");
             JointSpec {
-                offset: e.vec3(&format!("{p}.offset"), j.offset.as_ref()),
+                offset: vec3_in(e, &format!("{p}.offset"), j.offset.as_ref()),
                 dofs: j
                     .dofs
                     .into_iter()
@@ -148,9 +140,9 @@ fn skeleton(e: &mut Errors, path: &str, s: proto::Skeleton) -> SkeletonSpec {
                     .map(|(k, d)| {
                         let p = format!("{p}.dofs[{k}]");
                         DofSpec {
-                            axis: e.vec3(&format!("{p}.axis"), d.axis.as_ref()),
-                            min: e.num(|| format!("{p}.min"), d.min),
-                            max: e.num(|| format!("{p}.max"), d.max),
+                            axis: vec3_in(e, &format!("{p}.axis"), d.axis.as_ref()),
+                            min: num(e, || format!("{p}.min"), d.min),
+                            max: num(e, || format!("{p}.max"), d.max),
                             name: d.name,
                         }
                     })
@@ -168,11 +160,11 @@ fn skeleton(e: &mut Errors, path: &str, s: proto::Skeleton) -> SkeletonSpec {
         .map(|(i, l)| {
             let p = format!("{path}.limbs[{i}]");
             LimbSpec {
-                start: e.vec3(&format!("{p}.start"), l.start.as_ref()),
-                end: e.vec3(&format!("{p}.end"), l.end.as_ref()),
-                radius: e.num(|| format!("{p}.radius"), l.radius),
-                mass: e.num(|| format!("{p}.mass"), l.mass),
-                com: e.num(|| format!("{p}.com"), l.com),
+                start: vec3_in(e, &format!("{p}.start"), l.start.as_ref()),
+                end: vec3_in(e, &format!("{p}.end"), l.end.as_ref()),
+                radius: num(e, || format!("{p}.radius"), l.radius),
+                mass: num(e, || format!("{p}.mass"), l.mass),
+                com: num(e, || format!("{p}.com"), l.com),
                 inertia: inertia(e, &format!("{p}.inertia"), l.inertia),
                 name: l.name,
                 joint: l.joint,
@@ -218,7 +210,7 @@ fn inertia(e: &mut Errors, path: &str, i: Option<proto::Inertia>) -> InertiaSpec
             }
             let mut m = [[0.0; 3]; 3];
             for (r, row) in t.rows.iter().enumerate() {
-                m[r] = e.vec3(&format!("{path}[{r}]"), Some(row));
+                m[r] = vec3_in(e, &format!("{path}[{r}]"), Some(row));
             }
             InertiaSpec::Tensor(m)
         }
@@ -228,10 +220,10 @@ fn inertia(e: &mut Errors, path: &str, i: Option<proto::Inertia>) -> InertiaSpec
 fn obstacle(e: &mut Errors, i: usize, o: proto::Obstacle) -> ObstacleSpec {
     use proto::shape::Shape;
     let p = format!("obstacles[{i}]");
-    let position = e.vec3(&format!("{p}.position"), o.position.as_ref());
+    let position = vec3_in(e, &format!("{p}.position"), o.position.as_ref());
     let rotation = o.rotation.map(|q| {
         let a = [q.x, q.y, q.z, q.w];
-        e.nums(&format!("{p}.rotation"), &a);
+        nums(e, &format!("{p}.rotation"), &a);
         a
     });
     let sp = format!("{p}.shape");
@@ -241,26 +233,31 @@ fn obstacle(e: &mut Errors, i: usize, o: proto::Obstacle) -> ObstacleSpec {
             ShapeSpec::Sphere { radius: 0.0 }
         }
         Some(Shape::Cylinder(c)) => ShapeSpec::Cylinder {
-            radius: e.num(|| format!("{sp}.radius"), c.radius),
-            half_height: e.num(|| format!("{sp}.half_height"), c.half_height),
+            radius: num(e, || format!("{sp}.radius"), c.radius),
+            half_height: num(e, || format!("{sp}.half_height"), c.half_height),
         },
-        Some(Shape::Sphere(s)) => ShapeSpec::Sphere { radius: e.num(|| format!("{sp}.radius"), s.radius) },
+        Some(Shape::Sphere(s)) => ShapeSpec::Sphere { radius: num(e, || format!("{sp}.radius"), s.radius) },
         Some(Shape::Box(b)) => {
-            ShapeSpec::Box { half_extents: e.vec3(&format!("{sp}.half_extents"), b.half_extents.as_ref()) }
+            ShapeSpec::Box { half_extents: vec3_in(e, &format!("{sp}.half_extents"), b.half_extents.as_ref()) }
         }
         Some(Shape::Capsule(c)) => ShapeSpec::Capsule {
-            radius: e.num(|| format!("{sp}.radius"), c.radius),
-            half_height: e.num(|| format!("{sp}.half_height"), c.half_height),
+            radius: num(e, || format!("{sp}.radius"), c.radius),
+            half_height: num(e, || format!("{sp}.half_height"), c.half_height),
         },
         Some(Shape::Convex(c)) => ShapeSpec::Convex {
-            points: c.points.iter().enumerate().map(|(k, v)| e.vec3(&format!("{sp}.points[{k}]"), Some(v))).collect(),
+            points: c
+                .points
+                .iter()
+                .enumerate()
+                .map(|(k, v)| vec3_in(e, &format!("{sp}.points[{k}]"), Some(v)))
+                .collect(),
         },
         Some(Shape::Mesh(m)) => ShapeSpec::Mesh {
             vertices: m
                 .vertices
                 .iter()
                 .enumerate()
-                .map(|(k, v)| e.vec3(&format!("{sp}.vertices[{k}]"), Some(v)))
+                .map(|(k, v)| vec3_in(e, &format!("{sp}.vertices[{k}]"), Some(v)))
                 .collect(),
             indices: m.indices.iter().map(|t| [t.i, t.j, t.k]).collect(),
         },
@@ -269,7 +266,7 @@ fn obstacle(e: &mut Errors, i: usize, o: proto::Obstacle) -> ObstacleSpec {
 }
 
 fn options(e: &mut Errors, o: proto::Options) -> api::OptionsSpec {
-    let mut f = |name: &str, v: Option<f64>| v.map(|v| e.num(|| join("options", name), v));
+    let mut f = |name: &str, v: Option<f64>| v.map(|v| num(e, || join("options", name), v));
     api::OptionsSpec {
         frames: o.frames.map(|v| v as usize),
         clearance: f("clearance", o.clearance),
