@@ -11,6 +11,7 @@
 //! request id and removes it.
 
 use crate::api::problem::Problem;
+use crate::core::error::did_you_mean;
 use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 
@@ -95,7 +96,11 @@ impl ApiError {
                 404,
                 "unknown-skeleton",
                 "Unknown skeleton",
-                format!("there is no built-in skeleton '{name}'; built-in: {}", known.join(", ")),
+                format!(
+                    "there is no built-in skeleton '{name}'; built-in: {}{}",
+                    known.join(", "),
+                    did_you_mean(name, known.iter().map(String::as_str))
+                ),
             ),
             ApiError::MethodNotAllowed(m) => Problem::new(
                 405,
@@ -204,4 +209,30 @@ pub async fn method_not_allowed(method: Method) -> ApiError {
 /// A panic outside the pool (in a handler or middleware): 500, detail logged.
 pub fn panic_response(payload: Box<dyn std::any::Any + Send + 'static>) -> Response {
     ApiError::Internal(format!("handler panicked: {}", crate::service::pool::panic_message(payload))).into_response()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_unknown_skeleton_suggests_the_closest_built_in() {
+        let known = vec!["adult-50th".to_string()];
+        let p = ApiError::UnknownSkeleton { name: "adult-50".into(), known: known.clone() }.problem();
+        assert_eq!(p.status, 404);
+        assert_eq!(
+            p.detail,
+            "there is no built-in skeleton 'adult-50'; built-in: adult-50th; did you mean 'adult-50th'?"
+        );
+        let p = ApiError::UnknownSkeleton { name: "giant".into(), known }.problem();
+        assert_eq!(p.detail, "there is no built-in skeleton 'giant'; built-in: adult-50th");
+    }
+
+    #[test]
+    fn problems_pass_through_with_their_status() {
+        let p = Problem::malformed("the body is not valid JSON: trailing comma at line 1 column 19");
+        let res = ApiError::Problem(p).into_response();
+        assert_eq!(res.status(), StatusCode::BAD_REQUEST);
+        assert_eq!(res.headers()[header::CONTENT_TYPE], PROBLEM_JSON);
+    }
 }
