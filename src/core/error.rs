@@ -5,7 +5,7 @@
 //! not an error. Errors are for inputs that break the contract, and every one
 //! names the JSON path of the offending field so a person can fix it.
 //!
-//! [`Errors`] gathers the field errors of one input, on the JSON side and
+//! `Errors` gathers the field errors of one input, on the JSON side and
 //! the gRPC side alike. [`NameIndex`] is the lookup behind every name a
 //! request refers to (joints, limbs, arms, DOFs): it reports duplicates and,
 //! for an unknown name, the closest valid ones ([`did_you_mean`]).
@@ -233,7 +233,7 @@ pub fn did_you_mean<'a>(name: &str, valid: impl IntoIterator<Item = &'a str>) ->
 
 /// The valid names at the smallest edit distance from `name`, in the
 /// order given, if that distance is small enough for a typo (see
-/// [`typo_budget`]); at most [`MAX_SUGGESTIONS`].
+/// `typo_budget`); at most `MAX_SUGGESTIONS`.
 pub fn closest<'a>(name: &str, valid: impl IntoIterator<Item = &'a str>) -> Vec<&'a str> {
     let budget = typo_budget(name);
     let mut best = usize::MAX;

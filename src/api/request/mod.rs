@@ -1,12 +1,12 @@
 //! The request shapes of the JSON contract (SPEC section 2) and how raw
 //! bytes become them, with the JSON path and a plain reason on every error.
 //!
-//! Bytes are read twice ([`parse`]). The first pass only checks that the
+//! Bytes are read twice (module `parse`). The first pass only checks that the
 //! body is JSON (any syntax error or truncation, wherever it is, is a 400)
 //! and a JSON object; the second reads the shapes through
 //! `serde_path_to_error`, so every shape mistake is a 422 naming its field.
 //! Where a field may take more than one shape (a skeleton by name or
-//! inline, an obstacle's geometry: [`obstacles`]), the reader looks at the
+//! inline, an obstacle's geometry: module `obstacles`), the reader looks at the
 //! JSON type or the `type` tag and reads the rest in place, never by trying
 //! each shape in turn: a mistake deep inside an inline skeleton keeps its
 //! full path. Reasons are serde's messages in the words of JSON (`an

@@ -6,7 +6,7 @@
 //! [`Skeleton`] is the validated form the pipeline works on, with names
 //! resolved to indices, axes normalised, limits in degrees and inertia
 //! tensors computed. [`Skeleton::from_spec`] validates in four steps, one
-//! module each: [`joints`] (the tree), [`limbs`], [`arms`], and [`pairs`]
+//! module each: `joints` (the tree), `limbs`, `arms`, and `pairs`
 //! (the self-collision pairs).
 
 mod arms;
