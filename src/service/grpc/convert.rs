@@ -19,7 +19,7 @@ use crate::core::skeleton::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, 
 use std::collections::BTreeMap;
 
 // The field errors of one request gather in the core's accumulator, as the
-// JSON side's do; these helpers add what only protobuf needs.
+// JSON side's do; the functions below add what only protobuf needs.
 
 /// `v`, recording a NaN or infinity at `path` as the JSON side records NaN text.
 fn num(e: &mut Errors, path: impl FnOnce() -> String, v: f64) -> f64 {
