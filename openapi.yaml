@@ -1150,7 +1150,7 @@ components:
         pose:
           description: The arm's joints at this candidate, degrees.
           $ref: '#/components/schemas/Pose'
-        status: { enum: [valid, collides, joint_limit, too_far] }
+        status: { enum: [valid, collides, joint_limit, too_far, path_collides] }
         reason: { type: string, description: Why it was discarded. }
         divergence_deg:
           description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless valid.

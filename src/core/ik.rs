@@ -18,9 +18,10 @@
 //! DOFs with perpendicular consecutive axes, an elbow not hanging from the
 //! shoulder): the candidate search then falls back to damped least squares.
 
-use crate::core::kinematics::Frames;
+use crate::core::kinematics::{forward_subtree, point_jacobian_column, Frames};
+use crate::core::mobility::{task_point, TaskPoint};
 use crate::core::skeleton::{Arm, Skeleton};
-use nalgebra::{Isometry3, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3x4, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
 use std::f64::consts::{PI, TAU};
 
 /// Consecutive shoulder axes must be perpendicular to this tolerance (the
@@ -314,11 +315,89 @@ fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
     n.cross(&helper).normalize()
 }
 
+// ---------------------------------------------------------------------------
+// The general fallback: damped least squares
+// ---------------------------------------------------------------------------
+
+/// IK stops when the extremity is this close to its target (metres): a
+/// tenth of a millimetre is far below what a viewer or the 5 mm default
+/// clearance can tell apart.
+pub const IK_TOLERANCE: f64 = 1e-4;
+
+/// IK iteration cap: damped Gauss–Newton on ≤ 4 DOFs converges in a handful
+/// of steps when the target is reachable; the cap bounds unreachable ones.
+pub const IK_MAX_ITERATIONS: usize = 40;
+
+/// Weight of the pull towards q* (m² per rad²): small enough that reachable
+/// targets are met to [`IK_TOLERANCE`], large enough to fix the redundant
+/// swivel of a 4-DOF arm at its interpolated value.
+pub const IK_REGULARISATION: f64 = 1e-5;
+
+/// Levenberg–Marquardt damping (m²) keeps steps bounded near singularities.
+pub const IK_DAMPING: f64 = 1e-4;
+
+/// Largest joint change of one IK step (radians), for robustness far from
+/// the solution.
+pub const IK_MAX_STEP: f64 = 0.35;
+
+/// Damped least-squares IK over the arm's model DOFs, regularised towards
+/// `q_star`: minimises `|e(q) − goal|² + μ|q − q*|²`. Returns the pose and
+/// the remaining distance to the goal. `frames` must hold the frames of a
+/// pose that equals `seed` outside the arm; it is left at the result.
+pub fn solve_ik(
+    sk: &Skeleton,
+    arm: &Arm,
+    point: TaskPoint,
+    seed: &[f64],
+    q_star: &[f64],
+    goal: &Point3<f64>,
+    frames: &mut Frames,
+) -> (Vec<f64>, f64) {
+    // An arm has at most 3 shoulder DOFs + elbow flexion: fixed 4×4
+    // algebra, unused dimensions left at zero (their step solves to zero).
+    let n = arm.dofs.len();
+    debug_assert!(n <= 4);
+    let mut q = seed.to_vec();
+    let mut residual = f64::INFINITY;
+    let (_, carrier) = task_point(sk, arm, frames, point);
+    for _ in 0..IK_MAX_ITERATIONS {
+        forward_subtree(sk, &q, frames, &arm.joints);
+        let (p, _) = task_point(sk, arm, frames, point);
+        let r = goal - p;
+        residual = r.norm();
+        if residual < IK_TOLERANCE {
+            break;
+        }
+        let mut j = Matrix3x4::<f64>::zeros();
+        for (c, &d) in arm.dofs.iter().enumerate() {
+            j.set_column(c, &point_jacobian_column(sk, frames, carrier, &p, d));
+        }
+        let mut a = j.transpose() * j;
+        let mut b = j.transpose() * r;
+        for (i, &d) in arm.dofs.iter().enumerate() {
+            b[i] -= IK_REGULARISATION * (q[d] - q_star[d]).to_radians();
+        }
+        for i in 0..4 {
+            a[(i, i)] += IK_REGULARISATION + IK_DAMPING;
+        }
+        let Some(step) = a.cholesky().map(|c| c.solve(&b)) else {
+            break;
+        };
+        let scale = (IK_MAX_STEP / step.amax().max(1e-300)).min(1.0);
+        for (i, &d) in arm.dofs.iter().enumerate() {
+            q[d] += (step[i] * scale).to_degrees();
+        }
+    }
+    forward_subtree(sk, &q, frames, &arm.joints);
+    let (p, _) = task_point(sk, arm, frames, point);
+    residual = residual.min((goal - p).norm());
+    (q, residual)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::core::kinematics::forward;
-    use crate::core::mobility::{task_point, TaskPoint};
     use crate::core::skeleton::builtin;
 
     fn with(arm: &Arm, base: &[f64], a: &ArmAngles) -> Vec<f64> {
@@ -453,5 +532,30 @@ mod tests {
         assert!(swivel_of(&d, &-Vector3::y(), &down).abs() < 1e-15);
         assert!((swivel_of(&d, &Vector3::x(), &down) - PI / 2.0).abs() < 1e-12);
         assert!((swivel_of(&d, &(Vector3::y() + Vector3::z()), &down).abs() - PI).abs() < 1e-12);
+    }
+    #[test]
+    fn ik_reaches_a_reachable_target_and_stays_near_q_star() {
+        let sk = builtin("adult-50th").unwrap();
+        let arm = &sk.arms[0];
+        let mut q = vec![0.0; sk.dof_count];
+        q[arm.dofs[0]] = 40.0;
+        q[arm.dofs[3]] = 60.0;
+        let mut frames = forward(&sk, &q);
+        let (p0, _) = task_point(&sk, arm, &frames, TaskPoint::Hand);
+        let goal = p0 + Vector3::new(0.03, 0.05, -0.02);
+        let (sol, residual) = solve_ik(&sk, arm, TaskPoint::Hand, &q, &q, &goal, &mut frames);
+        assert!(residual < IK_TOLERANCE, "residual {residual}");
+        // Check the answer independently with a fresh forward pass.
+        let (p, _) = task_point(&sk, arm, &forward(&sk, &sol), TaskPoint::Hand);
+        assert!((p - goal).norm() < IK_TOLERANCE);
+        // Only the model DOFs moved.
+        for d in 0..sk.dof_count {
+            if !arm.dofs.contains(&d) {
+                assert_eq!(sol[d], q[d]);
+            }
+        }
+        // A small displacement needs a small joint change.
+        let dev: f64 = arm.dofs.iter().map(|&d| (sol[d] - q[d]).abs()).fold(0.0, f64::max);
+        assert!(dev < 20.0, "{dev}");
     }
 }

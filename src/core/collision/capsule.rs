@@ -42,6 +42,17 @@ impl Capsule {
         ParryCapsule::new(self.a, self.b, self.r).project_local_point(p, true).point
     }
 
+    /// The point of the capsule's segment closest to `p`.
+    pub fn segment_point(&self, p: &Point3<f64>) -> Point3<f64> {
+        let ab = self.b - self.a;
+        let len2 = ab.norm_squared();
+        if len2 <= 0.0 {
+            return self.a;
+        }
+        let t = ((p - self.a).dot(&ab) / len2).clamp(0.0, 1.0);
+        self.a + ab * t
+    }
+
     /// First hit of a ray against this capsule.
     pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
         ParryCapsule::new(self.a, self.b, self.r).cast_local_ray(&Ray::new(*origin, *dir), max, true)

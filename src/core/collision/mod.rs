@@ -101,6 +101,14 @@ impl Target<'_> {
         }
     }
 
+    /// The point of the target's core (see [`Obstacle::core_point`]) closest to `p`.
+    pub fn core_point(&self, p: &Point3<f64>) -> Point3<f64> {
+        match self {
+            Target::Obstacle(o) => o.core_point(p),
+            Target::Limb(c) => c.segment_point(p),
+        }
+    }
+
     /// First hit of a ray against the target.
     pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
         match self {

@@ -231,6 +231,14 @@ impl Obstacle {
         self.shape.project_point(&self.iso, p, true).point
     }
 
+    /// The point of the obstacle's core (the axis of its bounding capsule:
+    /// a cylinder's or capsule's axis, a sphere's centre, a box's long
+    /// axis) closest to `p`: a point well inside, from which every direction
+    /// leads out through the surface on that side.
+    pub fn core_point(&self, p: &Point3<f64>) -> Point3<f64> {
+        self.hull.segment_point(p)
+    }
+
     /// First hit of a ray from `origin` along `dir` within `max` metres.
     pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max: f64) -> Option<f64> {
         self.shape.cast_ray(&self.iso, &Ray::new(*origin, *dir), max, true)

@@ -1,68 +1,94 @@
 //! Step 5, candidate intermediate postures, with their mobility (step 6)
-//! (paper section 4.2; docs/contract.md §3).
+//! (paper section 4.2; docs/contract.md §3; docs/method.md, "Candidate search").
 //!
 //! The paper takes its candidate set from an earlier paper we cannot read;
-//! this is our design (docs/method.md). From the interpolated posture q* at
-//! `TCol`, targets for the task extremity are laid around the obstacle on
-//! the circle perpendicular to the extremity's interpolated velocity: for
-//! each of [`DIRECTIONS`] directions a ray from outside finds the obstacle's
-//! surface, and the target sits beyond it at each of [`RINGS`] gaps inside
-//! `proximity`. Each target is reached by damped least-squares inverse
-//! kinematics over the arm's model DOFs, regularised towards q*, so every
-//! candidate stays close to the interpolated curve (paper: "any newly
-//! generated position of a limb should be closely related to the previously
-//! interpolated curve"). The wrist keeps its interpolated angles.
+//! this is our design. A via posture is described by four numbers:
+//! - where the task extremity passes: a direction `φ` on the circle about
+//!   the obstacle perpendicular to the extremity's interpolated velocity
+//!   (so every side: beyond it, between it and the body, above, below), the
+//!   circle's shift `s` along that velocity, and the gap `g` from the
+//!   obstacle's surface, inside `proximity`;
+//! - the arm's redundancy there, the *swivel* `ψ`: for the hand task the
+//!   elbow's angle about the shoulder–hand line, for the elbow task the
+//!   forearm's about the upper arm.
 //!
-//! Each candidate is then checked, cheapest test first: DOF limits, then
-//! collisions of the arm (all obstacles, and the body when self-collision is
-//! on, with clearance), then proximity to the obstacle. Valid ones get
-//! their mobility and divergence (section 3.2, 4.2).
+//! Each description is solved in closed form ([`crate::core::ik`]), so the
+//! whole arm, not only its extremity, moves round the obstacle. The search
+//! is coarse to fine and bounded: a grid of [`DIRECTIONS`] × [`GAPS`] ×
+//! [`SWIVELS`] nearest the interpolated posture first, then a compass
+//! search (halving steps) from the [`REFINE_CENTERS`] most stable valid
+//! postures, at most [`CANDIDATE_BUDGET`] candidates in all. With a
+//! divergence limit it stops at the first acceptable candidate.
+//!
+//! Each candidate is checked, cheapest test first: DOF limits, collisions of
+//! the whole arm (all obstacles, and the body when self-collision is on,
+//! with clearance), proximity to the obstacle; then its mobility and
+//! divergence; then, for those that could be chosen, the path its insertion
+//! makes ([`crate::core::plan::path`]).
+//!
+//! Arms the closed form cannot solve (custom skeletons with other shoulder
+//! shapes) get the ring of targets reached by damped least squares, with the
+//! swivel left to the solver.
 
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair, Target,
 };
-use crate::core::kinematics::{forward_subtree, point_jacobian_column, Frames};
+use crate::core::ik::{solve_ik, ArmAngles, ArmIk};
+use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
+use crate::core::plan::path::PathVerdict;
 use crate::core::skeleton::{Arm, Skeleton};
-use nalgebra::{Matrix3x4, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+use std::f64::consts::{PI, TAU};
 use std::time::Instant;
 
-/// Directions sampled on the circle around the obstacle: every 30°.
+/// Directions on the circle about the obstacle in the coarse grid: every 30°.
 pub const DIRECTIONS: usize = 12;
 
-/// Gaps from the obstacle surface, as fractions of the band between
-/// `clearance` and `proximity`: near, middle and far passes.
-pub const RINGS: [f64; 3] = [0.25, 0.5, 0.8];
+/// Gaps of the coarse grid from the obstacle surface, as fractions of the
+/// band between `clearance` and `proximity`: a near and a wide pass.
+pub const GAPS: [f64; 2] = [0.25, 0.6];
+
+/// Swivel angles of the coarse grid, evenly about the full turn from the
+/// interpolated posture's own: every 60°.
+pub const SWIVELS: usize = 6;
+
+/// The compass search starts from this many of the most stable valid
+/// postures of the grid (distinct ones: different sides of the obstacle).
+pub const REFINE_CENTERS: usize = 3;
+
+/// First steps of the compass search in (φ, gap fraction, ψ, shift m);
+/// halved [`REFINE_LEVELS`] times: the last steps are under 2°, 2% of the
+/// band, 4° and 3 mm.
+const REFINE_STEPS: [f64; 4] = [15.0 * PI / 180.0, 0.15, 30.0 * PI / 180.0, 0.02];
+
+/// Halvings of the compass search's steps.
+const REFINE_LEVELS: usize = 3;
+
+/// Most candidates weighed for one correction: the coarse grid (at most
+/// 12 × 2 × 6 × 2 elbow branches) and the refinement together.
+pub const CANDIDATE_BUDGET: usize = 400;
+
+/// Most path checks for one correction (each re-interpolates the arm over
+/// the animation): the refinement's centres and improvements.
+const PATH_CHECK_BUDGET: usize = 48;
 
 /// How far outside the obstacle's reach the surface-finding rays start (metres).
 const RAY_MARGIN: f64 = 0.01;
 
-/// IK stops when the extremity is this close to its target (metres): a
-/// tenth of a millimetre is far below what a viewer or the 5 mm default
-/// clearance can tell apart.
-pub const IK_TOLERANCE: f64 = 1e-4;
+/// Limits are compared with this slack (degrees) so that a posture exactly
+/// at a limit, after a round trip through radians, still counts as within.
+const LIMIT_SLACK_DEG: f64 = 1e-9;
 
-/// IK iteration cap: damped Gauss–Newton on ≤ 4 DOFs converges in a handful
-/// of steps when the target is reachable; the cap bounds unreachable ones.
-pub const IK_MAX_ITERATIONS: usize = 40;
-
-/// Weight of the pull towards q* (m² per rad²): small enough that reachable
-/// targets are met to [`IK_TOLERANCE`], large enough to fix the redundant
-/// swivel of a 4-DOF arm at its interpolated value.
-pub const IK_REGULARISATION: f64 = 1e-5;
-
-/// Levenberg–Marquardt damping (m²) keeps steps bounded near singularities.
-pub const IK_DAMPING: f64 = 1e-4;
-
-/// Largest joint change of one IK step (radians), for robustness far from
-/// the solution.
-pub const IK_MAX_STEP: f64 = 0.35;
+/// Fallback ring (no closed form): gaps as fractions of the band.
+const FALLBACK_RINGS: [f64; 3] = [0.25, 0.5, 0.8];
 
 /// Why a candidate was kept or discarded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
-    /// Clear of collisions, within limits and within proximity.
+    /// Clear, within limits, within proximity, and (when checked) its path clears.
     Valid,
     /// The arm touches an obstacle or the body (closer than clearance).
     Collides,
@@ -70,6 +96,24 @@ pub enum Status {
     JointLimit,
     /// The task limb does not pass within `proximity` of the obstacle.
     TooFar,
+    /// Inserted, it leaves the arm hitting the obstacle between its
+    /// neighbouring keyframes, or makes a new collision.
+    PathCollides,
+}
+
+/// Where a candidate's path check stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PathState {
+    /// Not checked (its status is about the posture alone).
+    Unchecked,
+    /// Checked: the path clears.
+    Clear,
+    /// Checked: it collides; `reduces` when it still shortens the contact
+    /// and makes no new one.
+    Collides {
+        /// A partial correction.
+        reduces: bool,
+    },
 }
 
 /// One weighed posture and its diagnostics.
@@ -84,18 +128,24 @@ pub struct Candidate {
     /// Signed distance of the task limb to the obstacle, metres (a limb
     /// whose axis enters the obstacle reports minus its radius).
     pub distance: f64,
-    /// Divergence from the preferred axis or plane, degrees (valid only).
+    /// Divergence from the preferred axis or plane, degrees (once the
+    /// posture alone is valid).
     pub divergence_deg: Option<f64>,
-    /// Ellipsoid class (valid only).
+    /// Ellipsoid class (with the divergence).
     pub ellipsoid: Option<Ellipsoid>,
-    /// Eigenvalues of W, ascending (valid only).
+    /// Eigenvalues of W, ascending (with the divergence).
     pub eigenvalues: Option<[f64; 3]>,
-    /// The extremity target the IK aimed at, world frame.
+    /// The extremity target aimed at, world frame.
     pub target: Point3<f64>,
-    /// Distance between the reached extremity and the target, metres.
-    pub ik_residual: f64,
     /// Euclidean distance to q* over the model DOFs, radians.
     pub deviation: f64,
+    /// The path check.
+    pub path: PathState,
+    /// How far the posture misses being valid by itself, metres: for
+    /// `collides` how far inside clearance its worst contact is, for
+    /// `too_far` how far beyond proximity; 0 otherwise. It steers the
+    /// refinement towards validity when the grid found nothing valid.
+    pub shortfall: f64,
 }
 
 /// Everything the generator needs about one correction.
@@ -123,6 +173,8 @@ pub struct Setup<'a> {
     pub clearance: f64,
     /// Maximum gap of the task limb to the obstacle, metres.
     pub proximity: f64,
+    /// Accept the first candidate at or under this divergence.
+    pub divergence_limit_deg: Option<f64>,
     /// Stop early past this instant.
     pub deadline: Option<Instant>,
 }
@@ -136,86 +188,477 @@ pub struct Counters {
     pub queries: u64,
 }
 
+/// The candidates of one correction.
+#[derive(Debug, Clone)]
+pub struct Search {
+    /// In generation order.
+    pub candidates: Vec<Candidate>,
+    /// The deadline cut the search short.
+    pub cut: bool,
+    /// With a divergence limit: the index of the first acceptable
+    /// candidate, where generation stopped.
+    pub accepted: Option<usize>,
+}
+
 impl Setup<'_> {
-    fn target(&self, caps: &[Capsule]) -> Target<'_> {
+    fn target<'t>(&'t self, caps: &[Capsule]) -> Target<'t> {
         match self.other {
             Other::Obstacle(o) => Target::Obstacle(&self.obstacles[o]),
             Other::Limb(l) => Target::Limb(caps[l]),
         }
     }
+
+    fn expired(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
 }
 
-/// Builds and checks the candidate set. Returns the candidates in
-/// generation order and whether the deadline cut the set short.
-pub fn generate(task: &Setup, counters: &mut Counters) -> (Vec<Candidate>, bool) {
-    let sk = task.sk;
-    let mut frames = crate::core::kinematics::forward(sk, task.q_star);
-    let mut caps = Vec::with_capacity(sk.limbs.len());
-    capsules_into(sk, &frames, &mut caps);
-    let base_caps = caps.clone();
-    let target = task.target(&base_caps);
+/// A description of a via posture (see the module docs).
+#[derive(Debug, Clone, Copy)]
+struct Params {
+    /// Angle on the circle from the side of the interpolated extremity, radians.
+    phi: f64,
+    /// Gap as a fraction of the band `clearance..proximity`.
+    gap: f64,
+    /// Swivel, radians (absolute: the reference is the downward vertical).
+    swivel: f64,
+    /// Shift of the circle along the extremity's velocity, metres.
+    shift: f64,
+}
 
-    let (e_star, _) = task_point(sk, task.arm, &frames, task.point);
-    let c = target.closest_point(&e_star);
-    let (lo, hi) = target.bounds();
-    let centre = Point3::from((lo.coords + hi.coords) * 0.5);
+/// The circle of targets about the obstacle.
+struct Ring {
+    /// The point of the obstacle's core nearest the interpolated extremity.
+    centre: Point3<f64>,
+    /// The circle's normal: the extremity's direction of travel.
+    normal: Vector3<f64>,
+    /// In-plane axes; `u0` points from the obstacle to the extremity.
+    u0: Vector3<f64>,
+    u1: Vector3<f64>,
+    /// The extremity's own radius (the limb ending there).
+    radius: f64,
+}
 
-    // The circle's normal: the extremity's direction of travel.
-    let normal = unit_or(task.velocity, || fallback_normal(&(e_star - c)));
-    // The first direction points from the obstacle towards the extremity,
-    // so the first candidates are those nearest the interpolated path.
-    let toward = if (e_star - c).norm() > 1e-9 { e_star - c } else { e_star - centre };
-    let u0 = unit_or(toward - normal * toward.dot(&normal), || any_perpendicular(&normal));
-    let u1 = normal.cross(&u0);
+/// Builds and checks the candidates of one correction. `path` judges the
+/// path a candidate's insertion makes; it is called only for candidates
+/// valid by themselves, and at most [`PATH_CHECK_BUDGET`] times.
+pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64]) -> PathVerdict) -> Search {
+    let mut g = Generator::new(setup, counters, path);
+    match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
+        Some(ik) => {
+            g.coarse(&ik);
+            if g.accepted.is_none() && setup.divergence_limit_deg.is_none() {
+                g.refine(&ik);
+            }
+        }
+        None => g.fallback(),
+    }
+    Search { candidates: g.out, cut: g.cut, accepted: g.accepted }
+}
 
-    let extremity_radius = match task.point {
-        TaskPoint::Elbow => sk.limbs[task.arm.upper].radius.max(sk.limbs[task.arm.lower].radius),
-        TaskPoint::Hand => sk.limbs[task.arm.hand_point_limb].radius,
-    };
+struct Generator<'s, 'c, 'p> {
+    setup: &'s Setup<'s>,
+    counters: &'c mut Counters,
+    path: &'p mut dyn FnMut(&[f64]) -> PathVerdict,
+    path_checks: usize,
+    /// Frames at q* outside the arm; the arm's joints are recomputed per candidate.
+    frames: Frames,
+    base_caps: Vec<Capsule>,
+    caps: Vec<Capsule>,
+    ring: Ring,
+    /// The description each candidate came from (closed form only).
+    params: Vec<Option<Params>>,
+    out: Vec<Candidate>,
+    cut: bool,
+    accepted: Option<usize>,
+}
 
-    let mut out = Vec::with_capacity(DIRECTIONS * RINGS.len());
-    let mut seed = task.q_star.to_vec();
-    let mut cut = false;
-    'outer: for k in direction_order() {
-        let angle = std::f64::consts::TAU * k as f64 / DIRECTIONS as f64;
-        let u = u0 * angle.cos() + u1 * angle.sin();
+impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
+    fn new(setup: &'s Setup<'s>, counters: &'c mut Counters, path: &'p mut dyn FnMut(&[f64]) -> PathVerdict) -> Self {
+        let sk = setup.sk;
+        let frames = forward(sk, setup.q_star);
+        let mut base_caps = Vec::with_capacity(sk.limbs.len());
+        capsules_into(sk, &frames, &mut base_caps);
+        let target = setup.target(&base_caps);
+        let (e_star, _) = task_point(sk, setup.arm, &frames, setup.point);
+        // The circle's centre is inside the obstacle, on its core: rays from
+        // it leave through the surface on every side, ends included.
+        let c = target.core_point(&e_star);
+        let (lo, hi) = target.bounds();
+        let centre = Point3::from((lo.coords + hi.coords) * 0.5);
+        let normal = unit_or(setup.velocity, || fallback_normal(&(e_star - c)));
+        // The first direction points from the obstacle towards the extremity,
+        // so the first candidates are those nearest the interpolated path.
+        let toward = if (e_star - c).norm() > 1e-9 { e_star - c } else { e_star - centre };
+        let u0 = unit_or(toward - normal * toward.dot(&normal), || any_perpendicular(&normal));
+        let u1 = normal.cross(&u0);
+        let radius = match setup.point {
+            TaskPoint::Elbow => sk.limbs[setup.arm.upper].radius.max(sk.limbs[setup.arm.lower].radius),
+            TaskPoint::Hand => sk.limbs[setup.arm.hand_point_limb].radius,
+        };
+        Self {
+            setup,
+            counters,
+            path,
+            path_checks: 0,
+            frames,
+            caps: base_caps.clone(),
+            base_caps,
+            ring: Ring { centre: c, normal, u0, u1, radius },
+            params: Vec::new(),
+            out: Vec::new(),
+            cut: false,
+            accepted: None,
+        }
+    }
+
+    fn full(&self) -> bool {
+        self.out.len() >= CANDIDATE_BUDGET || self.accepted.is_some() || self.cut
+    }
+
+    /// The extremity target a description names: on the circle (shifted by
+    /// `shift`) in direction `φ`, `gap` beyond the obstacle's surface.
+    fn goal(&self, p: &Params) -> Point3<f64> {
+        let r = &self.ring;
+        let c = r.centre + r.normal * p.shift;
+        let u = r.u0 * p.phi.cos() + r.u1 * p.phi.sin();
+        let target = self.setup.target(&self.base_caps);
         // Walk a ray from outside back towards c: the first hit is the
-        // obstacle's surface on the side u points to. The ray starts just
-        // beyond the obstacle's reach along u (its support function), which
-        // keeps it short.
+        // surface on the side u points to. It starts just beyond the
+        // obstacle's reach along u (its support function), which keeps it short.
         let reach = target.extent(&c, &u).max(0.0) + RAY_MARGIN;
         let origin = c + u * reach;
         let surface = match target.cast_ray(&origin, &(-u), reach) {
             Some(toi) => origin - u * toi,
             None => c,
         };
-        // Each direction starts from q*, later rings from the previous ring's
-        // solution (warm start: neighbouring targets, neighbouring postures).
-        seed.copy_from_slice(task.q_star);
-        for &f in &RINGS {
-            if task.deadline.is_some_and(|d| Instant::now() >= d) {
-                cut = true;
-                break 'outer;
+        let band = self.setup.proximity - self.setup.clearance;
+        surface + u * (r.radius + self.setup.clearance + p.gap.clamp(0.0, 1.0) * band)
+    }
+
+    /// The postures a description names (up to two elbow branches for the hand).
+    fn solve(&self, ik: &ArmIk, p: &Params) -> (Point3<f64>, Vec<ArmAngles>) {
+        let goal = self.goal(p);
+        let sols = match self.setup.point {
+            TaskPoint::Hand => ik
+                .flexions_for_reach((goal - ik.shoulder()).norm())
+                .into_iter()
+                .filter_map(|flex| ik.reach_hand(&goal, p.swivel, flex))
+                .collect(),
+            TaskPoint::Elbow => ik.place_elbow(&goal, p.swivel, ik.q_star()[3]).into_iter().collect(),
+        };
+        (goal, sols)
+    }
+
+    /// Evaluates a posture and records it; with a divergence limit, checks
+    /// the path of one that is acceptable and stops at the first that clears.
+    fn add(&mut self, angles: &ArmAngles, goal: Point3<f64>, params: Option<Params>) -> usize {
+        let mut pose = self.setup.q_star.to_vec();
+        for (k, &d) in self.setup.arm.dofs.iter().enumerate() {
+            pose[d] = angles[k];
+        }
+        self.add_pose(pose, goal, params)
+    }
+
+    fn add_pose(&mut self, pose: Vec<f64>, goal: Point3<f64>, params: Option<Params>) -> usize {
+        let cand = self.evaluate(pose, goal);
+        self.out.push(cand);
+        self.params.push(params);
+        let i = self.out.len() - 1;
+        if let Some(limit) = self.setup.divergence_limit_deg {
+            if self.out[i].status == Status::Valid && self.out[i].divergence_deg.is_some_and(|t| t <= limit) {
+                if self.check_path(i) {
+                    self.accepted = Some(i);
+                }
             }
-            let gap = task.clearance + f * (task.proximity - task.clearance);
-            let goal = surface + u * (extremity_radius + gap);
-            let (pose, residual) = solve_ik(sk, task.arm, task.point, &seed, task.q_star, &goal, &mut frames);
-            seed.copy_from_slice(&pose);
-            let cand = evaluate(task, pose, goal, residual, &mut frames, &mut caps, &base_caps, counters);
-            out.push(cand);
+        }
+        i
+    }
+
+    /// Runs the path check of candidate `i` (once); whether it clears.
+    fn check_path(&mut self, i: usize) -> bool {
+        match self.out[i].path {
+            PathState::Clear => return true,
+            PathState::Collides { .. } => return false,
+            PathState::Unchecked => {}
+        }
+        if self.path_checks >= PATH_CHECK_BUDGET {
+            return false;
+        }
+        self.path_checks += 1;
+        let verdict = (self.path)(&self.out[i].pose);
+        mark_path(&mut self.out[i], verdict)
+    }
+
+    /// The coarse grid, nearest the interpolated posture first: directions
+    /// alternating from the extremity's side, the near gap first, swivels
+    /// alternating from q*'s.
+    fn coarse(&mut self, ik: &ArmIk) {
+        let swivel_star = match self.setup.point {
+            TaskPoint::Hand => ik.hand_swivel(&ik.q_star()),
+            TaskPoint::Elbow => ik.elbow_swivel(&ik.q_star()),
+        };
+        for k in alternating(DIRECTIONS) {
+            let phi = TAU * k as f64 / DIRECTIONS as f64;
+            for &gap in &GAPS {
+                for s in alternating(SWIVELS) {
+                    if self.setup.expired() {
+                        self.cut = true;
+                    }
+                    if self.full() {
+                        return;
+                    }
+                    let p = Params { phi, gap, swivel: swivel_star + TAU * s as f64 / SWIVELS as f64, shift: 0.0 };
+                    let (goal, sols) = self.solve(ik, &p);
+                    for a in sols {
+                        self.add(&a, goal, Some(p));
+                    }
+                }
+            }
         }
     }
-    (out, cut)
+
+    /// Compass search from the most stable valid postures whose path clears
+    /// — or, where the grid has fewer, from the postures nearest to valid:
+    /// each step tries ± on every parameter and moves to the first probe
+    /// that is better by [`objective`] (valid, more stable, path clear; or
+    /// closer to valid); with no such probe the steps halve.
+    fn refine(&mut self, ik: &ArmIk) {
+        let mut order: Vec<usize> = (0..self.out.len()).filter(|&i| self.params[i].is_some()).collect();
+        order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
+        let mut centres: Vec<usize> = Vec::new();
+        for i in order {
+            if centres.len() >= REFINE_CENTERS || self.path_checks >= PATH_CHECK_BUDGET {
+                break;
+            }
+            if self.out[i].status == Status::JointLimit {
+                break;
+            }
+            // Distinct sides of the obstacle: not within a coarse step of a centre already taken.
+            let pi = self.params[i].expect("filtered on parameters");
+            let near = centres.iter().any(|&c| {
+                let pc = self.params[c].expect("filtered on parameters");
+                angle_gap(pi.phi, pc.phi) < TAU / DIRECTIONS as f64 * 1.01
+                    && angle_gap(pi.swivel, pc.swivel) < TAU / SWIVELS as f64 * 1.01
+            });
+            if near {
+                continue;
+            }
+            // A valid posture is a centre once its path clears; one that is
+            // not valid (a repair start) is taken as it is.
+            if self.out[i].status != Status::Valid || self.check_path(i) {
+                centres.push(i);
+            }
+        }
+        for c in centres {
+            let mut best = c;
+            let mut steps = REFINE_STEPS;
+            for _ in 0..=REFINE_LEVELS {
+                while let Some(next) = self.improve(ik, best, &steps) {
+                    best = next;
+                }
+                if self.full() {
+                    return;
+                }
+                steps = steps.map(|s| s * 0.5);
+            }
+        }
+    }
+
+    /// One compass step from candidate `from`: the first probe better than it.
+    fn improve(&mut self, ik: &ArmIk, from: usize, steps: &[f64; 4]) -> Option<usize> {
+        let p = self.params[from]?;
+        let flex = self.out[from].pose[self.setup.arm.dofs[3]];
+        let here = objective(&self.out[from]);
+        for (k, &step) in steps.iter().enumerate() {
+            for sign in [1.0, -1.0] {
+                if self.setup.expired() {
+                    self.cut = true;
+                }
+                if self.full() {
+                    return None;
+                }
+                let mut q = p;
+                match k {
+                    0 => q.phi += sign * step,
+                    1 => q.gap = (q.gap + sign * step).clamp(0.0, 1.0),
+                    2 => q.swivel += sign * step,
+                    _ => q.shift += sign * step,
+                }
+                let (goal, sols) = self.solve(ik, &q);
+                // The elbow branch nearest the centre's: the same family.
+                let Some(a) = sols.into_iter().min_by(|x, y| (x[3] - flex).abs().total_cmp(&(y[3] - flex).abs()))
+                else {
+                    continue;
+                };
+                let i = self.add(&a, goal, Some(q));
+                if objective(&self.out[i]) >= here {
+                    continue;
+                }
+                // Better by itself: a valid one must also clear its path
+                // (failing, it is `path_collides` and may still be better).
+                if self.out[i].status != Status::Valid || self.check_path(i) || objective(&self.out[i]) < here {
+                    return Some(i);
+                }
+            }
+        }
+        None
+    }
+
+    /// Without the closed form: the ring of targets reached by damped least
+    /// squares, later gaps warm-started from the previous solution.
+    fn fallback(&mut self) {
+        let sk = self.setup.sk;
+        let mut frames = self.frames.clone();
+        let mut seed = self.setup.q_star.to_vec();
+        for k in alternating(DIRECTIONS) {
+            let phi = TAU * k as f64 / DIRECTIONS as f64;
+            seed.copy_from_slice(self.setup.q_star);
+            for &gap in &FALLBACK_RINGS {
+                if self.setup.expired() {
+                    self.cut = true;
+                }
+                if self.full() {
+                    return;
+                }
+                let goal = self.goal(&Params { phi, gap, swivel: 0.0, shift: 0.0 });
+                let (pose, _) =
+                    solve_ik(sk, self.setup.arm, self.setup.point, &seed, self.setup.q_star, &goal, &mut frames);
+                seed.copy_from_slice(&pose);
+                self.add_pose(pose, goal, None);
+            }
+        }
+    }
+
+    /// The posture's verdict by itself: limits, collisions, proximity, then
+    /// mobility and divergence.
+    fn evaluate(&mut self, pose: Vec<f64>, goal: Point3<f64>) -> Candidate {
+        let setup = self.setup;
+        let sk = setup.sk;
+        let arm = setup.arm;
+        self.counters.candidates += 1;
+        let deviation = arm.dofs.iter().map(|&d| (pose[d] - setup.q_star[d]).to_radians().powi(2)).sum::<f64>().sqrt();
+        let mut cand = Candidate {
+            pose,
+            status: Status::Valid,
+            reason: None,
+            distance: f64::NAN,
+            divergence_deg: None,
+            ellipsoid: None,
+            eigenvalues: None,
+            target: goal,
+            deviation,
+            path: PathState::Unchecked,
+            shortfall: 0.0,
+        };
+        for &d in &arm.dofs {
+            let (j, k) = sk.dof_owner(d);
+            let dof = &sk.joints[j].dofs[k];
+            let v = cand.pose[d];
+            if v < dof.min_deg - LIMIT_SLACK_DEG || v > dof.max_deg + LIMIT_SLACK_DEG {
+                cand.status = Status::JointLimit;
+                cand.reason = Some(format!(
+                    "{}.{} = {:.1}° outside [{}, {}]",
+                    sk.joints[j].name, dof.name, v, dof.min_deg, dof.max_deg
+                ));
+                break;
+            }
+        }
+        forward_subtree(sk, &cand.pose, &mut self.frames, &arm.joints);
+        self.caps.clone_from(&self.base_caps);
+        for &l in &arm.limbs {
+            let limb = &sk.limbs[l];
+            self.caps[l] = Capsule::of(limb, &self.frames.joint[limb.joint]);
+        }
+        let target = setup.target(&self.caps);
+        self.counters.queries += 1;
+        cand.distance = target.separation(&self.caps[setup.limb]);
+        if cand.status != Status::Valid {
+            return cand;
+        }
+        for pair in setup.pairs {
+            if pair_distance_lower_bound(pair, &self.caps, setup.obstacles) >= setup.clearance {
+                continue;
+            }
+            self.counters.queries += 1;
+            let d = pair_separation(pair, &self.caps, setup.obstacles);
+            if d < setup.clearance {
+                cand.status = Status::Collides;
+                cand.shortfall = setup.clearance - d;
+                let other = match pair.other {
+                    Other::Obstacle(o) => setup.obstacles[o].id.as_str(),
+                    Other::Limb(b) => sk.limbs[b].name.as_str(),
+                };
+                cand.reason = Some(format!(
+                    "{} within {:.4} m of {} (clearance {})",
+                    sk.limbs[pair.limb].name, d, other, setup.clearance
+                ));
+                return cand;
+            }
+        }
+        if cand.distance > setup.proximity {
+            cand.status = Status::TooFar;
+            cand.shortfall = cand.distance - setup.proximity;
+            cand.reason = Some(format!(
+                "{} passes {:.4} m from the obstacle (proximity {})",
+                sk.limbs[setup.limb].name, cand.distance, setup.proximity
+            ));
+            return cand;
+        }
+        let m = mobility(sk, arm, &self.frames, setup.point);
+        let closest = target.closest_point(&m.point);
+        cand.divergence_deg = Some(divergence(&m, &(closest - m.point)));
+        cand.ellipsoid = Some(m.ellipsoid);
+        cand.eigenvalues = Some(m.eigenvalues);
+        cand
+    }
 }
 
-/// Directions 0, +1, −1, +2, −2, …: nearest the interpolated side first.
-fn direction_order() -> impl Iterator<Item = usize> {
-    (0..DIRECTIONS).map(|i| {
+/// Records a path verdict on a candidate; whether the path clears.
+pub fn mark_path(c: &mut Candidate, verdict: PathVerdict) -> bool {
+    match verdict {
+        PathVerdict::Clear => {
+            c.path = PathState::Clear;
+            true
+        }
+        PathVerdict::Collides { reason, reduces } => {
+            c.path = PathState::Collides { reduces };
+            c.status = Status::PathCollides;
+            c.reason = Some(reason);
+            false
+        }
+    }
+}
+
+/// The refinement's order of merit, smaller better: a valid posture by
+/// its divergence (degrees, 0–90); one whose path collides after it; then
+/// collisions by how deep, postures too far by how far (millimetres, offset
+/// past every valid one); limit breaks last.
+fn objective(c: &Candidate) -> f64 {
+    let theta = c.divergence_deg.unwrap_or(90.0);
+    match c.status {
+        Status::Valid => theta,
+        Status::PathCollides => 100.0 + theta,
+        Status::Collides => 200.0 + 1e3 * c.shortfall,
+        Status::TooFar => 300.0 + 1e3 * c.shortfall,
+        Status::JointLimit => 1e6,
+    }
+}
+
+/// The smaller angle between two angles, radians in [0, π].
+fn angle_gap(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(TAU);
+    d.min(TAU - d)
+}
+
+/// 0, +1, −1, +2, −2, … modulo `n`: nearest the start first.
+fn alternating(n: usize) -> impl Iterator<Item = usize> {
+    (0..n).map(move |i| {
         let step = i.div_ceil(2);
         if i % 2 == 1 {
-            step
+            step % n
         } else {
-            (DIRECTIONS - step) % DIRECTIONS
+            (n - step) % n
         }
     })
 }
@@ -242,184 +685,46 @@ fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
     n.cross(&helper).normalize()
 }
 
-/// Damped least-squares IK over the arm's model DOFs, regularised towards
-/// `q_star`: minimises `|e(q) − goal|² + μ|q − q*|²`. Returns the pose and
-/// the remaining distance to the goal. `frames` must hold the frames of a
-/// pose that equals `seed` outside the arm; it is left at the result.
-pub fn solve_ik(
-    sk: &Skeleton,
-    arm: &Arm,
-    point: TaskPoint,
-    seed: &[f64],
-    q_star: &[f64],
-    goal: &Point3<f64>,
-    frames: &mut Frames,
-) -> (Vec<f64>, f64) {
-    // An arm has at most 3 shoulder DOFs + elbow flexion: fixed 4×4
-    // algebra, unused dimensions left at zero (their step solves to zero).
-    let n = arm.dofs.len();
-    debug_assert!(n <= 4);
-    let mut q = seed.to_vec();
-    let mut residual = f64::INFINITY;
-    let (_, carrier) = task_point(sk, arm, frames, point);
-    for _ in 0..IK_MAX_ITERATIONS {
-        forward_subtree(sk, &q, frames, &arm.joints);
-        let (p, _) = task_point(sk, arm, frames, point);
-        let r = goal - p;
-        residual = r.norm();
-        if residual < IK_TOLERANCE {
-            break;
-        }
-        let mut j = Matrix3x4::<f64>::zeros();
-        for (c, &d) in arm.dofs.iter().enumerate() {
-            j.set_column(c, &point_jacobian_column(sk, frames, carrier, &p, d));
-        }
-        let mut a = j.transpose() * j;
-        let mut b = j.transpose() * r;
-        for (i, &d) in arm.dofs.iter().enumerate() {
-            b[i] -= IK_REGULARISATION * (q[d] - q_star[d]).to_radians();
-        }
-        for i in 0..4 {
-            a[(i, i)] += IK_REGULARISATION + IK_DAMPING;
-        }
-        let Some(step) = a.cholesky().map(|c| c.solve(&b)) else {
-            break;
-        };
-        let scale = (IK_MAX_STEP / step.amax().max(1e-300)).min(1.0);
-        for (i, &d) in arm.dofs.iter().enumerate() {
-            q[d] += (step[i] * scale).to_degrees();
-        }
-    }
-    forward_subtree(sk, &q, frames, &arm.joints);
-    let (p, _) = task_point(sk, arm, frames, point);
-    residual = residual.min((goal - p).norm());
-    (q, residual)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn evaluate(
-    task: &Setup,
-    pose: Vec<f64>,
-    goal: Point3<f64>,
-    ik_residual: f64,
-    frames: &mut Frames,
-    caps: &mut Vec<Capsule>,
-    base_caps: &[Capsule],
-    counters: &mut Counters,
-) -> Candidate {
-    let sk = task.sk;
-    counters.candidates += 1;
-    let deviation = task.arm.dofs.iter().map(|&d| (pose[d] - task.q_star[d]).to_radians().powi(2)).sum::<f64>().sqrt();
-    // `frames` already holds this pose (solve_ik leaves it there).
-    caps.clear();
-    caps.extend_from_slice(base_caps);
-    for &l in &task.arm.limbs {
-        let limb = &sk.limbs[l];
-        caps[l] = Capsule::of(limb, &frames.joint[limb.joint]);
-    }
-    let target = task.target(caps);
-    counters.queries += 1;
-    let distance = target.separation(&caps[task.limb]);
-    let mut cand = Candidate {
-        pose,
-        status: Status::Valid,
-        reason: None,
-        distance,
-        divergence_deg: None,
-        ellipsoid: None,
-        eigenvalues: None,
-        target: goal,
-        ik_residual,
-        deviation,
-    };
-
-    for &d in &task.arm.dofs {
-        let (j, k) = sk.dof_owner(d);
-        let dof = &sk.joints[j].dofs[k];
-        let v = cand.pose[d];
-        if v < dof.min_deg - LIMIT_SLACK_DEG || v > dof.max_deg + LIMIT_SLACK_DEG {
-            cand.status = Status::JointLimit;
-            cand.reason = Some(format!(
-                "{}.{} = {:.1}° outside [{}, {}]",
-                sk.joints[j].name, dof.name, v, dof.min_deg, dof.max_deg
-            ));
-            return cand;
-        }
-    }
-    for pair in task.pairs {
-        if pair_distance_lower_bound(pair, caps, task.obstacles) >= task.clearance {
-            continue;
-        }
-        counters.queries += 1;
-        let d = pair_separation(pair, caps, task.obstacles);
-        if d < task.clearance {
-            cand.status = Status::Collides;
-            let other = match pair.other {
-                Other::Obstacle(o) => task.obstacles[o].id.clone(),
-                Other::Limb(b) => sk.limbs[b].name.clone(),
-            };
-            cand.reason = Some(format!(
-                "{} within {:.4} m of {} (clearance {})",
-                sk.limbs[pair.limb].name, d, other, task.clearance
-            ));
-            return cand;
-        }
-    }
-    if distance > task.proximity {
-        cand.status = Status::TooFar;
-        cand.reason = Some(format!(
-            "{} passes {:.4} m from the obstacle (proximity {})",
-            sk.limbs[task.limb].name, distance, task.proximity
-        ));
-        return cand;
-    }
-    let m = mobility(sk, task.arm, frames, task.point);
-    let closest = target.closest_point(&m.point);
-    cand.divergence_deg = Some(divergence(&m, &(closest - m.point)));
-    cand.ellipsoid = Some(m.ellipsoid);
-    cand.eigenvalues = Some(m.eigenvalues);
-    cand
-}
-
-/// Limits are compared with this slack (degrees) so that a posture exactly
-/// at a limit, after a round trip through radians, still counts as within.
-const LIMIT_SLACK_DEG: f64 = 1e-9;
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::kinematics::forward;
-    use crate::core::skeleton::builtin;
 
     #[test]
-    fn direction_order_alternates_from_the_interpolated_side() {
-        let v: Vec<usize> = direction_order().collect();
+    fn alternating_order_starts_at_zero_and_covers_every_index_once() {
+        let v: Vec<usize> = alternating(12).collect();
         assert_eq!(v, vec![0, 1, 11, 2, 10, 3, 9, 4, 8, 5, 7, 6]);
+        let mut s: Vec<usize> = alternating(6).collect();
+        assert_eq!(s, vec![0, 1, 5, 2, 4, 3]);
+        s.sort();
+        assert_eq!(s, (0..6).collect::<Vec<_>>());
     }
 
     #[test]
-    fn ik_reaches_a_reachable_target_and_stays_near_q_star() {
-        let sk = builtin("adult-50th").unwrap();
-        let arm = &sk.arms[0];
-        let mut q = vec![0.0; sk.dof_count];
-        q[arm.dofs[0]] = 40.0;
-        q[arm.dofs[3]] = 60.0;
-        let mut frames = forward(&sk, &q);
-        let (p0, _) = task_point(&sk, arm, &frames, TaskPoint::Hand);
-        let goal = p0 + Vector3::new(0.03, 0.05, -0.02);
-        let (sol, residual) = solve_ik(&sk, arm, TaskPoint::Hand, &q, &q, &goal, &mut frames);
-        assert!(residual < IK_TOLERANCE, "residual {residual}");
-        // Check the answer independently with a fresh forward pass.
-        let (p, _) = task_point(&sk, arm, &forward(&sk, &sol), TaskPoint::Hand);
-        assert!((p - goal).norm() < IK_TOLERANCE);
-        // Only the model DOFs moved.
-        for d in 0..sk.dof_count {
-            if !arm.dofs.contains(&d) {
-                assert_eq!(sol[d], q[d]);
-            }
-        }
-        // A small displacement needs a small joint change.
-        let dev: f64 = arm.dofs.iter().map(|&d| (sol[d] - q[d]).abs()).fold(0.0, f64::max);
-        assert!(dev < 20.0, "{dev}");
+    fn angle_gaps_wrap_round_the_turn() {
+        assert!((angle_gap(0.1, TAU - 0.1) - 0.2).abs() < 1e-12);
+        assert!((angle_gap(PI, -PI)).abs() < 1e-12);
+        assert!((angle_gap(0.0, PI) - PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_path_verdict_turns_a_valid_candidate_into_path_collides_with_the_reason() {
+        let mut c = Candidate {
+            pose: vec![],
+            status: Status::Valid,
+            reason: None,
+            distance: 0.02,
+            divergence_deg: Some(3.0),
+            ellipsoid: None,
+            eigenvalues: None,
+            target: Point3::origin(),
+            deviation: 0.0,
+            path: PathState::Unchecked,
+            shortfall: 0.0,
+        };
+        assert!(!mark_path(&mut c, PathVerdict::Collides { reason: "on the path: x".into(), reduces: true }));
+        assert_eq!(c.status, Status::PathCollides);
+        assert_eq!(c.path, PathState::Collides { reduces: true });
+        assert_eq!(c.reason.as_deref(), Some("on the path: x"));
+        assert_eq!(c.divergence_deg, Some(3.0), "the posture's own diagnostics stay");
     }
 }

@@ -7,7 +7,8 @@ use crate::core::kinematics::forward;
 use crate::core::plan::candidates::{self, Status};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::outcome::Correction;
-use crate::core::plan::Planner;
+use crate::core::plan::path::PathCheck;
+use crate::core::plan::{Planner, SAME_TIME_FRACTION};
 use crate::core::spline::Spline;
 
 impl Planner<'_> {
@@ -43,9 +44,25 @@ impl Planner<'_> {
             pairs: &arm_pairs,
             clearance: opts.clearance,
             proximity: opts.proximity,
+            divergence_limit_deg: opts.divergence_limit_deg,
             deadline: opts.deadline,
         };
-        let (cands, _cut) = candidates::generate(&setup, &mut self.counters);
+        let mut check = PathCheck::new(
+            sk,
+            arm,
+            &self.scene.obstacles,
+            &self.pairs,
+            iv.pair.other,
+            opts.clearance,
+            spline,
+            &self.samples,
+            t_col,
+            SAME_TIME_FRACTION * self.span,
+        );
+        let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose| check.check(pose));
+        let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);
+        self.counters.queries += check.queries;
+        let cands = search.candidates;
         tracing::debug!(
             t_col,
             limb = %sk.limbs[task.limb].name,
@@ -54,7 +71,7 @@ impl Planner<'_> {
             valid = cands.iter().filter(|c| c.status == Status::Valid).count(),
             "correcting"
         );
-        let selected = self.select(&cands, arm_index, t_col, spline, iv.pair.other)?;
+        let selected = selected?;
         let pose = cands[selected].pose.clone();
         let correction = Correction {
             time: t_col,

@@ -14,6 +14,7 @@
 //! - [`task`] — step 4: which extremity to keep clear;
 //! - [`correct`] — steps 4–7 for one collision, in order;
 //! - [`candidates`] — step 5: the postures weighed, with their mobility (step 6);
+//! - [`path`] — whether a posture's insertion clears the path;
 //! - [`select`] — step 7: which posture becomes the via point;
 //! - this file — step 8: insertion and the loop's limits;
 //! - [`verify`] — step 9: continuous-time certificate;
@@ -25,6 +26,7 @@ pub mod correct;
 pub mod detect;
 pub mod dominant;
 pub mod outcome;
+pub mod path;
 pub mod select;
 pub mod task;
 pub mod verify;

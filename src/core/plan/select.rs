@@ -8,11 +8,11 @@
 //! Near-equal scores go to the candidate closest to q*, then to generation
 //! order.
 
-use crate::core::collision::{capsules_into, Other, Pair};
-use crate::core::kinematics::{forward, forward_into, Frames};
+use crate::core::kinematics::forward;
 use crate::core::mobility::inertia;
-use crate::core::plan::candidates::{Candidate, Status};
-use crate::core::plan::{Planner, SAME_TIME_FRACTION};
+use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status};
+use crate::core::plan::path::PathCheck;
+use crate::core::plan::Planner;
 use crate::core::spline::Spline;
 use nalgebra::DVector;
 
@@ -24,11 +24,8 @@ const SCORE_TIE: f64 = 1e-12;
 /// has none recorded: a line's angle to a line is at most 90°.
 const WORST_DIVERGENCE_DEG: f64 = 90.0;
 
-/// Grid steps on each side of a via point for its path check.
-const PATH_CHECK_GRID: usize = 6;
-
-/// At most this many ranked candidates are tried for a clear local path.
-const PATH_CHECKS: usize = 12;
+/// At most this many ranked candidates get a path check at selection.
+const PATH_CHECKS: usize = 24;
 
 /// A path-length normaliser never below this (m·kg^½): keeps the blend
 /// finite when every candidate sits on q* itself.
@@ -51,6 +48,11 @@ fn theta(c: &Candidate) -> f64 {
 /// the path length of candidate `i` (only called when `caution` < 1).
 pub fn rank(cands: &[Candidate], rule: Rule, path: &mut dyn FnMut(usize) -> f64) -> Vec<usize> {
     let valid: Vec<usize> = (0..cands.len()).filter(|&i| cands[i].status == Status::Valid).collect();
+    rank_among(cands, valid, rule, path)
+}
+
+/// [`rank`] over a given set of candidates.
+pub fn rank_among(cands: &[Candidate], valid: Vec<usize>, rule: Rule, path: &mut dyn FnMut(usize) -> f64) -> Vec<usize> {
     let stability = |i: usize| theta(&cands[i]) / WORST_DIVERGENCE_DEG;
     match rule.divergence_limit_deg {
         // The first acceptable in generation order, then the rest by stability.
@@ -99,78 +101,45 @@ fn sort_by_score(cands: &[Candidate], pool: &mut [usize], score: &dyn Fn(usize) 
 }
 
 impl Planner<'_> {
-    /// The chosen candidate: among those ranked by [`rank`], the first whose
-    /// insertion also clears the interpolated path around it (the
-    /// neighbouring keyframe intervals, against the same obstacle) — a via
-    /// point the spline swings straight back through would only trigger a
-    /// zig-zag of further corrections. When none does, the best-ranked.
+    /// The chosen candidate (step 7): with a divergence limit, the first
+    /// acceptable one the search stopped at; otherwise the best-ranked by
+    /// [`rank`] whose path clears — candidates ranked above it get their
+    /// path checked and, failing, the status `path_collides`, so the answer
+    /// says why each was passed over. When no path clears, the best-ranked
+    /// partial correction (its path still touches the obstacle but the
+    /// contact is shorter and nothing new is hit): the loop then corrects
+    /// what remains. `None` when there is neither.
     pub(super) fn select(
         &mut self,
-        cands: &[Candidate],
+        search: &mut Search,
         arm_index: usize,
         t_col: f64,
         spline: &Spline,
-        other: Other,
+        check: &mut PathCheck,
     ) -> Option<usize> {
+        if let Some(i) = search.accepted {
+            return Some(i);
+        }
         let opts = &self.scene.options;
         let rule = Rule { caution: opts.caution, divergence_limit_deg: opts.divergence_limit_deg };
+        let cands = &mut search.candidates;
         let ranked = rank(cands, rule, &mut |i| self.path_length(arm_index, &cands[i].pose, t_col, spline));
-        let first = *ranked.first()?;
         for &i in ranked.iter().take(PATH_CHECKS) {
-            if self.path_clears(&cands[i].pose, arm_index, t_col, spline, other) {
+            let verdict = match cands[i].path {
+                PathState::Clear => return Some(i),
+                PathState::Collides { .. } => continue,
+                PathState::Unchecked => check.check(&cands[i].pose),
+            };
+            if mark_path(&mut cands[i], verdict) {
                 return Some(i);
             }
         }
-        Some(first)
-    }
-
-    /// Whether inserting `pose` at `t_col` leaves the arm clear of `other`
-    /// at every sample between the neighbouring keyframes.
-    fn path_clears(&mut self, pose: &[f64], arm_index: usize, t_col: f64, spline: &Spline, other: Other) -> bool {
-        let times = spline.times();
-        let same = SAME_TIME_FRACTION * self.span;
-        let mut keys: Vec<(f64, Vec<f64>)> = times.iter().map(|&t| (t, spline.eval(t))).collect();
-        match keys.iter().position(|k| (k.0 - t_col).abs() <= same) {
-            Some(k) => keys[k].1 = pose.to_vec(),
-            None => {
-                let at = keys.partition_point(|k| k.0 < t_col);
-                keys.insert(at, (t_col, pose.to_vec()));
-            }
-        }
-        let k = keys.iter().position(|k| (k.0 - t_col).abs() <= same).expect("just placed");
-        let (lo, hi) = (keys[k.saturating_sub(1)].0, keys[(k + 1).min(keys.len() - 1)].0);
-        let t: Vec<f64> = keys.iter().map(|k| k.0).collect();
-        let p: Vec<&[f64]> = keys.iter().map(|k| k.1.as_slice()).collect();
-        let trial = Spline::interpolate(&t, &p);
-        let arm = &self.sk.arms[arm_index];
-        let checks: Vec<Pair> = arm
-            .limbs
-            .iter()
-            .map(|&l| Pair { limb: l, other })
-            .filter(|p| Some(p.limb) != if let Other::Limb(b) = p.other { Some(b) } else { None })
+        let partial: Vec<usize> = (0..cands.len())
+            .filter(|&i| cands[i].path == PathState::Collides { reduces: true } && cands[i].divergence_deg.is_some())
             .collect();
-        let mut frames = Frames::new(self.sk);
-        let mut caps = Vec::new();
-        let mut q = vec![0.0; self.sk.dof_count];
-        // The animation's own samples there, and a fixed grid on each side
-        // of the via point so that sparse `frames` still see the path.
-        let mut samples: Vec<f64> = self.samples.iter().copied().filter(|&s| s > lo && s < hi).collect();
-        for k in 1..PATH_CHECK_GRID {
-            let f = k as f64 / PATH_CHECK_GRID as f64;
-            samples.push(lo + (t_col - lo) * f);
-            samples.push(t_col + (hi - t_col) * f);
-        }
-        for s in samples {
-            trial.eval_into(s, &mut q);
-            forward_into(self.sk, &q, &mut frames);
-            capsules_into(self.sk, &frames, &mut caps);
-            for pair in &checks {
-                if self.distance(pair, &caps, false) < self.scene.options.clearance {
-                    return false;
-                }
-            }
-        }
-        true
+        rank_among(cands, partial, rule, &mut |i| self.path_length(arm_index, &cands[i].pose, t_col, spline))
+            .first()
+            .copied()
     }
 
     /// Inertia-weighted joint-space length K0 → candidate → K1 over the
@@ -208,8 +177,9 @@ mod tests {
             ellipsoid: None,
             eigenvalues: None,
             target: Point3::origin(),
-            ik_residual: 0.0,
             deviation,
+            path: PathState::Unchecked,
+            shortfall: 0.0,
         }
     }
 

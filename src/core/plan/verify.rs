@@ -18,10 +18,12 @@ use crate::core::spline::Spline;
 use nalgebra::Isometry3;
 
 /// Continuous verification certifies every checked pair stays at least this
-/// fraction of `clearance` apart between samples. Samples themselves must
-/// reach the full clearance; the half-margin lets the certificate step
-/// forward in finite time near a sample that sits exactly at clearance.
-pub const VERIFY_CLEARANCE_FRACTION: f64 = 0.5;
+/// fraction of `clearance` apart at every time: all of it. A user who asks
+/// for 5 mm means 5 mm throughout, not at the samples only. (Candidates'
+/// paths are checked with a margin above clearance, see
+/// [`crate::core::plan::path::PATH_MARGIN_FRACTION`], so that a via point's
+/// path can be certified in finite steps.)
+pub const VERIFY_CLEARANCE_FRACTION: f64 = 1.0;
 
 /// Steps of continuous verification per pair before giving up (a
 /// certificate that needs more counts as a violation: conservative).

@@ -387,6 +387,7 @@ fn correction(c: &CorrectionOut) -> proto::Correction {
                     Status::Collides => proto::CandidateStatus::Collides,
                     Status::JointLimit => proto::CandidateStatus::JointLimit,
                     Status::TooFar => proto::CandidateStatus::TooFar,
+                    Status::PathCollides => proto::CandidateStatus::PathCollides,
                 } as i32,
                 reason: k.reason.clone(),
                 divergence_deg: k.divergence_deg,
