@@ -17,8 +17,8 @@
 mod support;
 
 use serde_json::{json, Value};
-use support::{expect_problem, scene, TestServer};
 use std::collections::BTreeMap;
+use support::{expect_problem, scene, TestServer};
 use tonic::transport::Channel;
 use tonic::{Code, Status};
 use tonic_types::StatusExt;

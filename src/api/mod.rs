@@ -9,8 +9,8 @@
 //! bounds) with the same paths.
 
 pub mod problem;
-pub mod response;
 pub mod request;
+pub mod response;
 
 pub use request::{parse_json, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
 

@@ -65,7 +65,10 @@ impl ArmIk {
     pub fn new(sk: &Skeleton, arm: &Arm, frames: &Frames, q_star: &[f64]) -> Option<Self> {
         let shoulder = &sk.joints[arm.shoulder];
         let elbow = &sk.joints[arm.elbow];
-        if arm.dofs.len() != 4 || shoulder.dofs.len() != 3 || elbow.parent != Some(arm.shoulder) || elbow.dofs.is_empty()
+        if arm.dofs.len() != 4
+            || shoulder.dofs.len() != 3
+            || elbow.parent != Some(arm.shoulder)
+            || elbow.dofs.is_empty()
         {
             return None;
         }

@@ -4,9 +4,10 @@
 //! The paper takes its candidate set from an earlier paper we cannot read;
 //! this is our design. A via posture is described by four numbers:
 //! - where the task extremity passes: a direction `φ` on the circle about
-//!   the obstacle perpendicular to the extremity's interpolated velocity
-//!   (so every side: beyond it, between it and the body, above, below), the
-//!   circle's shift `s` along that velocity, and the gap `g` from the
+//!   the obstacle's core perpendicular to the extremity's interpolated
+//!   velocity (so every side: beyond it, between it and the body, above,
+//!   below), its tilt `τ` out of that plane along the velocity (so the
+//!   directions cover the sphere about the core), and the gap `g` from the
 //!   obstacle's surface, inside `proximity`;
 //! - the arm's redundancy there, the *swivel* `ψ`: for the hand task the
 //!   elbow's angle about the shoulder–hand line, for the elbow task the
@@ -40,6 +41,7 @@ use crate::core::plan::path::PathVerdict;
 use crate::core::skeleton::{Arm, Skeleton};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
+use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
 use std::time::Instant;
 
@@ -56,23 +58,42 @@ pub const SWIVELS: usize = 6;
 
 /// The compass search starts from this many of the most stable valid
 /// postures of the grid (distinct ones: different sides of the obstacle).
-pub const REFINE_CENTERS: usize = 3;
+pub const REFINE_CENTERS: usize = 6;
 
-/// First steps of the compass search in (φ, gap fraction, ψ, shift m);
+/// First steps of the compass search in (φ, gap fraction, ψ, tilt);
 /// halved [`REFINE_LEVELS`] times: the last steps are under 2°, 2% of the
-/// band, 4° and 3 mm.
-const REFINE_STEPS: [f64; 4] = [15.0 * PI / 180.0, 0.15, 30.0 * PI / 180.0, 0.02];
+/// band, 4° and 2°.
+const REFINE_STEPS: [f64; 4] = [15.0 * PI / 180.0, 0.15, 30.0 * PI / 180.0, 15.0 * PI / 180.0];
+
+/// Directions tilt at most this far out of the circle's plane (radians,
+/// 75°): beyond, the direction runs along the extremity's own path.
+const MAX_TILT: f64 = 75.0 * PI / 180.0;
+
+/// The joint-space polish starts from this many postures…
+const POLISH_CENTRES: usize = 4;
+
+/// …with steps of this many degrees on each model DOF, halved down to
+/// [`POLISH_MIN_STEP_DEG`]: the oracle's grid resolution is a degree.
+const POLISH_STEP_DEG: f64 = 16.0;
+
+/// The polish's finest step, degrees.
+const POLISH_MIN_STEP_DEG: f64 = 0.5;
 
 /// Halvings of the compass search's steps.
 const REFINE_LEVELS: usize = 3;
 
 /// Most candidates weighed for one correction: the coarse grid (at most
 /// 12 × 2 × 6 × 2 elbow branches) and the refinement together.
-pub const CANDIDATE_BUDGET: usize = 400;
+pub const CANDIDATE_BUDGET: usize = 600;
 
-/// Most path checks for one correction (each re-interpolates the arm over
-/// the animation): the refinement's centres and improvements.
-const PATH_CHECK_BUDGET: usize = 48;
+/// Most path checks of each search stage (each re-interpolates the arm
+/// over the animation and certifies it): the refinement's centres and
+/// improvements, then the polish's.
+const PATH_CHECK_BUDGET: usize = 120;
+
+/// Two postures whose model DOFs round to the same multiple of this
+/// (degrees) are one: far below what a viewer or the divergence can tell.
+const SAME_POSTURE_DEG: f64 = 0.01;
 
 /// How far outside the obstacle's reach the surface-finding rays start (metres).
 const RAY_MARGIN: f64 = 0.01;
@@ -106,6 +127,8 @@ pub enum Status {
 pub enum PathState {
     /// Not checked (its status is about the posture alone).
     Unchecked,
+    /// Passed the search's quick check; the full check is still to come.
+    Promising,
     /// Checked: the path clears.
     Clear,
     /// Checked: it collides; `reduces` when it still shortens the contact
@@ -222,8 +245,10 @@ struct Params {
     gap: f64,
     /// Swivel, radians (absolute: the reference is the downward vertical).
     swivel: f64,
-    /// Shift of the circle along the extremity's velocity, metres.
-    shift: f64,
+    /// Tilt of the direction out of the circle's plane, towards the
+    /// extremity's velocity, radians: with `φ` a direction on the sphere
+    /// about the obstacle's core.
+    tilt: f64,
 }
 
 /// The circle of targets about the obstacle.
@@ -239,9 +264,10 @@ struct Ring {
     radius: f64,
 }
 
-/// Builds and checks the candidates of one correction. `path` judges the
-/// path a candidate's insertion makes; it is called only for candidates
-/// valid by themselves, and at most [`PATH_CHECK_BUDGET`] times.
+/// Builds and checks the candidates of one correction. `path` is the quick
+/// judge of the path a candidate's insertion makes (see
+/// [`crate::core::plan::path::PathCheck::quick`]); it is called only for
+/// candidates valid by themselves, at most [`PATH_CHECK_BUDGET`] times a stage.
 pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64]) -> PathVerdict) -> Search {
     let mut g = Generator::new(setup, counters, path);
     match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
@@ -249,6 +275,7 @@ pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f
             g.coarse(&ik);
             if g.accepted.is_none() && setup.divergence_limit_deg.is_none() {
                 g.refine(&ik);
+                g.polish();
             }
         }
         None => g.fallback(),
@@ -266,9 +293,14 @@ struct Generator<'s, 'c, 'p> {
     base_caps: Vec<Capsule>,
     caps: Vec<Capsule>,
     ring: Ring,
+    /// +1 for an arm on the −X side of the root (the figure's right), −1 on
+    /// the other: swivel steps turn the mirrored way on mirrored arms.
+    side: f64,
     /// The description each candidate came from (closed form only).
     params: Vec<Option<Params>>,
     out: Vec<Candidate>,
+    /// Postures already weighed, by their angles in [`SAME_POSTURE_DEG`] steps.
+    seen: HashMap<[i64; 4], usize>,
     cut: bool,
     accepted: Option<usize>,
 }
@@ -291,11 +323,21 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         // so the first candidates are those nearest the interpolated path.
         let toward = if (e_star - c).norm() > 1e-9 { e_star - c } else { e_star - centre };
         let u0 = unit_or(toward - normal * toward.dot(&normal), || any_perpendicular(&normal));
-        let u1 = normal.cross(&u0);
+        // The circle's sense, and the swivel's, must not depend on the
+        // handedness of the cross product: mirrored arms in mirrored scenes
+        // must be searched in mirrored order. The circle turns upwards
+        // first (else forwards); swivels turn by the arm's side.
+        let mut u1 = normal.cross(&u0);
+        let up = if u1.y.abs() > 1e-9 { u1.y } else { u1.z };
+        if up < 0.0 {
+            u1 = -u1;
+        }
         let radius = match setup.point {
             TaskPoint::Elbow => sk.limbs[setup.arm.upper].radius.max(sk.limbs[setup.arm.lower].radius),
             TaskPoint::Hand => sk.limbs[setup.arm.hand_point_limb].radius,
         };
+        let root = (0..sk.joints.len()).find(|&j| sk.joints[j].parent.is_none()).unwrap_or(0);
+        let side = if frames.origin(setup.arm.shoulder).x <= frames.origin(root).x { 1.0 } else { -1.0 };
         Self {
             setup,
             counters,
@@ -305,8 +347,10 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             caps: base_caps.clone(),
             base_caps,
             ring: Ring { centre: c, normal, u0, u1, radius },
+            side,
             params: Vec::new(),
             out: Vec::new(),
+            seen: HashMap::new(),
             cut: false,
             accepted: None,
         }
@@ -320,8 +364,8 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
     /// `shift`) in direction `φ`, `gap` beyond the obstacle's surface.
     fn goal(&self, p: &Params) -> Point3<f64> {
         let r = &self.ring;
-        let c = r.centre + r.normal * p.shift;
-        let u = r.u0 * p.phi.cos() + r.u1 * p.phi.sin();
+        let c = r.centre;
+        let u = (r.u0 * p.phi.cos() + r.u1 * p.phi.sin()) * p.tilt.cos() + r.normal * p.tilt.sin();
         let target = self.setup.target(&self.base_caps);
         // Walk a ray from outside back towards c: the first hit is the
         // surface on the side u points to. It starts just beyond the
@@ -361,10 +405,19 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
     }
 
     fn add_pose(&mut self, pose: Vec<f64>, goal: Point3<f64>, params: Option<Params>) -> usize {
+        // The same posture reached twice (two descriptions, two elbow
+        // branches) is weighed once.
+        let key: [i64; 4] = std::array::from_fn(|k| {
+            self.setup.arm.dofs.get(k).map_or(0, |&d| (pose[d] / SAME_POSTURE_DEG).round() as i64)
+        });
+        if let Some(&i) = self.seen.get(&key) {
+            return i;
+        }
         let cand = self.evaluate(pose, goal);
         self.out.push(cand);
         self.params.push(params);
         let i = self.out.len() - 1;
+        self.seen.insert(key, i);
         if let Some(limit) = self.setup.divergence_limit_deg {
             if self.out[i].status == Status::Valid && self.out[i].divergence_deg.is_some_and(|t| t <= limit) {
                 if self.check_path(i) {
@@ -378,7 +431,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
     /// Runs the path check of candidate `i` (once); whether it clears.
     fn check_path(&mut self, i: usize) -> bool {
         match self.out[i].path {
-            PathState::Clear => return true,
+            PathState::Clear | PathState::Promising => return true,
             PathState::Collides { .. } => return false,
             PathState::Unchecked => {}
         }
@@ -386,8 +439,13 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             return false;
         }
         self.path_checks += 1;
-        let verdict = (self.path)(&self.out[i].pose);
-        mark_path(&mut self.out[i], verdict)
+        match (self.path)(&self.out[i].pose) {
+            PathVerdict::Clear => {
+                self.out[i].path = PathState::Promising;
+                true
+            }
+            verdict => mark_path(&mut self.out[i], verdict),
+        }
     }
 
     /// The coarse grid, nearest the interpolated posture first: directions
@@ -408,7 +466,8 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
                     if self.full() {
                         return;
                     }
-                    let p = Params { phi, gap, swivel: swivel_star + TAU * s as f64 / SWIVELS as f64, shift: 0.0 };
+                    let swivel = swivel_star + self.side * TAU * s as f64 / SWIVELS as f64;
+                    let p = Params { phi, gap, swivel, tilt: 0.0 };
                     let (goal, sols) = self.solve(ik, &p);
                     for a in sols {
                         self.add(&a, goal, Some(p));
@@ -482,8 +541,8 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
                 match k {
                     0 => q.phi += sign * step,
                     1 => q.gap = (q.gap + sign * step).clamp(0.0, 1.0),
-                    2 => q.swivel += sign * step,
-                    _ => q.shift += sign * step,
+                    2 => q.swivel += self.side * sign * step,
+                    _ => q.tilt = (q.tilt + sign * step).clamp(-MAX_TILT, MAX_TILT),
                 }
                 let (goal, sols) = self.solve(ik, &q);
                 // The elbow branch nearest the centre's: the same family.
@@ -505,6 +564,77 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         None
     }
 
+    /// The last, finest stage: a compass search in the four joint angles
+    /// themselves from the [`POLISH_CENTRES`] most stable postures whose path
+    /// clears, steps halving from [`POLISH_STEP_DEG`]. The descriptions above
+    /// reach every side of the obstacle; this settles the optimum between
+    /// them to a degree.
+    fn polish(&mut self) {
+        // The polish has a path-check budget of its own.
+        self.path_checks = 0;
+        let mut order: Vec<usize> = (0..self.out.len())
+            .filter(|&i| matches!(self.out[i].path, PathState::Promising | PathState::Clear))
+            .collect();
+        order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
+        let arm = self.setup.arm;
+        // The axes of the model DOFs and their pairwise diagonals, both
+        // senses: a valley along two joints at once is walked too.
+        // The elbow task keeps the forearm at q*'s flexion: only the shoulder moves.
+        let n = match self.setup.point {
+            TaskPoint::Hand => arm.dofs.len().min(4),
+            TaskPoint::Elbow => arm.dofs.len().min(4) - 1,
+        };
+        let mut probe_dirs: Vec<[f64; 4]> = Vec::new();
+        for k in 0..n {
+            for sign in [1.0, -1.0] {
+                let mut d = [0.0; 4];
+                d[k] = sign;
+                probe_dirs.push(d);
+            }
+        }
+        for k in 0..n {
+            for l in k + 1..n {
+                for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+                    let mut d = [0.0; 4];
+                    d[k] = a;
+                    d[l] = b;
+                    probe_dirs.push(d);
+                }
+            }
+        }
+        for &c in order.iter().take(POLISH_CENTRES) {
+            let mut best = c;
+            let mut step = POLISH_STEP_DEG;
+            while step >= POLISH_MIN_STEP_DEG {
+                let mut moved = true;
+                while moved {
+                    moved = false;
+                    let here = objective(&self.out[best]);
+                    'probes: for dir in &probe_dirs {
+                        if self.setup.expired() {
+                            self.cut = true;
+                        }
+                        if self.full() {
+                            return;
+                        }
+                        let mut pose = self.out[best].pose.clone();
+                        for (k, &d) in arm.dofs.iter().enumerate() {
+                            pose[d] += dir[k] * step;
+                        }
+                        let goal = self.out[best].target;
+                        let i = self.add_pose(pose, goal, None);
+                        if self.out[i].status == Status::Valid && objective(&self.out[i]) < here && self.check_path(i) {
+                            best = i;
+                            moved = true;
+                            break 'probes;
+                        }
+                    }
+                }
+                step *= 0.5;
+            }
+        }
+    }
+
     /// Without the closed form: the ring of targets reached by damped least
     /// squares, later gaps warm-started from the previous solution.
     fn fallback(&mut self) {
@@ -521,7 +651,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
                 if self.full() {
                     return;
                 }
-                let goal = self.goal(&Params { phi, gap, swivel: 0.0, shift: 0.0 });
+                let goal = self.goal(&Params { phi, gap, swivel: 0.0, tilt: 0.0 });
                 let (pose, _) =
                     solve_ik(sk, self.setup.arm, self.setup.point, &seed, self.setup.q_star, &goal, &mut frames);
                 seed.copy_from_slice(&pose);

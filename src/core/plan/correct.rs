@@ -47,6 +47,8 @@ impl Planner<'_> {
             divergence_limit_deg: opts.divergence_limit_deg,
             deadline: opts.deadline,
         };
+        // The check outlives borrows of the planner's own state.
+        let levers = self.levers.clone();
         let mut check = PathCheck::new(
             sk,
             arm,
@@ -58,8 +60,9 @@ impl Planner<'_> {
             &self.samples,
             t_col,
             SAME_TIME_FRACTION * self.span,
+            &levers,
         );
-        let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose| check.check(pose));
+        let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose| check.quick(pose));
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);
         self.counters.queries += check.queries;
         let cands = search.candidates;

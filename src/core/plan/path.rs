@@ -14,6 +14,7 @@ use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
 use crate::core::kinematics::{forward_into, forward_subtree, Frames};
+use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton};
 use crate::core::spline::Spline;
 
@@ -28,6 +29,29 @@ pub const PATH_CHECK_GRID: usize = 16;
 /// and continuous verification certifies the full clearance only where the
 /// samples leave it room to step. A tenth is a few steps of a fast arm.
 pub const PATH_MARGIN_FRACTION: f64 = 0.1;
+
+/// Halvings of a time step the continuous certificate may make before it
+/// calls the path uncertain (1/256 of a grid step).
+const CERTIFY_DEPTH: usize = 8;
+
+/// Largest |velocity| of DOF `d` of `spline` over `[ta, tb]`, degrees per second.
+fn max_speed(spline: &Spline, d: usize, ta: f64, tb: f64) -> f64 {
+    let times = spline.times();
+    let mut seg = spline.segment_at(ta);
+    let mut m: f64 = 0.0;
+    loop {
+        let (s0, s1) = (times[seg], times[seg + 1]);
+        let (u0, u1) = ((ta.max(s0) - s0), (tb.min(s1) - s0));
+        if u1 > u0 {
+            m = m.max(spline.max_speed_between(seg, d, u0, u1));
+        }
+        if s1 >= tb || seg + 2 >= times.len() {
+            break;
+        }
+        seg += 1;
+    }
+    m
+}
 
 /// What inserting a candidate would do to the path.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +95,10 @@ pub struct PathCheck<'a> {
     key_times: Vec<f64>,
     key_values: Vec<Vec<f64>>,
     slot: usize,
+    /// The animation before the correction (for the other DOFs' speeds).
+    spline: Spline,
+    /// Per limb and DOF: the lever-arm bound of verification.
+    levers: &'a [Vec<f64>],
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// Scratch.
@@ -96,6 +124,7 @@ impl<'a> PathCheck<'a> {
         samples: &[f64],
         t_col: f64,
         same: f64,
+        levers: &'a [Vec<f64>],
     ) -> Self {
         let pairs: Vec<Pair> = pairs
             .iter()
@@ -129,6 +158,8 @@ impl<'a> PathCheck<'a> {
             times.push((t_slot + (hi - t_slot) * f, true));
         }
         times.push((t_slot, true));
+        times.sort_by(|a, b| a.0.total_cmp(&b.0));
+        times.dedup_by(|a, b| a.0 == b.0);
         let mut this = Self {
             sk,
             arm,
@@ -145,6 +176,8 @@ impl<'a> PathCheck<'a> {
             key_times,
             key_values,
             slot,
+            spline: spline.clone(),
+            levers,
             queries: 0,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
@@ -156,8 +189,15 @@ impl<'a> PathCheck<'a> {
             forward_into(sk, &q, &mut f);
             let mut c = Vec::new();
             capsules_into(sk, &f, &mut c);
-            let hits: Vec<bool> =
-                (0..this.pairs.len()).map(|p| this.collides(this.pairs[p], &c, this.clearance)).collect();
+            let hits: Vec<bool> = (0..this.pairs.len())
+                .map(|p| {
+                    let pair = this.pairs[p];
+                    pair_distance_lower_bound(&pair, &c, this.obstacles) < this.clearance && {
+                        this.queries += 1;
+                        pair_separation(&pair, &c, this.obstacles) < this.clearance
+                    }
+                })
+                .collect();
             this.poses.push(q);
             this.frames.push(f);
             this.caps.push(c);
@@ -166,74 +206,192 @@ impl<'a> PathCheck<'a> {
         this
     }
 
-    /// Whether a pair is closer than `threshold`, bounding boxes first.
-    fn collides(&mut self, pair: Pair, caps: &[Capsule], threshold: f64) -> bool {
-        if pair_distance_lower_bound(&pair, caps, self.obstacles) >= threshold {
-            return false;
-        }
-        self.queries += 1;
-        pair_separation(&pair, caps, self.obstacles) < threshold
-    }
-
-    /// The verdict on inserting `pose` (a full pose; only the arm's model
-    /// DOFs are read) at the via point.
-    pub fn check(&mut self, pose: &[f64]) -> PathVerdict {
-        let sk = self.sk;
+    /// A quick, necessary condition of [`PathCheck::check`] for the search:
+    /// the arm against the corrected obstacle only, at the instants between
+    /// the neighbouring keyframes, no certificate. A `Collides` here is a
+    /// `Collides` of the full check; a `Clear` still needs it.
+    pub fn quick(&mut self, pose: &[f64]) -> PathVerdict {
         let arm = self.arm;
         self.key_values[self.slot] = arm.dofs.iter().map(|&d| pose[d]).collect();
         let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
         let trial = Spline::interpolate(&self.key_times, &values);
-        let mut arm_q = vec![0.0; arm.dofs.len()];
+        for i in 0..self.times.len() {
+            let (t, between) = self.times[i];
+            if !between || t == self.t_slot {
+                continue;
+            }
+            self.place(&trial, i, t);
+            let threshold = self.clearance * (1.0 + PATH_MARGIN_FRACTION);
+            for p in 0..self.pairs.len() {
+                let pair = self.pairs[p];
+                if pair.other != self.other {
+                    continue;
+                }
+                let d = self.lower_bound(pair, threshold);
+                if d < threshold {
+                    return PathVerdict::Collides { reason: self.hit_reason(pair, d, t), reduces: false };
+                }
+            }
+        }
+        PathVerdict::Clear
+    }
+
+    /// The verdict on inserting `pose` (a full pose; only the arm's model
+    /// DOFs are read) at the via point: first at the instants checked (with
+    /// [`PATH_MARGIN_FRACTION`] away from the via point), then — only for a
+    /// path that passes there — certified in continuous time between them,
+    /// as step 9 will verify it, so that a chosen via point is not followed
+    /// by a second correction of the same contact.
+    pub fn check(&mut self, pose: &[f64]) -> PathVerdict {
+        let arm = self.arm;
+        self.key_values[self.slot] = arm.dofs.iter().map(|&d| pose[d]).collect();
+        let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
+        let trial = Spline::interpolate(&self.key_times, &values);
         let (mut corrected_before, mut corrected_after) = (0usize, 0usize);
         let mut first: Option<String> = None;
         let mut new_collision = false;
+        // Per instant and pair: a lower bound of the distance, or None where
+        // the pair may collide (it did before the correction).
+        let mut bounds: Vec<Vec<Option<f64>>> = Vec::with_capacity(self.times.len());
         for i in 0..self.times.len() {
             let (t, between) = self.times[i];
-            trial.eval_into(t, &mut arm_q);
-            self.work_pose.copy_from_slice(&self.poses[i]);
-            for (k, &d) in arm.dofs.iter().enumerate() {
-                self.work_pose[d] = arm_q[k];
-            }
-            self.work_frames.clone_from(&self.frames[i]);
-            forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
-            self.work_caps.clone_from(&self.caps[i]);
-            for &l in &arm.limbs {
-                let limb = &sk.limbs[l];
-                self.work_caps[l] = Capsule::of(limb, &self.work_frames.joint[limb.joint]);
-            }
+            self.place(&trial, i, t);
             let threshold =
                 if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
+            let mut row = Vec::with_capacity(self.pairs.len());
             for p in 0..self.pairs.len() {
                 let pair = self.pairs[p];
-                let caps = std::mem::take(&mut self.work_caps);
-                let hit = self.collides(pair, &caps, threshold);
-                let d = if hit { pair_separation(&pair, &caps, self.obstacles) } else { 0.0 };
-                self.work_caps = caps;
+                let d = self.lower_bound(pair, threshold);
+                let hit = d < threshold;
                 let corrected = between && pair.other == self.other;
                 if corrected {
                     corrected_before += usize::from(self.before[i][p]);
                     corrected_after += usize::from(hit);
                 }
-                if hit && (corrected || !self.before[i][p]) {
+                let checked = corrected || !self.before[i][p];
+                if hit && checked {
                     new_collision |= !corrected;
                     if first.is_none() {
-                        first = Some(format!(
-                            "on the path: {} within {:.4} m of {} at t {:.3} s",
-                            sk.limbs[pair.limb].name,
-                            d,
-                            self.name(&pair.other),
-                            t
-                        ));
+                        first = Some(self.hit_reason(pair, d, t));
                     }
+                }
+                row.push(checked.then_some(d));
+            }
+            bounds.push(row);
+        }
+        if let Some(reason) = first {
+            return PathVerdict::Collides { reason, reduces: !new_collision && corrected_after < corrected_before };
+        }
+        for p in 0..self.pairs.len() {
+            for i in 0..self.times.len() - 1 {
+                let (Some(da), Some(db)) = (bounds[i][p], bounds[i + 1][p]) else { continue };
+                let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
+                if let Some((t, d)) = self.certify(&trial, self.pairs[p], (ta, da), (tb, db), CERTIFY_DEPTH) {
+                    let reason = self.hit_reason(self.pairs[p], d, t);
+                    return PathVerdict::Collides { reason, reduces: false };
                 }
             }
         }
-        match first {
-            None => PathVerdict::Clear,
-            Some(reason) => {
-                PathVerdict::Collides { reason, reduces: !new_collision && corrected_after < corrected_before }
-            }
+        PathVerdict::Clear
+    }
+
+    /// Whether a pair keeps clearance between two instants (`None`), else
+    /// where it may not: bisection of the Lipschitz certificate down to
+    /// `depth` halvings.
+    fn certify(
+        &mut self,
+        trial: &Spline,
+        pair: Pair,
+        (ta, da): (f64, f64),
+        (tb, db): (f64, f64),
+        depth: usize,
+    ) -> Option<(f64, f64)> {
+        if certified_between(da, db, self.travel(trial, pair, ta, tb), self.clearance) {
+            return None;
         }
+        let tm = 0.5 * (ta + tb);
+        self.place_at(trial, tm);
+        let dm = self.lower_bound(pair, self.clearance);
+        if dm < self.clearance || depth == 0 {
+            return Some((tm, dm));
+        }
+        self.certify(trial, pair, (ta, da), (tm, dm), depth - 1)
+            .or_else(|| self.certify(trial, pair, (tm, dm), (tb, db), depth - 1))
+    }
+
+    /// Bound on how far any point of the pair's limbs travels between `ta`
+    /// and `tb`: per DOF its largest speed there (the arm's from the trial
+    /// spline, the rest from the animation) times its lever arm.
+    fn travel(&self, trial: &Spline, pair: Pair, ta: f64, tb: f64) -> f64 {
+        let arm = self.arm;
+        let mut total = 0.0;
+        for d in 0..self.sk.dof_count {
+            let speed = match arm.dofs.iter().position(|&x| x == d) {
+                Some(k) => max_speed(trial, k, ta, tb),
+                None => max_speed(&self.spline, d, ta, tb),
+            }
+            .to_radians();
+            let mut lever = self.levers[pair.limb][d];
+            if let Other::Limb(b) = pair.other {
+                lever += self.levers[b][d];
+            }
+            total += lever * speed;
+        }
+        total * (tb - ta)
+    }
+
+    /// Sets the scratch capsules to the trial at checked instant `i`.
+    fn place(&mut self, trial: &Spline, i: usize, t: f64) {
+        let sk = self.sk;
+        let arm = self.arm;
+        let mut arm_q = [0.0; 4];
+        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
+        self.work_pose.copy_from_slice(&self.poses[i]);
+        for (k, &d) in arm.dofs.iter().enumerate() {
+            self.work_pose[d] = arm_q[k];
+        }
+        self.work_frames.clone_from(&self.frames[i]);
+        forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
+        self.work_caps.clone_from(&self.caps[i]);
+        for &l in &arm.limbs {
+            let limb = &sk.limbs[l];
+            self.work_caps[l] = Capsule::of(limb, &self.work_frames.joint[limb.joint]);
+        }
+    }
+
+    /// Sets the scratch capsules to the trial at any time.
+    fn place_at(&mut self, trial: &Spline, t: f64) {
+        let sk = self.sk;
+        let arm = self.arm;
+        self.spline.eval_into(t, &mut self.work_pose);
+        let mut arm_q = [0.0; 4];
+        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
+        for (k, &d) in arm.dofs.iter().enumerate() {
+            self.work_pose[d] = arm_q[k];
+        }
+        forward_into(sk, &self.work_pose, &mut self.work_frames);
+        capsules_into(sk, &self.work_frames, &mut self.work_caps);
+    }
+
+    /// A lower bound of the pair's distance at the scratch capsules: the
+    /// bounding-box bound when it already clears `threshold`, else exact.
+    fn lower_bound(&mut self, pair: Pair, threshold: f64) -> f64 {
+        let lb = pair_distance_lower_bound(&pair, &self.work_caps, self.obstacles);
+        if lb >= threshold {
+            return lb;
+        }
+        self.queries += 1;
+        pair_separation(&pair, &self.work_caps, self.obstacles)
+    }
+
+    fn hit_reason(&self, pair: Pair, d: f64, t: f64) -> String {
+        format!(
+            "on the path: {} within {:.4} m of {} at t {:.3} s",
+            self.sk.limbs[pair.limb].name,
+            d.max(-1.0),
+            self.name(&pair.other),
+            t
+        )
     }
 
     fn name(&self, other: &Other) -> &str {

@@ -25,7 +25,7 @@ const SCORE_TIE: f64 = 1e-12;
 const WORST_DIVERGENCE_DEG: f64 = 90.0;
 
 /// At most this many ranked candidates get a path check at selection.
-const PATH_CHECKS: usize = 24;
+const PATH_CHECKS: usize = 160;
 
 /// A path-length normaliser never below this (m·kg^½): keeps the blend
 /// finite when every candidate sits on q* itself.
@@ -52,7 +52,12 @@ pub fn rank(cands: &[Candidate], rule: Rule, path: &mut dyn FnMut(usize) -> f64)
 }
 
 /// [`rank`] over a given set of candidates.
-pub fn rank_among(cands: &[Candidate], valid: Vec<usize>, rule: Rule, path: &mut dyn FnMut(usize) -> f64) -> Vec<usize> {
+pub fn rank_among(
+    cands: &[Candidate],
+    valid: Vec<usize>,
+    rule: Rule,
+    path: &mut dyn FnMut(usize) -> f64,
+) -> Vec<usize> {
     let stability = |i: usize| theta(&cands[i]) / WORST_DIVERGENCE_DEG;
     match rule.divergence_limit_deg {
         // The first acceptable in generation order, then the rest by stability.
@@ -118,7 +123,10 @@ impl Planner<'_> {
         check: &mut PathCheck,
     ) -> Option<usize> {
         if let Some(i) = search.accepted {
-            return Some(i);
+            let verdict = check.check(&search.candidates[i].pose);
+            if mark_path(&mut search.candidates[i], verdict) {
+                return Some(i);
+            }
         }
         let opts = &self.scene.options;
         let rule = Rule { caution: opts.caution, divergence_limit_deg: opts.divergence_limit_deg };
@@ -128,7 +136,7 @@ impl Planner<'_> {
             let verdict = match cands[i].path {
                 PathState::Clear => return Some(i),
                 PathState::Collides { .. } => continue,
-                PathState::Unchecked => check.check(&cands[i].pose),
+                PathState::Unchecked | PathState::Promising => check.check(&cands[i].pose),
             };
             if mark_path(&mut cands[i], verdict) {
                 return Some(i);
