@@ -680,6 +680,7 @@ components:
             interval: [0.47368421052631576, 0.5789473684210527]
             selected: 1
             divergence_deg: 39.423290883741636
+            candidates_evaluated: 2
             candidates:
               - pose: { r_shoulder: [12.83994031598304, 11.725313833654909, -1.0051620852003575], r_elbow: [68.26007945137513, 0.0], r_wrist: [0.0, 0.0] }
                 status: collides
@@ -1128,7 +1129,7 @@ components:
       description: One correction — the dominant collision and the candidates weighed for it.
       type: object
       additionalProperties: false
-      required: [time, arm, limb, obstacle, task, interval, selected, divergence_deg, candidates]
+      required: [time, arm, limb, obstacle, task, interval, selected, divergence_deg, candidates, candidates_evaluated]
       properties:
         time: { type: number, description: 'TCol, seconds: the centre of the collision interval, where the via point goes.' }
         arm: { type: string }
@@ -1138,6 +1139,10 @@ components:
         interval: { $ref: '#/components/schemas/Interval' }
         selected: { type: integer, minimum: 0, description: 'Index into `candidates` of the chosen posture.' }
         divergence_deg: { type: number, minimum: 0, maximum: 90, description: 'Divergence of the chosen posture, degrees.' }
+        candidates_evaluated:
+          type: integer
+          minimum: 0
+          description: "Number of candidate postures generated and checked for this correction, also with `include_candidates: false` (with `divergence_limit_deg`, up to the first acceptable one)."
         candidates:
           description: "Every candidate weighed (empty with `include_candidates: false`)."
           type: array
@@ -1150,7 +1155,9 @@ components:
         pose:
           description: The arm's joints at this candidate, degrees.
           $ref: '#/components/schemas/Pose'
-        status: { enum: [valid, collides, joint_limit, too_far, path_collides] }
+        status:
+          enum: [valid, collides, joint_limit, too_far, path_collides]
+          description: "`valid`: within limits, clear, within proximity, and — for it and every candidate more stable than the chosen one — its insertion keeps the path clear; `path_collides`: valid by itself, but inserted it leaves the arm touching the obstacle between its neighbouring keyframes or makes a new collision (the reason gives limb, distance and time)."
         reason: { type: string, description: Why it was discarded. }
         divergence_deg:
           description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless valid.

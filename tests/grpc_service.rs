@@ -175,7 +175,7 @@ fn proto_plan_json(p: &proto::Plan) -> Value {
                 json!({
                     "time": c.time, "arm": c.arm, "limb": c.limb, "obstacle": c.obstacle,
                     "task": name(proto::Task::try_from(c.task), "task"),
-                    "interval": interval(&c.interval), "selected": c.selected, "divergence_deg": c.divergence_deg,
+                    "interval": interval(&c.interval), "selected": c.selected, "divergence_deg": c.divergence_deg, "candidates_evaluated": c.candidates_evaluated,
                     "candidates": c.candidates.iter().map(|k| {
                         let mut m = Map::new();
                         m.insert("pose".into(), pose_out(&k.pose));

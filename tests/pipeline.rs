@@ -68,13 +68,18 @@ fn every_cylinder_scene_is_solved_by_the_most_stable_valid_candidate() {
                 .filter(|x| x["status"] == "valid")
                 .map(|x| x["divergence_deg"].as_f64().unwrap())
                 .fold(f64::INFINITY, f64::min);
-            // The selection prefers candidates whose insertion clears the
-            // local path, so it may be above the global minimum, but never
-            // an invalid one and never below it.
-            assert!(sel["divergence_deg"].as_f64().unwrap() >= best - 1e-12);
+            // The selection is the most stable valid candidate: every more
+            // stable posture was passed over because its path collides,
+            // and says so.
+            assert_eq!(sel["status"], "valid", "{sel}");
+            assert!((sel["divergence_deg"].as_f64().unwrap() - best).abs() < 1e-12, "{name}: {sel} vs {best}");
             for x in cands {
                 match x["status"].as_str().unwrap() {
                     "valid" => assert!(x["divergence_deg"].as_f64().is_some() && x["eigenvalues"].is_array()),
+                    "path_collides" => {
+                        assert!(x["divergence_deg"].as_f64().is_some(), "{x}");
+                        assert!(x["reason"].as_str().unwrap().starts_with("on the path: "), "{x}");
+                    }
                     "collides" | "joint_limit" | "too_far" => assert!(x["reason"].is_string(), "{x}"),
                     other => panic!("unknown status {other}"),
                 }

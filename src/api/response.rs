@@ -99,6 +99,8 @@ pub struct CorrectionOut {
     pub selected: usize,
     /// Divergence of the chosen posture, degrees.
     pub divergence_deg: f64,
+    /// Candidate postures generated and checked (also without `include_candidates`).
+    pub candidates_evaluated: usize,
     /// Every candidate weighed (empty without `include_candidates`).
     pub candidates: Vec<CandidateOut>,
 }
@@ -265,6 +267,7 @@ impl CorrectionOut {
             interval: c.interval,
             selected: c.selected,
             divergence_deg: c.divergence_deg,
+            candidates_evaluated: c.evaluated,
             candidates: c.candidates.iter().map(candidate).collect(),
         }
     }

@@ -114,7 +114,8 @@ def plan_as_json(p):
             "time": c["time"], "arm": c["arm"], "limb": c["limb"], "obstacle": c["obstacle"],
             "task": enum_name("TASK_", c["task"]),
             "interval": [c["interval"]["start"], c["interval"]["end"]],
-            "selected": c["selected"], "divergence_deg": c["divergence_deg"], "candidates": cands,
+            "selected": c["selected"], "divergence_deg": c["divergence_deg"],
+            "candidates_evaluated": c["candidates_evaluated"], "candidates": cands,
         })
     for u in d["unresolved"]:
         out["unresolved"].append({

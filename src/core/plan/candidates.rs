@@ -419,10 +419,11 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         let i = self.out.len() - 1;
         self.seen.insert(key, i);
         if let Some(limit) = self.setup.divergence_limit_deg {
-            if self.out[i].status == Status::Valid && self.out[i].divergence_deg.is_some_and(|t| t <= limit) {
-                if self.check_path(i) {
-                    self.accepted = Some(i);
-                }
+            if self.out[i].status == Status::Valid
+                && self.out[i].divergence_deg.is_some_and(|t| t <= limit)
+                && self.check_path(i)
+            {
+                self.accepted = Some(i);
             }
         }
         i

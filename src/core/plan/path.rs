@@ -283,8 +283,8 @@ impl<'a> PathCheck<'a> {
             return PathVerdict::Collides { reason, reduces: !new_collision && corrected_after < corrected_before };
         }
         for p in 0..self.pairs.len() {
-            for i in 0..self.times.len() - 1 {
-                let (Some(da), Some(db)) = (bounds[i][p], bounds[i + 1][p]) else { continue };
+            for (i, w) in bounds.windows(2).enumerate() {
+                let (Some(da), Some(db)) = (w[0][p], w[1][p]) else { continue };
                 let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
                 if let Some((t, d)) = self.certify(&trial, self.pairs[p], (ta, da), (tb, db), CERTIFY_DEPTH) {
                     let reason = self.hit_reason(self.pairs[p], d, t);

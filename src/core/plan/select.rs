@@ -133,6 +133,9 @@ impl Planner<'_> {
         let cands = &mut search.candidates;
         let ranked = rank(cands, rule, &mut |i| self.path_length(arm_index, &cands[i].pose, t_col, spline));
         for &i in ranked.iter().take(PATH_CHECKS) {
+            if self.expired() {
+                return None;
+            }
             let verdict = match cands[i].path {
                 PathState::Clear => return Some(i),
                 PathState::Collides { .. } => continue,

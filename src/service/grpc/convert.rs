@@ -377,6 +377,7 @@ fn correction(c: &CorrectionOut) -> proto::Correction {
         interval: interval(c.interval),
         selected: index(c.selected),
         divergence_deg: c.divergence_deg,
+        candidates_evaluated: index(c.candidates_evaluated),
         candidates: c
             .candidates
             .iter()
