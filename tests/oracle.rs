@@ -1,4 +1,4 @@
-//! Oracle for the choice of via posture (paper section 4.2; SPEC section 3
+//! Oracle for the choice of via posture (paper section 4.2; docs/contract.md §3
 //! steps 5–7): for every correction the planner makes on the example
 //! scenes against an obstacle, a brute-force search over the corrected
 //! arm's four model DOFs finds the most stable valid posture — the smallest

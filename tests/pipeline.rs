@@ -1,5 +1,5 @@
 //! Pipeline tests on the example scenes and on random scenes: what the
-//! planner promises (SPEC section 3), checked from the outside.
+//! planner promises (docs/contract.md §3), checked from the outside.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query;

@@ -1,4 +1,4 @@
-//! The JSON contract (SPEC sections 2, 4, 5): request shapes, their
+//! The JSON contract (docs/contract.md §2, §4, §5): request shapes, their
 //! validation into core types, and the answers of plan, batch, mobility and
 //! skeletons. Shared by the CLI and the HTTP service; knows nothing of
 //! either (no HTTP, no async).
@@ -45,7 +45,7 @@ const TASK_POINTS: [&str; 2] = ["hand", "elbow"];
 // Answers
 // ---------------------------------------------------------------------------
 
-/// Answer of `POST /v1/mobility` (SPEC section 5).
+/// Answer of `POST /v1/mobility` (docs/contract.md §5).
 #[derive(Debug, Clone, Serialize)]
 pub struct MobilityResponse {
     /// `joint.dof` names in matrix order.
@@ -61,7 +61,7 @@ pub struct MobilityResponse {
     /// Unit vectors, `eigenvectors[i]` for `eigenvalues[i]`.
     pub eigenvectors: [[f64; 3]; 3],
     /// `axis`, `plane` or `sphere`.
-    pub ellipsoid: &'static str,
+    pub ellipsoid: crate::core::mobility::Ellipsoid,
     /// v₁, the minor (least mobile) axis.
     pub preferred_axis: [f64; 3],
     /// v₃, only for a plane.
@@ -260,7 +260,7 @@ impl Engine {
             mobility: rows(&|i, k| m.w[(i, k)], 3, 3),
             eigenvalues: m.eigenvalues,
             eigenvectors: m.eigenvectors.map(|v| arr(&v)),
-            ellipsoid: m.ellipsoid.as_str(),
+            ellipsoid: m.ellipsoid,
             preferred_axis: arr(&m.eigenvectors[0]),
             plane_normal: (m.ellipsoid == crate::core::mobility::Ellipsoid::Plane).then(|| arr(&m.eigenvectors[2])),
             positions: Positions {

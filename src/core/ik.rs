@@ -411,16 +411,7 @@ mod tests {
         q
     }
 
-    /// Deterministic pseudo-random numbers (xorshift).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::core::testing::Rng;
 
     #[test]
     fn reached_hand_positions_are_the_targets_by_forward_kinematics() {

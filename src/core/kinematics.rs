@@ -1,4 +1,4 @@
-//! Forward kinematics and point Jacobians (SPEC section 2; paper equation 3).
+//! Forward kinematics and point Jacobians (docs/contract.md §2; paper equation 3).
 //!
 //! A joint's world transform is `parent · Translate(offset) · R` with
 //! `R = Rot(axis1, q1) · Rot(axis2, q2) · Rot(axis3, q3)`. Poses are vectors

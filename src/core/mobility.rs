@@ -1,4 +1,4 @@
-//! The mobility model (paper section 3.2, equations 1–8; SPEC section 3 step 6).
+//! The mobility model (paper section 3.2, equations 1–8; docs/contract.md §3 step 6).
 //!
 //! For an arm's model DOFs q (shoulder DOFs plus elbow flexion, in radians):
 //! the inertia matrix `I(q) = Σ Aᵢᵀ mᵢ Aᵢ + Bᵢᵀ Dᵢ Bᵢ` (equations 7–8) over the
@@ -23,14 +23,14 @@ use crate::core::kinematics::{point_jacobian_column, Frames};
 use crate::core::skeleton::{Arm, Skeleton};
 use nalgebra::{DMatrix, Dyn, Matrix3, Matrix3x4, Matrix4, OMatrix, Point3, SymmetricEigen, Vector3, U3};
 
-/// Ellipsoid-shape tolerance τ (SPEC section 3 step 6): two eigenvalues
+/// Ellipsoid-shape tolerance τ (docs/contract.md §3 step 6): two eigenvalues
 /// closer than τ·λ₃ count as equal. 5% is well above numerical noise and
 /// below the differences that change the predicted posture visibly.
 pub const TAU: f64 = 0.05;
 
 /// Singular values of I below this fraction of the largest count as zero in
 /// the pseudo-inverse: a stretched arm's twist moves no mass in the rod
-/// model, making I singular (SPEC section 3 step 6).
+/// model, making I singular (docs/contract.md §3 step 6).
 pub const PINV_RELATIVE_CUTOFF: f64 = 1e-9;
 
 /// Which point of the arm the mobility is computed for (paper section 3.1).
@@ -43,16 +43,6 @@ pub enum TaskPoint {
     Elbow,
 }
 
-impl TaskPoint {
-    /// The contract's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TaskPoint::Hand => "hand",
-            TaskPoint::Elbow => "elbow",
-        }
-    }
-}
-
 /// Shape of the mobility ellipsoid and what it prefers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -63,17 +53,6 @@ pub enum Ellipsoid {
     Plane,
     /// A distinct smallest eigenvalue: its eigenvector v₁ is preferred.
     Axis,
-}
-
-impl Ellipsoid {
-    /// The contract's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Ellipsoid::Sphere => "sphere",
-            Ellipsoid::Plane => "plane",
-            Ellipsoid::Axis => "axis",
-        }
-    }
 }
 
 /// The mobility of an arm at a pose for one task point.
@@ -278,7 +257,7 @@ pub fn sorted_eigen(w: &Matrix3<f64>) -> ([f64; 3], [Vector3<f64>; 3]) {
     (vals, vecs)
 }
 
-/// Ellipsoid shape from ascending eigenvalues (SPEC section 3 step 6).
+/// Ellipsoid shape from ascending eigenvalues (docs/contract.md §3 step 6).
 pub fn classify(l: &[f64; 3]) -> Ellipsoid {
     let [l1, l2, l3] = *l;
     if l3 - l1 <= TAU * l3 {
@@ -317,16 +296,7 @@ mod tests {
     use crate::core::limits::Limits;
     use crate::core::skeleton::{builtin, Skeleton, SkeletonSpec};
 
-    /// Deterministic pseudo-random numbers for test poses (xorshift).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::core::testing::Rng;
 
     fn random_pose(sk: &Skeleton, rng: &mut Rng) -> Vec<f64> {
         let mut q = vec![0.0; sk.dof_count];

@@ -9,3 +9,5 @@ pub mod plan;
 pub mod scene;
 pub mod skeleton;
 pub mod spline;
+#[cfg(test)]
+mod testing;

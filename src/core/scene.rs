@@ -1,5 +1,5 @@
 //! A validated planning problem: skeleton, keyframes, obstacles, options
-//! (SPEC section 2). Built by the request layer (`crate::api`), which owns
+//! (docs/contract.md §2). Built by the request layer (`crate::api`), which owns
 //! the JSON shapes and their validation; the pipeline trusts it.
 
 use crate::core::collision::Obstacle;
@@ -18,7 +18,7 @@ pub struct Keyframe {
     pub given: Vec<usize>,
 }
 
-/// Planner options (SPEC section 2, "Options"). [`Options::default`] is
+/// Planner options (docs/contract.md §2, "Options"). [`Options::default`] is
 /// the one place their defaults are written: the request layer fills every
 /// option a client leaves out from it.
 #[derive(Debug, Clone)]

@@ -1,5 +1,5 @@
 //! Keyframe interpolation: per DOF, a C2 cubic spline through the keyframes,
-//! clamped to zero velocity at both ends (SPEC section 3 step 1; paper
+//! clamped to zero velocity at both ends (docs/contract.md §3 step 1; paper
 //! section 4.1, "a classical cubic spline scheme"). With two keyframes this
 //! is the smoothstep `3s² − 2s³`, whose bell-shaped speed profile is the one
 //! Abend et al. observed (paper section 2).

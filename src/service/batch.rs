@@ -1,5 +1,5 @@
 //! What a batch is on both transports — `POST /v1/plan/batch` and
-//! `viapoint.v1.Planner/PlanBatch` (SPEC sections 4 and 6): the envelope's
+//! `viapoint.v1.Planner/PlanBatch` (docs/contract.md §4, §6): the envelope's
 //! rules, and the fan-out of its items onto the worker pool.
 //!
 //! Each transport parses its own envelope (JSON values, protobuf messages),

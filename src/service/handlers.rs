@@ -1,4 +1,4 @@
-//! The endpoints (SPEC sections 4 and 5).
+//! The endpoints (docs/contract.md §4, §5).
 //!
 //! Every computation — parsing and validating a body, planning, mobility,
 //! serialising the answer — runs on the worker pool; the handlers only

@@ -1,4 +1,4 @@
-//! The HTTP/JSON service (SPEC sections 4–6): the planning pipeline behind
+//! The HTTP/JSON service (docs/contract.md §4–6): the planning pipeline behind
 //! axum, on a bounded blocking worker pool. The only module of the crate
 //! that knows HTTP, axum or tokio.
 //!

@@ -1,4 +1,4 @@
-//! The bounded worker pool (SPEC section 6).
+//! The bounded worker pool (docs/contract.md §6).
 //!
 //! Planning is CPU-bound and takes milliseconds to seconds, so it never
 //! runs on the async runtime's threads: `workers` long-lived OS threads

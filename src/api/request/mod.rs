@@ -1,4 +1,4 @@
-//! The request shapes of the JSON contract (SPEC section 2) and how raw
+//! The request shapes of the JSON contract (docs/contract.md §2) and how raw
 //! bytes become them, with the JSON path and a plain reason on every error.
 //!
 //! Bytes are read twice (module `parse`). The first pass only checks that the
@@ -96,7 +96,7 @@ pub struct KeyframeSpec {
     pub pose: BTreeMap<String, Vec<f64>>,
 }
 
-/// Planner options in JSON form (SPEC section 2); every field optional.
+/// Planner options in JSON form (docs/contract.md §2); every field optional.
 /// An absent field takes its value from [`crate::core::scene::Options::default`].
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, expecting = "an options object")]

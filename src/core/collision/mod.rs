@@ -42,7 +42,7 @@ pub struct Pair {
     pub other: Other,
 }
 
-/// Every pair the planner checks (SPEC section 3 step 2): each arm limb
+/// Every pair the planner checks (docs/contract.md §3 step 2): each arm limb
 /// against each obstacle and, with self-collision, the non-adjacent limbs.
 pub fn pairs(sk: &Skeleton, obstacle_count: usize, self_collision: bool) -> Vec<Pair> {
     let mut v = Vec::new();

@@ -16,7 +16,7 @@ use std::collections::HashMap;
 // JSON form
 // ---------------------------------------------------------------------------
 
-/// An obstacle as clients send it (SPEC section 2).
+/// An obstacle as clients send it (docs/contract.md §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
@@ -31,7 +31,7 @@ pub struct ObstacleSpec {
     pub rotation: Option<[f64; 4]>,
 }
 
-/// Obstacle geometry (SPEC section 2); every size in metres.
+/// Obstacle geometry (docs/contract.md §2); every size in metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum ShapeSpec {
@@ -100,7 +100,7 @@ impl std::fmt::Debug for Obstacle {
 }
 
 /// Quaternions within this relative distance of unit norm are normalised;
-/// farther ones are a client mistake (SPEC section 2: 1%).
+/// farther ones are a client mistake (docs/contract.md §2: 1%).
 const QUATERNION_NORM_TOLERANCE: f64 = 0.01;
 
 impl Obstacle {

@@ -1,5 +1,5 @@
 //! Step 3 of [`Skeleton::from_spec`](super::Skeleton::from_spec): the arms,
-//! the chains the mobility model moves (SPEC section 2). Each names its
+//! the chains the mobility model moves (docs/contract.md §2). Each names its
 //! joints and limbs, which must form a shoulder → elbow (→ wrist) chain, and
 //! no two arms share a joint.
 

@@ -1,6 +1,6 @@
 //! Step 2 of [`Skeleton::from_spec`](super::Skeleton::from_spec): the limbs.
 //! Each is a capsule carried by a known joint, with a mass, a centre of mass
-//! and an inertia tensor about it (SPEC section 2).
+//! and an inertia tensor about it (docs/contract.md §2).
 
 use super::spec::{InertiaSpec, LimbSpec};
 use super::{validate_name, vec3, Limb, MAX_LIMB_MASS_KG, MAX_LIMB_RADIUS_M};
@@ -61,7 +61,7 @@ pub(super) fn build(specs: &[LimbSpec], joint_names: &NameIndex, limits: &Limits
     e.finish_with(Limbs { limbs, names })
 }
 
-/// Inertia about the centre of mass in the joint frame (SPEC section 2).
+/// Inertia about the centre of mass in the joint frame (docs/contract.md §2).
 pub(super) fn inertia_tensor(
     e: &mut Errors,
     path: &str,

@@ -1,5 +1,5 @@
 //! Skeleton model: a tree of rotational joints carrying rigid capsule limbs
-//! (SPEC section 2; paper section 4.1: "a hierarchy of rotational joints each
+//! (docs/contract.md §2; paper section 4.1: "a hierarchy of rotational joints each
 //! having up to three DOFs limited to believable postures").
 //!
 //! [`SkeletonSpec`] is the JSON form, read and written with serde;
@@ -150,7 +150,7 @@ pub struct Limb {
     pub inertia: Matrix3<f64>,
 }
 
-/// A validated arm (SPEC section 2): the mobility model's chain.
+/// A validated arm (docs/contract.md §2): the mobility model's chain.
 #[derive(Debug, Clone)]
 pub struct Arm {
     /// Name.
@@ -179,7 +179,7 @@ pub struct Arm {
 }
 
 impl Skeleton {
-    /// Validates a JSON skeleton (every rule of SPEC section 2) against
+    /// Validates a JSON skeleton (every rule of docs/contract.md §2) against
     /// `limits`: its sizes, then the joint tree, the limbs, the arms, and
     /// finally the self-collision pairs. Each step reports every broken rule
     /// it finds; a step runs only when the ones before it passed.

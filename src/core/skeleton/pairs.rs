@@ -1,5 +1,5 @@
 //! Step 4 of [`Skeleton::from_spec`](super::Skeleton::from_spec): the limb
-//! pairs checked for self-collision (SPEC section 2).
+//! pairs checked for self-collision (docs/contract.md §2).
 
 use super::{Arm, Joint, Limb};
 

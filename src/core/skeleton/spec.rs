@@ -1,4 +1,4 @@
-//! The JSON form of a skeleton (SPEC section 2), read and written with serde.
+//! The JSON form of a skeleton (docs/contract.md §2), read and written with serde.
 //!
 //! Every struct refuses unknown fields, so a misspelt field (`mas` for
 //! `mass`) is reported at its own path with the fields that exist. The one
@@ -11,7 +11,7 @@ use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// A skeleton as clients send and receive it (SPEC section 2).
+/// A skeleton as clients send and receive it (docs/contract.md §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a skeleton object")]
 pub struct SkeletonSpec {

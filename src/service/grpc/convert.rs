@@ -308,15 +308,6 @@ fn ellipsoid(e: Ellipsoid) -> proto::Ellipsoid {
     }
 }
 
-fn ellipsoid_named(name: &str) -> proto::Ellipsoid {
-    match name {
-        "axis" => proto::Ellipsoid::Axis,
-        "plane" => proto::Ellipsoid::Plane,
-        "sphere" => proto::Ellipsoid::Sphere,
-        _ => proto::Ellipsoid::Unspecified,
-    }
-}
-
 fn index(i: usize) -> u32 {
     // Indices are bounded by the limits (candidates, corrections): far below u32::MAX.
     u32::try_from(i).unwrap_or(u32::MAX)
@@ -427,7 +418,7 @@ pub fn mobility(m: &MobilityResponse) -> proto::MobilityResponse {
         mobility: rows(&m.mobility),
         eigenvalues: m.eigenvalues.to_vec(),
         eigenvectors: m.eigenvectors.iter().map(|&v| vec3(v)).collect(),
-        ellipsoid: ellipsoid_named(m.ellipsoid) as i32,
+        ellipsoid: ellipsoid(m.ellipsoid) as i32,
         preferred_axis: Some(vec3(m.preferred_axis)),
         plane_normal: m.plane_normal.map(vec3),
         positions: Some(proto::Positions {
