@@ -99,6 +99,9 @@ pub struct PathCheck<'a> {
     spline: Spline,
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
+    /// Per interval between checked instants and per limb: the speed bound
+    /// (m/s) its points get from the DOFs outside the arm's model.
+    other_speeds: Vec<Vec<f64>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// Scratch.
@@ -178,11 +181,21 @@ impl<'a> PathCheck<'a> {
             slot,
             spline: spline.clone(),
             levers,
+            other_speeds: Vec::new(),
             queries: 0,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
         };
+        this.other_speeds = (0..this.times.len().saturating_sub(1))
+            .map(|i| {
+                let (ta, tb) = (this.times[i].0, this.times[i + 1].0);
+                let dof_speed: Vec<f64> = (0..sk.dof_count)
+                    .map(|d| if arm.dofs.contains(&d) { 0.0 } else { max_speed(spline, d, ta, tb).to_radians() })
+                    .collect();
+                levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect()
+            })
+            .collect();
         for i in 0..this.times.len() {
             let q = spline.eval(this.times[i].0);
             let mut f = Frames::new(sk);
@@ -282,12 +295,39 @@ impl<'a> PathCheck<'a> {
         if let Some(reason) = first {
             return PathVerdict::Collides { reason, reduces: !new_collision && corrected_after < corrected_before };
         }
+        // Per interval between checked instants, the limbs' speed bounds:
+        // the other DOFs' part is fixed, the arm's comes from the trial.
+        let speeds: Vec<Vec<f64>> = (0..self.times.len() - 1)
+            .map(|i| {
+                let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
+                let arm_speed: Vec<f64> =
+                    (0..arm.dofs.len()).map(|k| max_speed(&trial, k, ta, tb).to_radians()).collect();
+                (0..self.sk.limbs.len())
+                    .map(|l| {
+                        self.other_speeds[i][l]
+                            + arm.dofs.iter().zip(&arm_speed).map(|(&d, v)| self.levers[l][d] * v).sum::<f64>()
+                    })
+                    .collect()
+            })
+            .collect();
         for p in 0..self.pairs.len() {
+            let pair = self.pairs[p];
             for (i, w) in bounds.windows(2).enumerate() {
                 let (Some(da), Some(db)) = (w[0][p], w[1][p]) else { continue };
                 let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
-                if let Some((t, d)) = self.certify(&trial, self.pairs[p], (ta, da), (tb, db), CERTIFY_DEPTH) {
-                    let reason = self.hit_reason(self.pairs[p], d, t);
+                let speed = speeds[i][pair.limb] + if let Other::Limb(b) = pair.other { speeds[i][b] } else { 0.0 };
+                if let Some((t, d)) = self.certify(&trial, pair, speed, (ta, da), (tb, db), CERTIFY_DEPTH) {
+                    let reason = if d < self.clearance {
+                        self.hit_reason(pair, d, t)
+                    } else {
+                        format!(
+                            "on the path: {} not certified clear of {} near t {:.3} s ({:.4} m there)",
+                            self.sk.limbs[pair.limb].name,
+                            self.name(&pair.other),
+                            t,
+                            d
+                        )
+                    };
                     return PathVerdict::Collides { reason, reduces: false };
                 }
             }
@@ -297,16 +337,18 @@ impl<'a> PathCheck<'a> {
 
     /// Whether a pair keeps clearance between two instants (`None`), else
     /// where it may not: bisection of the Lipschitz certificate down to
-    /// `depth` halvings.
+    /// `depth` halvings, `speed` bounding the pair's points' speed (m/s)
+    /// over the whole interval.
     fn certify(
         &mut self,
         trial: &Spline,
         pair: Pair,
+        speed: f64,
         (ta, da): (f64, f64),
         (tb, db): (f64, f64),
         depth: usize,
     ) -> Option<(f64, f64)> {
-        if certified_between(da, db, self.travel(trial, pair, ta, tb), self.clearance) {
+        if certified_between(da, db, speed * (tb - ta), self.clearance) {
             return None;
         }
         let tm = 0.5 * (ta + tb);
@@ -315,29 +357,8 @@ impl<'a> PathCheck<'a> {
         if dm < self.clearance || depth == 0 {
             return Some((tm, dm));
         }
-        self.certify(trial, pair, (ta, da), (tm, dm), depth - 1)
-            .or_else(|| self.certify(trial, pair, (tm, dm), (tb, db), depth - 1))
-    }
-
-    /// Bound on how far any point of the pair's limbs travels between `ta`
-    /// and `tb`: per DOF its largest speed there (the arm's from the trial
-    /// spline, the rest from the animation) times its lever arm.
-    fn travel(&self, trial: &Spline, pair: Pair, ta: f64, tb: f64) -> f64 {
-        let arm = self.arm;
-        let mut total = 0.0;
-        for d in 0..self.sk.dof_count {
-            let speed = match arm.dofs.iter().position(|&x| x == d) {
-                Some(k) => max_speed(trial, k, ta, tb),
-                None => max_speed(&self.spline, d, ta, tb),
-            }
-            .to_radians();
-            let mut lever = self.levers[pair.limb][d];
-            if let Other::Limb(b) = pair.other {
-                lever += self.levers[b][d];
-            }
-            total += lever * speed;
-        }
-        total * (tb - ta)
+        self.certify(trial, pair, speed, (ta, da), (tm, dm), depth - 1)
+            .or_else(|| self.certify(trial, pair, speed, (tm, dm), (tb, db), depth - 1))
     }
 
     /// Sets the scratch capsules to the trial at checked instant `i`.
