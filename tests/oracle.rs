@@ -73,13 +73,6 @@ use viapoint::core::spline::Spline;
 /// The planner's selection may be this much less stable than the oracle's.
 const TOLERANCE_DEG: f64 = 2.0;
 
-/// Corrections where the planner is known to stop further from the
-/// brute-force optimum than [`TOLERANCE_DEG`], with the bound it keeps.
-/// Cy (both arms): the search settles 2.5° above the optimum, which needs
-/// the elbow some 7° more flexed and the hand 9 cm higher at once — a
-/// direction the local refinement does not walk. Listed here so the gap is
-/// visible and cannot grow unnoticed; removing an entry is the goal.
-const KNOWN_GAPS: &[(&str, usize, f64)] = &[("cy_left.json", 0, 3.0), ("cy_right.json", 0, 3.0)];
 /// The oracle's own accuracy: a valid posture of the planner more stable
 /// than the oracle's best by more than this means the search missed it.
 const ORACLE_ACCURACY_DEG: f64 = 1.0;
@@ -1409,13 +1402,9 @@ fn the_planner_picks_the_most_stable_valid_via_posture_within_two_degrees() {
                         failures.push(format!("{tag}: the oracle's own best posture fails the rules: {why}"));
                     }
                     excesses.push(planner_theta - b.theta);
-                    let tolerance = KNOWN_GAPS
-                        .iter()
-                        .find(|(name, k, _)| tag.starts_with(name) && tag.ends_with(&format!("correction {k}")))
-                        .map_or(TOLERANCE_DEG, |g| g.2);
-                    if planner_theta > b.theta + tolerance {
+                    if planner_theta > b.theta + TOLERANCE_DEG {
                         failures.push(format!(
-                            "{tag} ({}): planner θ {planner_theta:.3}° > oracle best {:.3}° + {tolerance}° \
+                            "{tag} ({}): planner θ {planner_theta:.3}° > oracle best {:.3}° + {TOLERANCE_DEG}° \
                              (oracle posture {}, planner posture {})",
                             c["task"].as_str().unwrap_or("?"),
                             b.theta,

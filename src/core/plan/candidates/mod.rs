@@ -18,7 +18,8 @@
 //! is coarse to fine and bounded: a grid of [`DIRECTIONS`] × [`GAPS`] ×
 //! [`SWIVELS`] nearest the interpolated posture first, then a compass
 //! search (halving steps) from the [`REFINE_CENTERS`] most stable valid
-//! postures, at most [`CANDIDATE_BUDGET`] candidates in all. With a
+//! postures and a joint-space polish, at most [`CANDIDATE_BUDGET`]
+//! candidates in all. With a
 //! divergence limit it stops at the first acceptable candidate.
 //!
 //! Each candidate is checked, cheapest test first: DOF limits, collisions of
@@ -85,8 +86,10 @@ const POLISH_MIN_STEP_DEG: f64 = 0.5;
 const REFINE_LEVELS: usize = 3;
 
 /// Most candidates weighed for one correction: the coarse grid (at most
-/// 12 × 2 × 6 × 2 elbow branches) and the refinement together.
-pub const CANDIDATE_BUDGET: usize = 600;
+/// 12 × 2 × 6 × 2 elbow branches), the refinement and the polish together.
+/// Below about 600 the polish is cut short on the paper's scenes (Cy ends
+/// 2.9° rather than 0.1° from the optimum).
+pub const CANDIDATE_BUDGET: usize = 800;
 
 /// Most path checks of each search stage (each re-interpolates the arm
 /// over the animation and certifies it): the refinement's centres and

@@ -121,11 +121,12 @@ impl Generator<'_, '_, '_> {
         None
     }
 
-    /// The last, finest stage: a compass search in the four joint angles
+    /// The last, finest stage: a pattern search in the four joint angles
     /// themselves from the [`POLISH_CENTRES`] most stable postures whose path
-    /// clears, steps halving from [`POLISH_STEP_DEG`]. The descriptions above
-    /// reach every side of the obstacle; this settles the optimum between
-    /// them to a degree.
+    /// clears, over every neighbour on the joint grid (so a valley along
+    /// several joints at once is walked too), steps halving from
+    /// [`POLISH_STEP_DEG`]. The descriptions above reach every side of the
+    /// obstacle; this settles the optimum between them to a degree.
     pub(super) fn polish(&mut self) {
         // The polish has a path-check budget of its own.
         self.path_checks = 0;
@@ -134,31 +135,25 @@ impl Generator<'_, '_, '_> {
             .collect();
         order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
         let arm = self.setup.arm;
-        // The axes of the model DOFs and their pairwise diagonals, both
-        // senses: a valley along two joints at once is walked too.
         // The elbow task keeps the forearm at q*'s flexion: only the shoulder moves.
         let n = match self.setup.point {
             TaskPoint::Hand => arm.dofs.len().min(4),
             TaskPoint::Elbow => arm.dofs.len().min(4) - 1,
         };
-        let mut probe_dirs: Vec<[f64; 4]> = Vec::new();
-        for k in 0..n {
-            for sign in [1.0, -1.0] {
+        // Every neighbour of the 3ⁿ − 1 about a posture (axes, then pairs,
+        // triples, all four), fewest joints first.
+        let mut probe_dirs: Vec<[f64; 4]> = (1..3usize.pow(n as u32))
+            .map(|code| {
                 let mut d = [0.0; 4];
-                d[k] = sign;
-                probe_dirs.push(d);
-            }
-        }
-        for k in 0..n {
-            for l in k + 1..n {
-                for (a, b) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-                    let mut d = [0.0; 4];
-                    d[k] = a;
-                    d[l] = b;
-                    probe_dirs.push(d);
+                let mut c = code;
+                for x in d.iter_mut().take(n) {
+                    *x = [0.0, 1.0, -1.0][c % 3];
+                    c /= 3;
                 }
-            }
-        }
+                d
+            })
+            .collect();
+        probe_dirs.sort_by_key(|d| d.iter().filter(|x| **x != 0.0).count());
         for &c in order.iter().take(POLISH_CENTRES) {
             let mut best = c;
             let mut step = POLISH_STEP_DEG;
