@@ -214,7 +214,9 @@ fn collisions_between_samples_are_found_and_corrected_at_their_centre() {
     let c = &p["corrections"][0];
     assert_eq!(c["obstacle"], "Cy");
     let (a, b) = (c["interval"][0].as_f64().unwrap(), c["interval"][1].as_f64().unwrap());
-    assert!(b - a > 0.1, "the contact's extent is found, not just its first instant: {a}..{b}");
+    // The scan walks on from the first instant in steps of 1/32 of the
+    // sample interval: an extent of more than one step shows it did.
+    assert!(b - a > 1.0 / 32.0, "the contact's extent is found, not just its first instant: {a}..{b}");
     assert!((c["time"].as_f64().unwrap() - 0.5 * (a + b)).abs() < 1e-12);
 }
 
