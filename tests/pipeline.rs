@@ -142,27 +142,30 @@ fn the_unsolvable_scene_reports_keyframe_collides() {
 
 #[test]
 fn divergence_limit_takes_the_first_acceptable_candidate() {
+    // The paper offers the limit for "time and precision constraints":
+    // generation stops at the first candidate at or under it whose path
+    // clears, and the answer says how many were made.
     let mut req = example_value("cy_right");
     let free = plan_json(&req.to_string());
-    let cands = free["corrections"][0]["candidates"].as_array().unwrap().clone();
-    // A limit that the first valid candidate misses but a later one meets.
-    let valid: Vec<(usize, f64)> = cands
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c["status"] == "valid")
-        .map(|(i, c)| (i, c["divergence_deg"].as_f64().unwrap()))
-        .collect();
-    assert!(valid.len() >= 2);
-    let limit = valid.iter().map(|v| v.1).fold(f64::INFINITY, f64::min).max(valid[0].1 - 1e-6).min(89.0);
+    let free_count = free["corrections"][0]["candidates_evaluated"].as_u64().unwrap();
+    let limit = 20.0;
     req["options"] = serde_json::json!({ "divergence_limit_deg": limit });
     let limited = plan_json(&req.to_string());
+    assert_eq!(limited["status"], "collision_free");
     let c = &limited["corrections"][0];
+    let cands = c["candidates"].as_array().unwrap();
     let sel = c["selected"].as_u64().unwrap() as usize;
-    let first_ok = valid.iter().find(|v| v.1 <= limit).unwrap().0;
-    // Either the first acceptable one, or (when its insertion does not clear
-    // the local path) a later acceptable one: never an earlier valid one.
-    assert!(c["candidates"][sel]["divergence_deg"].as_f64().unwrap() <= limit + 1e-12);
-    assert!(sel >= first_ok, "selected {sel}, first acceptable {first_ok}");
+    let count = c["candidates_evaluated"].as_u64().unwrap();
+    assert_eq!(cands.len() as u64, count);
+    assert_eq!(sel + 1, cands.len(), "generation stopped at the chosen one");
+    assert!(count < free_count, "{count} evaluated with the limit, {free_count} without");
+    assert_eq!(cands[sel]["status"], "valid");
+    assert!(cands[sel]["divergence_deg"].as_f64().unwrap() <= limit);
+    // Every earlier candidate was not acceptable: invalid, over the limit, or its path collides.
+    for x in &cands[..sel] {
+        let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= limit;
+        assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
+    }
 }
 
 #[test]
