@@ -7,8 +7,8 @@
 //! the penetration depth. A limb is a capsule: its segment in world
 //! coordinates and its radius.
 //!
-//! - [`obstacle`] — obstacles as clients send them, validated into parry shapes;
-//! - [`capsule`] — limb capsules and their queries;
+//! - `obstacle` — obstacles as clients send them, validated into parry shapes;
+//! - `capsule` — limb capsules and their queries;
 //! - this file — the checked pairs and what a limb can hit.
 
 mod capsule;

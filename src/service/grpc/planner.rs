@@ -5,7 +5,7 @@
 //! RESOURCE_EXHAUSTED at once), and runs the conversion from protobuf, the
 //! engine and the conversion back on a worker. Batch items go through the
 //! same envelope check and fan-out as HTTP batch items
-//! ([`batch`](crate::service::batch)); stream scenes share the workers alike.
+//! ([`batch`]); stream scenes share the workers alike.
 
 use super::convert;
 use super::proto::{self, planner_server::Planner};

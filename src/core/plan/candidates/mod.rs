@@ -272,7 +272,7 @@ struct Ring {
 /// Builds and checks the candidates of one correction. `path` is the quick
 /// judge of the path a candidate's insertion makes (see
 /// [`crate::core::plan::path::PathCheck::quick`]); it is called only for
-/// candidates valid by themselves, at most [`PATH_CHECK_BUDGET`] times a stage.
+/// candidates valid by themselves, at most `PATH_CHECK_BUDGET` (120) times a stage.
 pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64]) -> PathVerdict) -> Search {
     let mut g = Generator::new(setup, counters, path);
     match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
