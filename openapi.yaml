@@ -1160,13 +1160,13 @@ components:
           description: "`valid`: within limits, clear, within proximity, and — for it and every candidate more stable than the chosen one — its insertion keeps the path clear; `path_collides`: valid by itself, but inserted it leaves the arm touching the obstacle between its neighbouring keyframes or makes a new collision (the reason gives limb, distance and time)."
         reason: { type: string, description: Why it was discarded. }
         divergence_deg:
-          description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless valid.
+          description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless the posture is valid by itself (`valid` or `path_collides`).
           type: [number, 'null']
         ellipsoid:
-          description: Shape of the mobility ellipsoid; `null` unless valid.
+          description: Shape of the mobility ellipsoid; `null` unless the posture is valid by itself (`valid` or `path_collides`).
           enum: [axis, plane, sphere, null]
         eigenvalues:
-          description: Eigenvalues of W, ascending, 1/kg; `null` unless valid.
+          description: Eigenvalues of W, ascending, 1/kg; `null` unless the posture is valid by itself (`valid` or `path_collides`).
           oneOf:
             - type: 'null'
             - type: array
