@@ -311,9 +311,10 @@ fn nearest_within(deg: f64, (lo, hi): (f64, f64), near: f64) -> Option<f64> {
 
 /// Angles this close outside a limit (degrees) count as on it: rounding of
 /// a posture exactly at a limit.
-const LIMIT_SLACK_DEG: f64 = 1e-9;
+pub const LIMIT_SLACK_DEG: f64 = 1e-9;
 
-fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
+/// A unit vector perpendicular to `n`.
+pub fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
     let helper = if n.x.abs() < 0.9 * n.norm() { Vector3::x() } else { Vector3::y() };
     n.cross(&helper).normalize()
 }

@@ -19,7 +19,7 @@
 //! singular pose only the regular form is right. `inertia` and `jacobian`
 //! are still reported in joint coordinates, the ones the contract names.
 
-use crate::core::kinematics::{point_jacobian_column, Frames};
+use crate::core::kinematics::Frames;
 use crate::core::skeleton::{Arm, Skeleton};
 use nalgebra::{DMatrix, Dyn, Matrix3, Matrix3x4, Matrix4, OMatrix, Point3, SymmetricEigen, Vector3, U3};
 
@@ -89,11 +89,8 @@ pub fn task_point(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -
 /// The Jacobian (3×n, per radian) of a task point over the arm's model DOFs.
 pub fn jacobian(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> OMatrix<f64, U3, Dyn> {
     let (p, carrier) = task_point(sk, arm, frames, point);
-    let mut j = OMatrix::<f64, U3, Dyn>::zeros(arm.dofs.len());
-    for (c, &d) in arm.dofs.iter().enumerate() {
-        j.set_column(c, &point_jacobian_column(sk, frames, carrier, &p, d));
-    }
-    j
+    let j4 = jacobian_in(sk, &joint_columns(sk, arm, frames), carrier, &p);
+    OMatrix::<f64, U3, Dyn>::from_fn(arm.dofs.len(), |r, c| j4[(r, c)])
 }
 
 /// The arm's inertia matrix I(q) (equations 4–8) over its model DOFs, in

@@ -47,20 +47,18 @@ impl Planner<'_> {
             divergence_limit_deg: opts.divergence_limit_deg,
             deadline: opts.deadline,
         };
-        // The check outlives borrows of the planner's own state.
-        let levers = self.levers.clone();
         let mut check = PathCheck::new(
             sk,
             arm,
             &self.scene.obstacles,
-            &self.pairs,
+            &arm_pairs,
             iv.pair.other,
             opts.clearance,
             spline,
             &self.samples,
             t_col,
             SAME_TIME_FRACTION * self.span,
-            &levers,
+            &self.levers,
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose| check.quick(pose));
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);

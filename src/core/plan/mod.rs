@@ -69,16 +69,6 @@ pub fn plan(scene: &Scene) -> Outcome {
     Planner::new(scene).run()
 }
 
-/// A keyframe while planning.
-#[derive(Debug, Clone)]
-struct Key {
-    time: f64,
-    pose: Vec<f64>,
-    correction: Option<usize>,
-    /// The joints an input keyframe named; `None` when inserted.
-    given: Option<Vec<usize>>,
-}
-
 /// A collision given up on: the pair, the span of time it covers (grown
 /// as later detections of the same contact overlap it) and why.
 #[derive(Debug, Clone, Copy)]
@@ -141,11 +131,11 @@ impl<'a> Planner<'a> {
 
     fn run(mut self) -> Outcome {
         let opts = &self.scene.options;
-        let mut keys: Vec<Key> = self
+        let mut keys: Vec<PlannedKey> = self
             .scene
             .keyframes
             .iter()
-            .map(|k| Key { time: k.time, pose: k.pose.clone(), correction: None, given: Some(k.given.clone()) })
+            .map(|k| PlannedKey { time: k.time, pose: k.pose.clone(), correction: None, given: Some(k.given.clone()) })
             .collect();
         self.mark_colliding_keyframes(&self.scene.keyframes);
 
@@ -230,7 +220,7 @@ impl<'a> Planner<'a> {
                 }
                 None => {
                     let at = keys.partition_point(|k| k.time < t_col);
-                    keys.insert(at, Key { time: t_col, pose, correction: Some(index), given: None });
+                    keys.insert(at, PlannedKey { time: t_col, pose, correction: Some(index), given: None });
                     inserted += 1;
                 }
             }
@@ -266,13 +256,9 @@ impl<'a> Planner<'a> {
         let verdict = if unresolved.is_empty() { Verdict::CollisionFree } else { Verdict::Unresolved };
         let warnings = warnings::limit_overshoots(self.sk, &spline);
         let frames = opts.include_frames.then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
-        let keyframes = keys
-            .into_iter()
-            .map(|k| PlannedKey { time: k.time, pose: k.pose, given: k.given, correction: k.correction })
-            .collect();
         Outcome {
             verdict,
-            keyframes,
+            keyframes: keys,
             corrections,
             unresolved,
             warnings,
@@ -319,7 +305,7 @@ fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
     a.0 <= b.1 && b.0 <= a.1
 }
 
-fn build_spline(keys: &[Key]) -> Spline {
+fn build_spline(keys: &[PlannedKey]) -> Spline {
     let times: Vec<f64> = keys.iter().map(|k| k.time).collect();
     let poses: Vec<&[f64]> = keys.iter().map(|k| k.pose.as_slice()).collect();
     Spline::interpolate(&times, &poses)

@@ -114,7 +114,8 @@ impl<'a> PathCheck<'a> {
     /// The check for a via point at `t_col` on `spline` (the animation before
     /// the correction), over the animation's `samples` and a grid about the
     /// via point. Keyframes within `same` seconds of `t_col` are replaced
-    /// rather than added to.
+    /// rather than added to. `pairs` are the checked pairs that involve the
+    /// arm: only they can change.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         sk: &'a Skeleton,
@@ -129,11 +130,7 @@ impl<'a> PathCheck<'a> {
         same: f64,
         levers: &'a [Vec<f64>],
     ) -> Self {
-        let pairs: Vec<Pair> = pairs
-            .iter()
-            .copied()
-            .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
-            .collect();
+        let pairs = pairs.to_vec();
         let knots = spline.times();
         let mut key_times: Vec<f64> = knots.to_vec();
         let slot = match key_times.iter().position(|t| (t - t_col).abs() <= same) {
@@ -219,15 +216,20 @@ impl<'a> PathCheck<'a> {
         this
     }
 
+    /// The arm's model DOFs re-interpolated with `pose` (a full pose) at the
+    /// via point.
+    fn trial(&mut self, pose: &[f64]) -> Spline {
+        self.key_values[self.slot] = self.arm.dofs.iter().map(|&d| pose[d]).collect();
+        let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
+        Spline::interpolate(&self.key_times, &values)
+    }
+
     /// A quick, necessary condition of [`PathCheck::check`] for the search:
     /// the arm against the corrected obstacle only, at the instants between
     /// the neighbouring keyframes, no certificate. A `Collides` here is a
     /// `Collides` of the full check; a `Clear` still needs it.
     pub fn quick(&mut self, pose: &[f64]) -> PathVerdict {
-        let arm = self.arm;
-        self.key_values[self.slot] = arm.dofs.iter().map(|&d| pose[d]).collect();
-        let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
-        let trial = Spline::interpolate(&self.key_times, &values);
+        let trial = self.trial(pose);
         for i in 0..self.times.len() {
             let (t, between) = self.times[i];
             if !between || t == self.t_slot {
@@ -257,9 +259,7 @@ impl<'a> PathCheck<'a> {
     /// by a second correction of the same contact.
     pub fn check(&mut self, pose: &[f64]) -> PathVerdict {
         let arm = self.arm;
-        self.key_values[self.slot] = arm.dofs.iter().map(|&d| pose[d]).collect();
-        let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
-        let trial = Spline::interpolate(&self.key_times, &values);
+        let trial = self.trial(pose);
         let (mut corrected_before, mut corrected_after) = (0usize, 0usize);
         let mut first: Option<String> = None;
         let mut new_collision = false;

@@ -22,7 +22,7 @@ const SCORE_TIE: f64 = 1e-12;
 
 /// Divergence of the worst kind (degrees), used for a valid candidate that
 /// has none recorded: a line's angle to a line is at most 90°.
-const WORST_DIVERGENCE_DEG: f64 = 90.0;
+pub const WORST_DIVERGENCE_DEG: f64 = 90.0;
 
 /// At most this many ranked candidates get a path check at selection.
 const PATH_CHECKS: usize = 160;
@@ -115,7 +115,7 @@ impl Planner<'_> {
     /// contact is shorter and nothing new is hit): the loop then corrects
     /// what remains. `None` when there is neither.
     pub(super) fn select(
-        &mut self,
+        &self,
         search: &mut Search,
         arm_index: usize,
         t_col: f64,

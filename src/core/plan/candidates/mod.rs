@@ -37,10 +37,11 @@ mod search;
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair, Target,
 };
-use crate::core::ik::{solve_ik, ArmAngles, ArmIk};
+use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk, LIMIT_SLACK_DEG};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::PathVerdict;
+use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -102,10 +103,6 @@ const SAME_POSTURE_DEG: f64 = 0.01;
 
 /// How far outside the obstacle's reach the surface-finding rays start (metres).
 const RAY_MARGIN: f64 = 0.01;
-
-/// Limits are compared with this slack (degrees) so that a posture exactly
-/// at a limit, after a round trip through radians, still counts as within.
-const LIMIT_SLACK_DEG: f64 = 1e-9;
 
 /// Fallback ring (no closed form): gaps as fractions of the band.
 const FALLBACK_RINGS: [f64; 3] = [0.25, 0.5, 0.8];
@@ -365,6 +362,16 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         self.out.len() >= CANDIDATE_BUDGET || self.accepted.is_some() || self.cut
     }
 
+    /// Whether the search must stop: the budget is spent, the first
+    /// acceptable candidate is found, or the deadline has passed (noted in
+    /// `cut`).
+    fn stop(&mut self) -> bool {
+        if self.setup.expired() {
+            self.cut = true;
+        }
+        self.full()
+    }
+
     /// The extremity target a description names: on the circle (shifted by
     /// `shift`) in direction `φ`, `gap` beyond the obstacle's surface.
     fn goal(&self, p: &Params) -> Point3<f64> {
@@ -559,7 +566,7 @@ pub fn mark_path(c: &mut Candidate, verdict: PathVerdict) -> bool {
 /// collisions by how deep, postures too far by how far (millimetres, offset
 /// past every valid one); limit breaks last.
 fn objective(c: &Candidate) -> f64 {
-    let theta = c.divergence_deg.unwrap_or(90.0);
+    let theta = c.divergence_deg.unwrap_or(WORST_DIVERGENCE_DEG);
     match c.status {
         Status::Valid => theta,
         Status::PathCollides => 100.0 + theta,
@@ -584,9 +591,4 @@ fn fallback_normal(approach: &Vector3<f64>) -> Vector3<f64> {
     let a = unit_or(*approach, Vector3::z);
     let y = Vector3::y();
     unit_or(y - a * a.dot(&y), || any_perpendicular(&a))
-}
-
-fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {
-    let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
-    n.cross(&helper).normalize()
 }

@@ -17,10 +17,7 @@ impl Generator<'_, '_, '_> {
             let phi = TAU * k as f64 / DIRECTIONS as f64;
             for &gap in &GAPS {
                 for s in alternating(SWIVELS) {
-                    if self.setup.expired() {
-                        self.cut = true;
-                    }
-                    if self.full() {
+                    if self.stop() {
                         return;
                     }
                     let swivel = swivel_star + self.side * TAU * s as f64 / SWIVELS as f64;
@@ -88,10 +85,7 @@ impl Generator<'_, '_, '_> {
         let here = objective(&self.out[from]);
         for (k, &step) in steps.iter().enumerate() {
             for sign in [1.0, -1.0] {
-                if self.setup.expired() {
-                    self.cut = true;
-                }
-                if self.full() {
+                if self.stop() {
                     return None;
                 }
                 let mut q = p;
@@ -163,10 +157,7 @@ impl Generator<'_, '_, '_> {
                     moved = false;
                     let here = objective(&self.out[best]);
                     'probes: for dir in &probe_dirs {
-                        if self.setup.expired() {
-                            self.cut = true;
-                        }
-                        if self.full() {
+                        if self.stop() {
                             return;
                         }
                         let mut pose = self.out[best].pose.clone();
@@ -197,10 +188,7 @@ impl Generator<'_, '_, '_> {
             let phi = TAU * k as f64 / DIRECTIONS as f64;
             seed.copy_from_slice(self.setup.q_star);
             for &gap in &FALLBACK_RINGS {
-                if self.setup.expired() {
-                    self.cut = true;
-                }
-                if self.full() {
+                if self.stop() {
                     return;
                 }
                 let goal = self.goal(&Params { phi, gap, swivel: 0.0, tilt: 0.0 });
