@@ -1,17 +1,20 @@
 //! Collision geometry: obstacles, limb capsules and the distance queries
-//! between them (docs/contract.md §3 step 2). Every distance comes from parry3d;
-//! this is the only module that touches parry, so an upgrade of it (0.26+
-//! moved from nalgebra to glam) stays local.
+//! between them (docs/contract.md §3 step 2). Distances to cylinders, balls
+//! and capsules are closed-form (`closed_form`); every other query comes
+//! from parry3d. This is the only module that touches parry, so an upgrade
+//! of it (0.26+ moved from nalgebra to glam) stays local.
 //!
 //! Distances are *signed*: positive is the gap between surfaces, negative
 //! the penetration depth. A limb is a capsule: its segment in world
 //! coordinates and its radius.
 //!
 //! - `obstacle` — obstacles as clients send them, validated into parry shapes;
+//! - `closed_form` — segment distances to cylinders, balls and capsules;
 //! - `capsule` — limb capsules and their queries;
 //! - this file — the checked pairs and what a limb can hit.
 
 mod capsule;
+mod closed_form;
 mod obstacle;
 
 pub use capsule::{capsules_into, Capsule};

@@ -3,6 +3,7 @@
 //! all by parry3d.
 
 use super::capsule::{aabb_gap, Capsule};
+use super::closed_form::Primitive;
 use crate::core::error::{Error, Errors};
 use crate::core::limits::Limits;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -91,6 +92,8 @@ pub struct Obstacle {
     hull: Capsule,
     /// A closed (watertight) mesh: containment counts as collision.
     closed_mesh: bool,
+    /// Cylinders, balls and capsules: the closed-form distance instead of GJK.
+    primitive: Option<Primitive>,
 }
 
 impl std::fmt::Debug for Obstacle {
@@ -175,7 +178,17 @@ impl Obstacle {
                 let iso = Isometry3::from_parts(Translation3::from(Vector3::from(s.position)), rot);
                 let aabb = shape.compute_aabb(&iso);
                 let hull = bounding_capsule(&s.shape, &shape, &iso);
-                out.push(Obstacle { id: s.id.clone(), shape, iso, aabb, hull, closed_mesh });
+                let primitive = match s.shape {
+                    // The hull of a ball or a capsule is the shape itself.
+                    ShapeSpec::Sphere { .. } | ShapeSpec::Capsule { .. } => {
+                        Some(Primitive::Round { a: hull.a, b: hull.b, radius: hull.r })
+                    }
+                    ShapeSpec::Cylinder { radius, half_height } => {
+                        Some(Primitive::Cylinder { iso, radius, half_height })
+                    }
+                    _ => None,
+                };
+                out.push(Obstacle { id: s.id.clone(), shape, iso, aabb, hull, closed_mesh, primitive });
             }
         }
         e.finish()?;
@@ -201,6 +214,15 @@ impl Obstacle {
     /// Enough wherever only "closer than clearance?" matters, and it skips
     /// the costly depth computation.
     pub fn separation(&self, cap: &Capsule) -> f64 {
+        if let Some(p) = &self.primitive {
+            let d = p.segment_distance(&cap.a, &cap.b);
+            return if d > 0.0 { d - cap.r } else { -cap.r };
+        }
+        self.separation_by_gjk(cap)
+    }
+
+    /// [`Obstacle::separation`] by parry's general query, for every shape.
+    fn separation_by_gjk(&self, cap: &Capsule) -> f64 {
         let seg = Segment::new(cap.a, cap.b);
         // `distance` supports every shape pair used here; an unsupported
         // pair would be a bug, answered conservatively as contact.
@@ -554,5 +576,51 @@ mod tests {
         let o =
             obstacle(r#"{"id":"s","shape":{"type":"sphere","radius":1},"position":[0,0,0],"rotation":[0,0,0,1.005]}"#);
         assert!((o.iso.rotation.norm() - 1.0).abs() < 1e-12);
+    }
+
+    /// How far parry's GJK distance strays from the exact one (metres).
+    const GJK_ACCURACY: f64 = 2e-5;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 2000, .. Default::default() })]
+        /// The closed forms and parry agree on the separation of a limb
+        /// from a cylinder, ball or capsule, rotated and placed at random:
+        /// to 1e-12 m for balls (parry's ball query is exact too), and to
+        /// [`GJK_ACCURACY`] for the others, the accuracy of parry's GJK
+        /// itself — on capsules, where the closed form *is* parry's exact
+        /// segment–segment routine, GJK is off by up to 1.1e-5 m (60,000
+        /// random cases). Against an exact, independent reference the
+        /// cylinder's closed form agrees to 1e-9 m (`closed_form` tests).
+        #[test]
+        fn closed_form_separation_agrees_with_gjk(
+            kind in 0usize..3,
+            radius in 0.01..0.4f64,
+            half_height in 0.01..0.8f64,
+            position in proptest::array::uniform3(-0.5..0.5f64),
+            axis in proptest::array::uniform3(-1.0..1.0f64),
+            angle in 0.0..3.2f64,
+            a in proptest::array::uniform3(-1.2..1.2f64),
+            b in proptest::array::uniform3(-1.2..1.2f64),
+            r in 0.0..0.1f64,
+        ) {
+            let shape = match kind {
+                0 => format!(r#"{{"type":"cylinder","radius":{radius},"half_height":{half_height}}}"#),
+                1 => format!(r#"{{"type":"sphere","radius":{radius}}}"#),
+                _ => format!(r#"{{"type":"capsule","radius":{radius},"half_height":{half_height}}}"#),
+            };
+            let q = UnitQuaternion::from_scaled_axis(Vector3::from(axis).normalize() * angle);
+            let q = q.quaternion();
+            let json = format!(
+                r#"{{"id":"o","shape":{shape},"position":{position:?},"rotation":[{},{},{},{}]}}"#,
+                q.i, q.j, q.k, q.w
+            );
+            let o = obstacle(&json);
+            proptest::prop_assert!(o.primitive.is_some());
+            let c = cap(a, b, r);
+            let closed = o.separation(&c);
+            let gjk = o.separation_by_gjk(&c);
+            let tolerance = if kind == 1 { 1e-12 } else { GJK_ACCURACY };
+            proptest::prop_assert!((closed - gjk).abs() <= tolerance, "closed form {closed} vs GJK {gjk}");
+        }
     }
 }
