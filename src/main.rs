@@ -7,6 +7,13 @@ use std::process::ExitCode;
 use viapoint::api::Engine;
 use viapoint::service::{self, Settings};
 
+/// mimalloc serves the worker threads' many short-lived allocations from
+/// per-thread pages and gives freed pages back to the system; the figures
+/// against the system allocator are in BENCHMARKS.md.
+#[cfg(feature = "mimalloc")]
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(name = "viapoint", version, about = "Collision-free keyframe animation of human arms, the way people move")]
 struct Cli {
