@@ -12,7 +12,7 @@ pub mod problem;
 pub mod request;
 pub mod response;
 
-pub use request::{parse_json, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
+pub use request::{parse_json, parse_json_within, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
 
 use crate::core::collision::Obstacle;
 use crate::core::error::{did_you_mean, Errors};
@@ -134,7 +134,7 @@ impl Engine {
     /// that is not an object, of the wrong shape, or with NaN, infinite or
     /// out-of-range numbers.
     pub fn parse<T: DeserializeOwned>(&self, body: &[u8]) -> Result<T, Problem> {
-        parse_json(body)
+        request::parse_json_within(body, &self.limits).map(|(v, _)| v)
     }
 
     /// Validates a plan request into a scene.

@@ -152,10 +152,13 @@ impl Ticket {
             // Held until the job returns or unwinds, whoever awaits it.
             let _admission = admission;
             drop(waiting);
-            let _busy = GaugeGuard::inc(&metrics.busy_workers);
+            let busy_gauge = GaugeGuard::inc(&metrics.busy_workers);
             busy.fetch_add(1, Ordering::SeqCst);
             let result = catch_unwind(AssertUnwindSafe(|| span.in_scope(job)));
             busy.fetch_sub(1, Ordering::SeqCst);
+            // Before the answer leaves: whoever reads the gauge after the
+            // answer sees this worker idle again.
+            drop(busy_gauge);
             // The caller may have gone away; its answer is then dropped.
             let _ = tx.send(result.map_err(|p| Panicked(panic_message(p))));
         });

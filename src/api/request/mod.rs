@@ -14,8 +14,9 @@
 
 mod obstacles;
 mod parse;
+pub mod scan;
 
-pub use parse::{from_value, parse_json};
+pub use parse::{from_value, parse_json, parse_json_within};
 
 use crate::core::collision::ObstacleSpec;
 use crate::core::skeleton::SkeletonSpec;
@@ -184,7 +185,8 @@ mod tests {
         assert_eq!(reason, "invalid type: array, expected a built-in skeleton's name (a string) or a skeleton object");
         let r: PlanRequest = parse_json(format!(r#"{{{KF},"skeleton":"adult-50th"}}"#).as_bytes()).unwrap();
         assert!(matches!(r.skeleton, Some(SkeletonRef::Name(n)) if n == "adult-50th"));
-        let r: PlanRequest = parse_json(format!(r#"{{{KF},"skeleton":null}}"#).as_bytes()).unwrap();
-        assert!(r.skeleton.is_none());
+        let (status, path, reason) = plan(&format!(r#"{{{KF},"skeleton":null}}"#));
+        assert_eq!((status, path.as_str()), (422, "skeleton"));
+        assert_eq!(reason, "null is not allowed here: leave the field out to take its default");
     }
 }

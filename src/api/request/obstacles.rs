@@ -272,7 +272,7 @@ mod tests {
             (r#"{"id":"a","shape":{"type":"cylindr","radius":1},"position":[0,0,0]}"#, "obstacles[0].shape.type", "unknown variant `cylindr`, expected one of `cylinder`, `sphere`, `box`, `capsule`, `convex`, `mesh`; did you mean 'cylinder'?"),
             (r#"{"id":"a","shape":{"radius":1},"position":[0,0,0]}"#, "obstacles[0].shape.type", "missing field `type`"),
             (r#"{"id":"a","shape":{"type":"capsule","radius":1},"position":[0,0,0]}"#, "obstacles[0].shape.half_height", "missing field `half_height`"),
-            (r#"{"id":"a","shape":{"type":"sphere","radius":1,"radius":2},"position":[0,0,0]}"#, "obstacles[0].shape", "duplicate field `radius`"),
+            (r#"{"id":"a","shape":{"type":"sphere","radius":1,"radius":2},"position":[0,0,0]}"#, "obstacles[0].shape.radius", "duplicate key `radius`"),
             (r#"{"id":"a","shape":{"type":"box","half_extents":[1,1]},"position":[0,0,0]}"#, "obstacles[0].shape.half_extents", "invalid length 2, expected an array of length 3"),
             (r#"{"id":"a","shape":{"type":"mesh","vertices":[[0,0,0]],"indices":[[0,0,-1]]},"position":[0,0,0]}"#, "obstacles[0].shape.indices[0][2]", "expected an integer from 0 to 4294967295"),
             (r#"{"id":"a","shape":"sphere","position":[0,0,0]}"#, "obstacles[0].shape", "expected a shape object with a `type`"),

@@ -1,11 +1,11 @@
 //! Raw bytes and JSON values into request shapes, every error with its
 //! JSON path and a reason in the words of JSON.
 
+use super::scan::{JsonType, Root, Scanned};
 use crate::api::problem::Problem;
 use crate::core::error::NOT_FINITE;
-use serde::de::{DeserializeOwned, Deserializer, MapAccess, SeqAccess, Visitor};
-use serde::Deserialize;
-use std::fmt;
+use crate::core::limits::Limits;
+use serde::de::DeserializeOwned;
 
 /// Parses a request body: JSON bytes holding one object, read into `T`.
 ///
@@ -15,12 +15,23 @@ use std::fmt;
 /// that has the wrong shape, or that has NaN, infinite or out-of-range
 /// numbers.
 pub fn parse_json<T: DeserializeOwned>(body: &[u8]) -> Result<T, Problem> {
-    let root = check_syntax(body)?;
+    parse_json_within(body, &Limits::default()).map(|(v, _)| v)
+}
+
+/// [`parse_json`] under `limits`, with what the first pass learnt of the
+/// answer's size (see [`scan`](super::scan)).
+///
+/// # Errors
+/// As [`parse_json`]; also 422 for a duplicate key, a `null` where the
+/// schema has none, and an array or object larger than the limits allow.
+pub fn parse_json_within<T: DeserializeOwned>(body: &[u8], limits: &Limits) -> Result<(T, Scanned), Problem> {
+    let scanned = check_syntax(body, limits)?;
+    let root = scanned.root.unwrap_or(JsonType::Null);
     if root != JsonType::Object {
         return Err(Problem::field("$", format!("the body must be a JSON object, got {}", root.described())));
     }
     let de = &mut serde_json::Deserializer::from_slice(body);
-    serde_path_to_error::deserialize(de).map_err(|err| {
+    let value = serde_path_to_error::deserialize(de).map_err(|err| {
         let path = err.path().to_string();
         let inner = err.into_inner();
         match inner.classify() {
@@ -29,7 +40,8 @@ pub fn parse_json<T: DeserializeOwned>(body: &[u8]) -> Result<T, Problem> {
             // array longer than its field allows.
             _ => Problem::field(path_or_root(&path), "too many elements: this array is longer than its field allows"),
         }
-    })
+    })?;
+    Ok((value, scanned))
 }
 
 /// Reads a JSON value (a batch element) into `T`, which reads objects.
@@ -46,15 +58,27 @@ pub fn from_value<T: DeserializeOwned>(v: serde_json::Value) -> Result<T, Proble
     serde_path_to_error::deserialize(v).map_err(|e| shape_problem(&e.path().to_string(), &e.inner().to_string()))
 }
 
-/// The syntax pass: the whole body is one JSON value and nothing else.
-/// Returns the value's type.
-fn check_syntax(body: &[u8]) -> Result<JsonType, Problem> {
+/// The first pass ([`scan`](super::scan)): the whole body is one JSON value
+/// and nothing else, and it keeps the rules every object and array must
+/// follow (no duplicate keys, `null` only where nullable, sizes within the
+/// limits). Returns what the pass learnt.
+pub(crate) fn check_syntax(body: &[u8], limits: &Limits) -> Result<Scanned, Problem> {
     let de = &mut serde_json::Deserializer::from_slice(body);
-    let result = serde_path_to_error::deserialize::<_, Skim>(&mut *de)
-        .map_err(|e| (path_or_root(&e.path().to_string()), e.into_inner()))
-        .and_then(|skim| de.end().map(|()| skim.0).map_err(|e| ("$".to_string(), e)));
+    let scan = Root::new(limits);
+    let mut track = serde_path_to_error::Track::new();
+    let read = scan.read(serde_path_to_error::Deserializer::new(&mut *de, &mut track));
+    let result = match read {
+        Ok(root) => de.end().map(|()| root).map_err(|e| ("$".to_string(), e)),
+        Err(e) => Err((path_or_root(&track.path().to_string()), e)),
+    };
     let (path, inner) = match result {
-        Ok(root) => return Ok(root),
+        Ok(root) => {
+            let (errors, scanned) = scan.finish(root);
+            if errors.is_empty() {
+                return Ok(scanned);
+            }
+            return Err(Problem::invalid(errors));
+        }
         Err(failure) => failure,
     };
     let msg = inner.to_string();
@@ -72,98 +96,6 @@ fn check_syntax(body: &[u8]) -> Result<JsonType, Problem> {
         }
     }
     Err(Problem::malformed(format!("the body is not valid JSON: {msg}")))
-}
-
-/// The type of a JSON value, for messages.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum JsonType {
-    Null,
-    Boolean,
-    Number,
-    String,
-    Array,
-    Object,
-}
-
-impl JsonType {
-    fn of(v: &serde_json::Value) -> Self {
-        use serde_json::Value as V;
-        match v {
-            V::Null => Self::Null,
-            V::Bool(_) => Self::Boolean,
-            V::Number(_) => Self::Number,
-            V::String(_) => Self::String,
-            V::Array(_) => Self::Array,
-            V::Object(_) => Self::Object,
-        }
-    }
-
-    fn described(self) -> &'static str {
-        match self {
-            Self::Null => "null",
-            Self::Boolean => "a boolean",
-            Self::Number => "a number",
-            Self::String => "a string",
-            Self::Array => "an array",
-            Self::Object => "an object",
-        }
-    }
-}
-
-/// Any JSON value, walked (so errors carry their path) and dropped; keeps
-/// only its type.
-struct Skim(JsonType);
-
-impl<'de> Deserialize<'de> for Skim {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(SkimVisitor)
-    }
-}
-
-struct SkimVisitor;
-
-impl<'de> Visitor<'de> for SkimVisitor {
-    type Value = Skim;
-
-    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("any JSON value")
-    }
-
-    fn visit_unit<E>(self) -> Result<Skim, E> {
-        Ok(Skim(JsonType::Null))
-    }
-
-    fn visit_bool<E>(self, _: bool) -> Result<Skim, E> {
-        Ok(Skim(JsonType::Boolean))
-    }
-
-    fn visit_i64<E>(self, _: i64) -> Result<Skim, E> {
-        Ok(Skim(JsonType::Number))
-    }
-
-    fn visit_u64<E>(self, _: u64) -> Result<Skim, E> {
-        Ok(Skim(JsonType::Number))
-    }
-
-    fn visit_f64<E>(self, _: f64) -> Result<Skim, E> {
-        Ok(Skim(JsonType::Number))
-    }
-
-    fn visit_str<E>(self, _: &str) -> Result<Skim, E> {
-        Ok(Skim(JsonType::String))
-    }
-
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Skim, A::Error> {
-        while seq.next_element::<Skim>()?.is_some() {}
-        Ok(Skim(JsonType::Array))
-    }
-
-    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Skim, A::Error> {
-        while map.next_key::<Skim>()?.is_some() {
-            map.next_value::<Skim>()?;
-        }
-        Ok(Skim(JsonType::Object))
-    }
 }
 
 /// A shape mistake (serde's message `msg` at `path`) as a 422.
