@@ -36,9 +36,16 @@ info:
     are for requests that cannot be understood.
 
     **Errors** are RFC 9457 problem details (`application/problem+json`)
-    everywhere, including unknown routes (404) and methods (405). Contract
-    violations (422) list the JSON path and reason of every bad field in
-    `errors`.
+    everywhere, including unknown routes (404) and methods (405), and
+    requests that are not HTTP/1.1 at all (400 `bad-http-request`, 431
+    `headers-too-large`, 414 `uri-too-long`, answered before any route).
+    Contract violations (422) list the JSON path and reason of every bad
+    field in `errors`.
+
+    **JSON, exactly.** A key appears at most once in any object of a
+    request (pose maps included); a duplicate is a 422 naming its path.
+    `null` is accepted only where a schema lists it (a joint's `parent`);
+    elsewhere it is a 422: leave an optional field out to take its default.
 
     **Capacity.** Plans compute on a bounded worker pool (one worker per
     core by default) behind a bounded queue; when both are full the answer
@@ -52,7 +59,9 @@ info:
 
     **Request ids.** Send `x-request-id` (1–128 visible ASCII characters)
     to have it in the service's logs; otherwise one is generated. Either
-    way it is echoed in the response.
+    way it is echoed in the response. On `/v1/*` an id outside that schema
+    is a 400 (`bad-request-id`); the operations routes, which do not
+    declare the header, replace it with a generated one.
   license:
     name: Apache-2.0
     identifier: Apache-2.0
@@ -331,6 +340,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/SkeletonList'
+        '400':
+          $ref: '#/components/responses/BadRequestId'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '405':
@@ -366,6 +377,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Skeleton'
+        '400':
+          $ref: '#/components/responses/BadRequestId'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '404':
@@ -493,10 +506,12 @@ components:
       name: x-request-id
       in: header
       required: false
-      description: Your id for this request (1–128 visible ASCII characters), logged and echoed; generated when absent.
+      description: Your id for this request (1–128 visible ASCII characters), logged and echoed; generated when absent. An id outside this schema is refused with 400 `bad-request-id` (the answer carries a generated id).
       schema:
         type: string
+        minLength: 1
         maxLength: 128
+        pattern: '^[!-~]+$'
       example: tick-1042/npc-7
 
   headers:
@@ -512,7 +527,7 @@ components:
 
   responses:
     BadRequest:
-      description: The body is not JSON (or could not be read).
+      description: The body is not JSON (or could not be read), or `x-request-id` is outside its schema (`bad-request-id`).
       content:
         application/problem+json:
           schema:
@@ -522,6 +537,17 @@ components:
             title: Malformed JSON
             status: 400
             detail: 'the body is not valid JSON: EOF while parsing a list at line 1 column 15'
+    BadRequestId:
+      description: '`x-request-id` is outside its schema (empty, over 128 characters, or not visible ASCII).'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+          example:
+            type: https://viapoint.dev/problems/bad-request-id
+            title: Bad request id
+            status: 400
+            detail: x-request-id must be 1 to 128 visible ASCII characters; got 129 bytes
     Unauthorized:
       description: Authentication is on and the bearer token is missing or wrong.
       headers:

@@ -12,7 +12,9 @@ pub mod problem;
 pub mod request;
 pub mod response;
 
-pub use request::{parse_json, parse_json_within, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
+pub use request::{
+    parse_json, parse_json_within, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef,
+};
 
 use crate::core::collision::Obstacle;
 use crate::core::error::{did_you_mean, Errors};

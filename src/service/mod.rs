@@ -14,6 +14,7 @@
 //! - [`auth`] — optional bearer token.
 //! - [`observe`] — request ids, spans, request metrics, internal-error logs.
 //! - [`metrics`] — the Prometheus registry.
+//! - [`protocol`] — hyper's automatic answers to unparsable requests, as problems.
 //! - [`server`] — connections (HTTP/1.1 and HTTP/2), timeouts, graceful shutdown, signals.
 //! - [`grpc`] — the gRPC services on the same port (see docs/grpc.md).
 //! - [`hooks`] — test-only fault injection (off by default).
@@ -33,6 +34,7 @@ pub mod hooks;
 pub mod metrics;
 pub mod observe;
 pub mod pool;
+pub mod protocol;
 pub mod server;
 pub mod settings;
 

@@ -1,26 +1,32 @@
 //! Per-request observability: the request id, the tracing span, the log
 //! line, the request metrics, and the one place internal errors are logged.
 //!
-//! The request id is the client's `x-request-id` when it sends a sane one
-//! (so a game server can follow its own ids through our logs), otherwise a
-//! fresh UUID; either way it is echoed in the response. Every log line of
+//! The request id is the client's `x-request-id` when it sends one (so a
+//! game server can follow its own ids through our logs), otherwise a fresh
+//! UUID; either way it is echoed in the response. On `/v1/*`, whose
+//! operations declare the header, an id the schema does not allow (empty,
+//! over 128 bytes, not visible ASCII) is a 400 `bad-request-id`, answered
+//! with a generated id; elsewhere (the operations routes, gRPC) it is
+//! replaced by a generated one. Every log line of
 //! the request, including the core's `debug!` lines on the worker thread,
 //! carries it through the `request` span.
 
+use crate::api::problem::Problem;
 use crate::service::app::AppState;
-use crate::service::errors::InternalDetail;
+use crate::service::errors::{ApiError, InternalDetail};
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderMap, HeaderName, HeaderValue};
 use axum::middleware::Next;
-use axum::response::Response;
+use axum::response::{IntoResponse, Response};
 use std::time::Instant;
 use tracing::{error, info, info_span, Instrument};
 
 /// The request id header, in and out.
 pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 
-/// Longest client-chosen request id honoured; longer ones are replaced, so
-/// a client cannot make every log line of its request kilobytes long.
+/// Longest client-chosen request id accepted; a longer one is a 400 over
+/// HTTP (replaced over gRPC), so a client cannot make every log line of its
+/// request kilobytes long.
 pub const MAX_REQUEST_ID_LEN: usize = 128;
 
 /// The id of one request, available to handlers as an extension.
@@ -28,6 +34,25 @@ pub const MAX_REQUEST_ID_LEN: usize = 128;
 pub struct RequestId(pub String);
 
 impl RequestId {
+    /// Why the client's `x-request-id` is not one the contract accepts (not
+    /// 1–128 visible ASCII characters); `None` when it is, or when none was sent.
+    pub fn refused(headers: &HeaderMap) -> Option<String> {
+        let v = headers.get(&X_REQUEST_ID)?.as_bytes();
+        if v.is_empty() || v.len() > MAX_REQUEST_ID_LEN {
+            return Some(format!(
+                "x-request-id must be 1 to {MAX_REQUEST_ID_LEN} visible ASCII characters; got {} bytes",
+                v.len()
+            ));
+        }
+        if !v.iter().all(u8::is_ascii_graphic) {
+            return Some(format!(
+                "x-request-id must be 1 to {MAX_REQUEST_ID_LEN} visible ASCII characters, without spaces or \
+                 control characters"
+            ));
+        }
+        None
+    }
+
     /// The client's id when it is 1–128 visible ASCII characters, else a new UUID.
     pub fn from_headers(headers: &HeaderMap) -> Self {
         headers
@@ -50,7 +75,14 @@ pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next
     let span = info_span!("request", id = %id.0, method = %method, route = %route);
     req.extensions_mut().insert(id.clone());
 
-    let mut res = next.run(req).instrument(span.clone()).await;
+    // On the routes that declare it (`/v1/*`), an id outside the schema is
+    // refused before any other work (the answer carries a generated id);
+    // the operations routes and gRPC calls replace it instead.
+    let refused = if route.starts_with("/v1/") { RequestId::refused(req.headers()) } else { None };
+    let mut res = match refused {
+        Some(why) => ApiError::Problem(Problem::new(400, "bad-request-id", "Bad request id", why)).into_response(),
+        None => next.run(req).instrument(span.clone()).await,
+    };
 
     let elapsed = started.elapsed();
     let status = res.status().as_u16();
@@ -80,5 +112,22 @@ mod tests {
         h.insert(&X_REQUEST_ID, HeaderValue::from_static("has space"));
         assert_ne!(RequestId::from_headers(&h).0, "has space");
         assert_eq!(RequestId::from_headers(&HeaderMap::new()).0.len(), 36);
+    }
+
+    #[test]
+    fn refuses_ids_outside_the_schema() {
+        let mut h = HeaderMap::new();
+        assert_eq!(RequestId::refused(&h), None, "none sent");
+        h.insert(&X_REQUEST_ID, HeaderValue::from_str(&"x".repeat(128)).unwrap());
+        assert_eq!(RequestId::refused(&h), None);
+        h.insert(&X_REQUEST_ID, HeaderValue::from_str(&"x".repeat(129)).unwrap());
+        assert_eq!(
+            RequestId::refused(&h).as_deref(),
+            Some("x-request-id must be 1 to 128 visible ASCII characters; got 129 bytes")
+        );
+        h.insert(&X_REQUEST_ID, HeaderValue::from_static(""));
+        assert!(RequestId::refused(&h).is_some());
+        h.insert(&X_REQUEST_ID, HeaderValue::from_static("has space"));
+        assert!(RequestId::refused(&h).is_some());
     }
 }

@@ -117,7 +117,7 @@ async fn connection(
     // Small JSON answers should leave at once, not wait for Nagle.
     let _ = stream.set_nodelay(true);
     let activity = Arc::new(Activity::new());
-    let io = TokioIo::new(Tracked { inner: stream, activity: activity.clone() });
+    let io = TokioIo::new(Tracked::new(stream, activity.clone()));
     let in_flight = activity.clone();
     let service = hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
         let busy = Busy::begin(&in_flight);
@@ -265,10 +265,47 @@ impl http_body::Body for InFlightBody {
     }
 }
 
-/// A TCP stream that records when bytes move.
+/// A TCP stream that records when bytes move, and sends hyper's automatic
+/// error answers with a problem body ([`protocol`](crate::service::protocol)).
 struct Tracked {
     inner: TcpStream,
     activity: Arc<Activity>,
+    /// A rewritten answer still to be written, and how much of it was.
+    pending: Option<(Vec<u8>, usize)>,
+}
+
+impl Tracked {
+    fn new(inner: TcpStream, activity: Arc<Activity>) -> Self {
+        Self { inner, activity, pending: None }
+    }
+
+    /// Writes what is left of a rewritten answer; ready once none is.
+    fn poll_pending(&mut self, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        while let Some((bytes, done)) = self.pending.as_mut() {
+            if *done == bytes.len() {
+                self.pending = None;
+                break;
+            }
+            match Pin::new(&mut self.inner).poll_write(cx, &bytes[*done..]) {
+                Poll::Ready(Ok(0)) => return Poll::Ready(Err(io::ErrorKind::WriteZero.into())),
+                Poll::Ready(Ok(n)) => {
+                    *done += n;
+                    self.activity.touch();
+                }
+                Poll::Ready(Err(e)) => return Poll::Ready(Err(e)),
+                Poll::Pending => return Poll::Pending,
+            }
+        }
+        Poll::Ready(Ok(()))
+    }
+
+    /// Takes `data` as an automatic error answer to rewrite, if it is one;
+    /// returns how many of its bytes that consumed.
+    fn take_automatic_error(&mut self, data: &[u8]) -> Option<usize> {
+        let (used, answer) = crate::service::protocol::rewrite_automatic_error(data)?;
+        self.pending = Some((answer, 0));
+        Some(used)
+    }
 }
 
 impl AsyncRead for Tracked {
@@ -285,6 +322,11 @@ impl AsyncRead for Tracked {
 
 impl AsyncWrite for Tracked {
     fn poll_write(mut self: Pin<&mut Self>, cx: &mut Context<'_>, data: &[u8]) -> Poll<io::Result<usize>> {
+        std::task::ready!(self.poll_pending(cx))?;
+        if let Some(used) = self.take_automatic_error(data) {
+            std::task::ready!(self.poll_pending(cx))?;
+            return Poll::Ready(Ok(used));
+        }
         let res = Pin::new(&mut self.inner).poll_write(cx, data);
         if matches!(res, Poll::Ready(Ok(n)) if n > 0) {
             self.activity.touch();
@@ -297,6 +339,13 @@ impl AsyncWrite for Tracked {
         cx: &mut Context<'_>,
         bufs: &[io::IoSlice<'_>],
     ) -> Poll<io::Result<usize>> {
+        std::task::ready!(self.poll_pending(cx))?;
+        if let Some(first) = bufs.iter().find(|b| !b.is_empty()) {
+            if let Some(used) = self.take_automatic_error(first) {
+                std::task::ready!(self.poll_pending(cx))?;
+                return Poll::Ready(Ok(used));
+            }
+        }
         let res = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
         if matches!(res, Poll::Ready(Ok(n)) if n > 0) {
             self.activity.touch();
@@ -309,10 +358,12 @@ impl AsyncWrite for Tracked {
     }
 
     fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        std::task::ready!(self.poll_pending(cx))?;
         Pin::new(&mut self.inner).poll_flush(cx)
     }
 
     fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        std::task::ready!(self.poll_pending(cx))?;
         Pin::new(&mut self.inner).poll_shutdown(cx)
     }
 }

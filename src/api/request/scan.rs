@@ -167,7 +167,9 @@ impl Node<'_> {
     fn nullable(&self) -> bool {
         matches!(self.seg, Seg::Root)
             || self.key() == Some("parent")
-            && self.up().is_some_and(|o| matches!(o.seg, Seg::Index(_)) && o.up().and_then(Node::key) == Some("joints"))
+                && self
+                    .up()
+                    .is_some_and(|o| matches!(o.seg, Seg::Index(_)) && o.up().and_then(Node::key) == Some("joints"))
     }
 
     /// The answer shape this value's options belong to: `Some(None)` for
@@ -316,10 +318,8 @@ impl<'de> Visitor<'de> for Scan<'_, '_, '_> {
             n += 1;
             let node = Node { parent: Some(self.node), seg: Seg::Key(&key) };
             if n <= max && seen.contains(&key) {
-                self.state.fail(
-                    node.path(),
-                    format!("duplicate key `{key}`: each key may appear only once in an object"),
-                );
+                self.state
+                    .fail(node.path(), format!("duplicate key `{key}`: each key may appear only once in an object"));
             }
             map.next_value_seed(Scan { state: self.state, node: &node })?;
             if n <= max {
@@ -424,7 +424,10 @@ mod tests {
         assert_eq!(
             broken(r#"{"skeleton":null,"options":{"include_candidates":null}}"#, &Limits::default()),
             [
-                ("skeleton".to_string(), "null is not allowed here: leave the field out to take its default".to_string()),
+                (
+                    "skeleton".to_string(),
+                    "null is not allowed here: leave the field out to take its default".to_string()
+                ),
                 (
                     "options.include_candidates".to_string(),
                     "null is not allowed here: leave the field out to take its default".to_string()
@@ -434,7 +437,10 @@ mod tests {
         assert_eq!(paths(r#"{"obstacles":[{"rotation":null}],"x":[1,null]}"#), ["obstacles[0].rotation", "x[1]"]);
         assert!(paths(r#"{"skeleton":{"joints":[{"parent":null}]}}"#).is_empty());
         assert!(paths(r#"{"requests":[{"skeleton":{"joints":[{"name":"a","parent":null}]}}]}"#).is_empty());
-        assert_eq!(paths(r#"{"skeleton":{"parent":null,"arms":[{"parent":null}]}}"#), ["skeleton.parent", "skeleton.arms[0].parent"]);
+        assert_eq!(
+            paths(r#"{"skeleton":{"parent":null,"arms":[{"parent":null}]}}"#),
+            ["skeleton.parent", "skeleton.arms[0].parent"]
+        );
         assert!(paths("null").is_empty(), "the root is refused as not an object instead");
     }
 
@@ -462,12 +468,18 @@ mod tests {
         let long = format!("[{}]", vec!["0"; MAX_OTHER_ARRAY + 1].join(","));
         assert_eq!(
             broken(&format!(r#"{{"keyframes":[{{"pose":{{"a":{long}}}}}]}}"#), &limits),
-            [("keyframes[0].pose.a".to_string(), format!("{} elements; the limit is {MAX_OTHER_ARRAY}", MAX_OTHER_ARRAY + 1))]
+            [(
+                "keyframes[0].pose.a".to_string(),
+                format!("{} elements; the limit is {MAX_OTHER_ARRAY}", MAX_OTHER_ARRAY + 1)
+            )]
         );
         let members: Vec<String> = (0..=max_members(&limits)).map(|i| format!(r#""j{i}":[0]"#)).collect();
         assert_eq!(
             broken(&format!(r#"{{"pose":{{{}}}}}"#, members.join(",")), &limits),
-            [("pose".to_string(), format!("{} members; an object here has at most {}", members.len(), members.len() - 1))]
+            [(
+                "pose".to_string(),
+                format!("{} members; an object here has at most {}", members.len(), members.len() - 1)
+            )]
         );
     }
 
