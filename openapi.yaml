@@ -53,6 +53,12 @@ info:
     (`--deadline-ms`, 10 s by default; `options.deadline_ms` can lower it);
     a plan that reaches it answers `unresolved` with reason `deadline`.
 
+    **Shutdown.** On SIGTERM, `/readyz` turns 503 while the service keeps
+    serving for `--shutdown-drain-ms`; then it stops accepting and answers
+    every admitted request within `--shutdown-grace-ms`: plans get the
+    grace's remainder as their deadline, and a request that cannot start
+    or finish in time is a 503 `shutting-down`.
+
     **Authentication** is off by default. With `--api-token`, every `/v1/*`
     route needs `Authorization: Bearer <token>`; `/healthz`, `/readyz`,
     `/metrics` and `/openapi.yaml` stay open.
@@ -659,7 +665,7 @@ components:
             status: 500
             detail: the request could not be completed; it has been logged and did not affect other requests
     Overloaded:
-      description: Every worker is busy and the admission queue is full. Retry after `Retry-After` seconds.
+      description: Every worker is busy and the admission queue is full (`overloaded`), or the service is shutting down and this request could not be started or finished within its shutdown grace period (`shutting-down`). Retry after `Retry-After` seconds (on another instance when shutting down).
       headers:
         Retry-After:
           $ref: '#/components/headers/RetryAfter'

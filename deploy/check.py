@@ -57,6 +57,7 @@ def service_facts():
     envs = set(re.findall(r'env\s*=\s*"(VIAPOINT_[A-Z_]+)"', settings))
     bind = re.search(r'env\s*=\s*"VIAPOINT_BIND",\s*default_value\s*=\s*"([^"]+)"', settings)
     grace = re.search(r'env\s*=\s*"VIAPOINT_SHUTDOWN_GRACE_MS",\s*default_value_t\s*=\s*([\d_]+)', settings)
+    drain = re.search(r'env\s*=\s*"VIAPOINT_SHUTDOWN_DRAIN_MS",\s*default_value_t\s*=\s*([\d_]+)', settings)
     app = read("src/service/app.rs")
     routes = {m.group(2): m.group(3) == "true" for m in re.finditer(
         r'Route\s*\{\s*method:\s*Method::(\w+),\s*path:\s*"([^"]+)",.*?authenticated:\s*(true|false)', app)}
@@ -66,6 +67,7 @@ def service_facts():
         "envs": envs,
         "default_bind": bind.group(1) if bind else None,
         "grace_ms": int(grace.group(1).replace("_", "")) if grace else None,
+        "drain_ms": int(drain.group(1).replace("_", "")) if drain else 0,
         "routes": routes,  # path -> needs the token
         "bin": bins[0],
         "rust_version": cargo["package"].get("rust-version"),
@@ -277,7 +279,7 @@ def check_manifests(label, docs, facts, image):
     check(bind == f"0.0.0.0:{image['port']}", f"VIAPOINT_BIND {bind} listens on every interface on the service port")
     fmt = env.get("VIAPOINT_LOG_FORMAT", {}).get("value", "pretty")
     check(fmt in ("pretty", "json"), f"VIAPOINT_LOG_FORMAT is pretty or json ({fmt})")
-    for name in ("VIAPOINT_QUEUE", "VIAPOINT_SHUTDOWN_GRACE_MS"):
+    for name in ("VIAPOINT_QUEUE", "VIAPOINT_SHUTDOWN_GRACE_MS", "VIAPOINT_SHUTDOWN_DRAIN_MS"):
         if name in env:
             check(str(env[name].get("value", "")).isdigit(), f"{name} is a number ({env[name].get('value')})")
     workers = env.get("VIAPOINT_WORKERS", {}).get("valueFrom", {}).get("resourceFieldRef", {})
@@ -298,9 +300,13 @@ def check_manifests(label, docs, facts, image):
         pre_s = int(pre["sleep"]["seconds"])
     tgp = pod["spec"].get("terminationGracePeriodSeconds", 30)
     check(pre_s > 0, f"a preStop pause ({pre_s} s) lets endpoints drop the pod before SIGTERM")
-    check(tgp >= pre_s + grace_ms / 1000 + 1,
-          f"terminationGracePeriodSeconds {tgp} covers preStop {pre_s} s + shutdown grace {grace_ms / 1000:g} s + 1 s to exit")
-    check(tgp <= pre_s + grace_ms / 1000 + 15,
+    # The service's own shutdown: drain (not ready, still serving), then grace.
+    drain_ms = int(env.get("VIAPOINT_SHUTDOWN_DRAIN_MS", {}).get("value", facts["drain_ms"]))
+    own_s = (drain_ms + grace_ms) / 1000
+    check(tgp >= pre_s + own_s + 1,
+          f"terminationGracePeriodSeconds {tgp} covers preStop {pre_s} s + shutdown drain {drain_ms / 1000:g} s"
+          f" + grace {grace_ms / 1000:g} s + 1 s to exit")
+    check(tgp <= pre_s + own_s + 15,
           f"terminationGracePeriodSeconds {tgp} is not far longer than the service's own grace (a stuck pod would linger)")
 
     ann = pod["metadata"].get("annotations", {})

@@ -1,6 +1,8 @@
 //! Start-up, connection timeouts and graceful shutdown: the binary starts
 //! with no arguments (settings from the environment), exits 0 on SIGTERM
-//! after finishing the plan in flight; slow clients cannot hold a
+//! after finishing the plan in flight; readiness fails first while the
+//! listener still serves; every admitted request is answered before the
+//! grace period ends, whatever its length; slow clients cannot hold a
 //! connection; long plans are not mistaken for idleness.
 
 mod support;
@@ -29,7 +31,9 @@ async fn closed_within(stream: &mut TcpStream, within: Duration) -> Duration {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn graceful_shutdown_finishes_the_plan_in_flight() {
-    let mut s = TestServer::start(&["--workers", "1"]).await;
+    // Deadline and grace far beyond the plan, so a loaded machine cannot trip them.
+    let mut s =
+        TestServer::start(&["--workers", "1", "--deadline-ms", "300000", "--shutdown-grace-ms", "300000"]).await;
     let slow = slow_scene();
     let expected = reference(&slow);
     let post = s.json_request("/v1/plan", &slow);
@@ -148,6 +152,10 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
         .env("VIAPOINT_BIND", "127.0.0.1:0")
         .env("VIAPOINT_LOG_FORMAT", "json")
         .env("VIAPOINT_WORKERS", "1")
+        .env("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")
+        // Far beyond the plan, so a loaded machine cannot trip them.
+        .env("VIAPOINT_DEADLINE_MS", "300000")
+        .env("VIAPOINT_SHUTDOWN_GRACE_MS", "300000")
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -186,4 +194,139 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     assert!(zero_elapsed(&text) == reference(&slow_scene()));
     let exit = child.wait().unwrap();
     assert_eq!(exit.code(), Some(0), "graceful shutdown exits 0");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readiness_fails_first_while_the_listener_still_serves() {
+    let mut s = TestServer::start(&["--shutdown-drain-ms", "3000", "--shutdown-grace-ms", "2000"]).await;
+    assert_eq!(s.get("/readyz").await.status(), 200);
+    let signalled = Instant::now();
+    let stopped = s.begin_shutdown();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let res = s.get("/readyz").await;
+    assert_eq!(res.status(), 503, "not ready at once");
+    assert_eq!(res.headers()["content-type"], "application/problem+json");
+    // New connections are still accepted and served during the drain.
+    let text = raw_exchange(s.addr, b"GET /healthz HTTP/1.1\r\nhost: t\r\nconnection: close\r\n\r\n").await;
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    let res = s.post_json("/v1/plan", &support::scene(0)).await;
+    assert_eq!(res.status(), 200, "work is still served during the drain");
+    assert!(signalled.elapsed() < Duration::from_millis(3000), "the checks ran within the drain");
+    // Then the listener closes.
+    tokio::time::sleep(Duration::from_millis(3000).saturating_sub(signalled.elapsed()) + Duration::from_millis(300))
+        .await;
+    assert!(TcpStream::connect(s.addr).await.is_err(), "the listener is closed after the drain");
+    tokio::time::timeout(Duration::from_secs(5), stopped).await.expect("run returns").unwrap();
+}
+
+/// A plan of a few hundred milliseconds on an unoptimised build: the slow
+/// scene at a tenth of its samples.
+fn medium_scene() -> Value {
+    let mut s = slow_scene();
+    s["options"]["frames"] = serde_json::json!(60);
+    s
+}
+
+/// One worker, three queued: four plans of `scene(0)` admitted, then shutdown with
+/// grace `grace_ms`. Returns each request's status and when it was
+/// answered, from the signal.
+async fn shutdown_with_four_admitted(grace_ms: u64) -> Vec<(u16, Value, Duration)> {
+    let grace = grace_ms.to_string();
+    let mut s = TestServer::start(&["--workers", "1", "--queue", "3", "--shutdown-grace-ms", &grace]).await;
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    for _ in 0..4 {
+        let post = s.json_request("/v1/plan", &support::scene(0));
+        let tx = tx.clone();
+        tokio::spawn(async move {
+            let answer = match post.send().await {
+                Ok(res) => {
+                    let status = res.status().as_u16();
+                    let at = Instant::now();
+                    let body: Value = res.json().await.unwrap_or(Value::Null);
+                    Ok((status, body, at))
+                }
+                Err(e) => Err(e.to_string()),
+            };
+            let _ = tx.send(answer);
+        });
+    }
+    drop(tx);
+    until_busy(&s).await;
+    // The other three are admitted (queued) once the queue gauge says so.
+    let started = Instant::now();
+    loop {
+        let m = s.get("/metrics").await.text().await.unwrap();
+        if m.contains("viapoint_pool_queue_depth 3") {
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(30), "three requests never queued:\n{m}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let signalled = Instant::now();
+    let stopped = s.begin_shutdown();
+    let mut answers = Vec::new();
+    while let Some(a) = rx.recv().await {
+        let (status, body, at) =
+            a.unwrap_or_else(|e| panic!("grace {grace_ms} ms: an admitted request got no answer: {e}"));
+        answers.push((status, body, at - signalled));
+    }
+    tokio::time::timeout(Duration::from_secs(10), stopped).await.expect("run returns").unwrap();
+    answers
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_admitted_request_is_answered_before_the_grace_ends() {
+    let full = time_to_plan(&support::scene(0));
+    // Four plans, one plan, far less than one (capped, so a loaded machine
+    // does not make the test long).
+    let full_ms = full.as_millis() as u64;
+    // Longest first: a shorter one leaves its abandoned plan computing.
+    let graces = [(full_ms * 4).clamp(1000, 8000), full_ms.clamp(300, 3000), 50];
+    for grace_ms in graces {
+        let answers = shutdown_with_four_admitted(grace_ms).await;
+        let summary: Vec<(u16, Duration)> = answers.iter().map(|a| (a.0, a.2)).collect();
+        eprintln!("grace {grace_ms} ms, one plan {full:?}: (status, answered after the signal) {summary:?}");
+        assert_eq!(answers.len(), 4, "grace {grace_ms} ms");
+        for (status, body, at) in &answers {
+            match status {
+                200 => assert!(body["status"] == "collision_free" || body["status"] == "unresolved", "{body}"),
+                503 => assert_eq!(body["type"], "https://viapoint.dev/problems/shutting-down", "{body}"),
+                other => panic!("grace {grace_ms} ms: status {other}: {body}"),
+            }
+            // An answer at all proves it left before the connections were
+            // closed; the bound allows for the client's own delivery delay.
+            assert!(
+                *at <= Duration::from_millis(grace_ms + 500),
+                "grace {grace_ms} ms: answered {at:?} after the signal, past the grace period"
+            );
+        }
+        let ok = answers.iter().filter(|a| a.0 == 200).count();
+        if grace_ms < full_ms / 2 {
+            assert_eq!(ok, 0, "no plan fits in {grace_ms} ms on this build ({full:?})");
+        } else if grace_ms >= 3 * full_ms {
+            assert!(ok >= 1, "grace {grace_ms} ms: the plan in flight ({full:?}) finished: {answers:?}");
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_plan_started_during_the_drain_answers_deadline_within_the_grace() {
+    let full = time_to_plan(&medium_scene());
+    // The plan's deadline becomes the cutoff, drain + grace - 2 margins =
+    // drain + 0.6 grace: a third of what it needs, at least 150 ms of grace.
+    let drain_ms = 100u64;
+    let grace_ms = ((full.as_millis() as u64 / 3).saturating_sub(drain_ms) * 5 / 3).max(150);
+    let (drain, grace) = (drain_ms.to_string(), grace_ms.to_string());
+    let mut s = TestServer::start(&["--shutdown-drain-ms", &drain, "--shutdown-grace-ms", &grace]).await;
+    let post = s.json_request("/v1/plan", &medium_scene());
+    let signalled = Instant::now();
+    let stopped = s.begin_shutdown();
+    let res = post.send().await.unwrap();
+    let at = signalled.elapsed();
+    assert_eq!(res.status(), 200);
+    let plan: Value = res.json().await.unwrap();
+    assert_eq!(plan["status"], "unresolved", "{}", plan["unresolved"]);
+    assert!(plan["unresolved"].as_array().unwrap().iter().any(|u| u["reason"] == "deadline"), "{}", plan["unresolved"]);
+    assert!(at < Duration::from_millis(drain_ms + grace_ms), "answered {at:?} after the signal ({full:?} to plan)");
+    tokio::time::timeout(Duration::from_secs(10), stopped).await.expect("run returns").unwrap();
 }

@@ -29,7 +29,7 @@ use response::Plan;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
 /// The default skeleton when a request names none.
@@ -98,6 +98,24 @@ pub enum BatchItem {
 // The engine
 // ---------------------------------------------------------------------------
 
+/// A moment after which no plan may start or compute, set once (by the
+/// service when it begins to shut down); shared by every clone of an
+/// [`Engine`].
+#[derive(Debug, Default)]
+pub struct Cutoff(OnceLock<Instant>);
+
+impl Cutoff {
+    /// Sets the moment; later calls change nothing.
+    pub fn set(&self, at: Instant) {
+        let _ = self.0.set(at);
+    }
+
+    /// The moment, once set.
+    pub fn get(&self) -> Option<Instant> {
+        self.0.get().copied()
+    }
+}
+
 /// Validates requests and runs the core. Cheap to share across threads.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -105,6 +123,8 @@ pub struct Engine {
     builtins: HashMap<&'static str, Arc<Skeleton>>,
     /// The server's own cap on a request's compute time.
     max_deadline: Option<Duration>,
+    /// No plan computes past it (shutdown).
+    cutoff: Arc<Cutoff>,
 }
 
 impl Default for Engine {
@@ -120,7 +140,15 @@ impl Engine {
             .iter()
             .map(|&n| (n, Arc::new(skeleton::builtin(n).expect("built-ins are valid"))))
             .collect();
-        Self { limits, builtins, max_deadline }
+        Self { limits, builtins, max_deadline, cutoff: Arc::default() }
+    }
+
+    /// This engine with `cutoff` shared: once it is set, a plan whose
+    /// scene is built after it answers 503 `shutting-down` without
+    /// computing, and every other plan's deadline is at most the cutoff.
+    pub fn with_cutoff(mut self, cutoff: Arc<Cutoff>) -> Self {
+        self.cutoff = cutoff;
+        self
     }
 
     /// The limits in force.
@@ -349,10 +377,25 @@ impl Engine {
             e.push("options.deadline_ms", "must be at least 1 millisecond");
         }
         e.finish()?;
+        let cutoff = self.cutoff.get();
+        if cutoff.is_some_and(|c| Instant::now() >= c) {
+            return Err(Problem::new(
+                503,
+                "shutting-down",
+                "Shutting down",
+                "the service is shutting down and this plan could not start within the shutdown grace period; \
+                 send it to another instance",
+            ));
+        }
         let asked = o.deadline_ms.map(Duration::from_millis);
         let budget = match (asked, self.max_deadline) {
             (Some(a), Some(m)) => Some(a.min(m)),
             (a, m) => a.or(m),
+        };
+        let deadline = budget.and_then(|b| started.checked_add(b)).or(d.deadline);
+        let deadline = match (deadline, cutoff) {
+            (Some(d), Some(c)) => Some(d.min(c)),
+            (d, c) => d.or(c),
         };
         Ok(Options {
             frames,
@@ -362,7 +405,7 @@ impl Engine {
             max_keyframes_inserted: max_ins,
             self_collision: o.self_collision.unwrap_or(d.self_collision),
             caution,
-            deadline: budget.and_then(|b| started.checked_add(b)).or(d.deadline),
+            deadline,
             include_frames: o.include_frames.unwrap_or(d.include_frames),
             include_candidates: o.include_candidates.unwrap_or(d.include_candidates),
         })
@@ -556,6 +599,25 @@ mod tests {
         let engine = Engine::default();
         let o = engine.options(OptionsSpec::default(), Instant::now()).unwrap();
         assert_eq!(format!("{o:?}"), format!("{:?}", Options::default()));
+    }
+
+    #[test]
+    fn a_cutoff_caps_the_deadline_then_refuses() {
+        let cutoff = Arc::new(Cutoff::default());
+        let engine = Engine::new(Limits::default(), Some(Duration::from_secs(10))).with_cutoff(cutoff.clone());
+        let now = Instant::now();
+        let free = engine.options(OptionsSpec::default(), now).unwrap();
+        assert_eq!(free.deadline, Some(now + Duration::from_secs(10)));
+        cutoff.set(now + Duration::from_secs(3));
+        cutoff.set(now + Duration::from_secs(60));
+        let capped = engine.clone().options(OptionsSpec::default(), now).unwrap();
+        assert_eq!(capped.deadline, Some(now + Duration::from_secs(3)), "the first cutoff holds, for every clone");
+        let short = OptionsSpec { deadline_ms: Some(5), ..OptionsSpec::default() };
+        assert_eq!(engine.options(short, now).unwrap().deadline, Some(now + Duration::from_millis(5)));
+        let late = Engine::default().with_cutoff(Arc::new(Cutoff::default()));
+        late.cutoff.set(Instant::now());
+        let p = late.plan_bytes(format!("{{{KF}}}").as_bytes()).unwrap_err();
+        assert_eq!((p.status, p.title.as_str()), (503, "Shutting down"));
     }
 
     #[test]

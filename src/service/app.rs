@@ -16,6 +16,7 @@ use crate::service::metrics::Metrics;
 use crate::service::observe::{observe, X_REQUEST_ID};
 use crate::service::pool::Pool;
 use crate::service::settings::Settings;
+use crate::service::shutdown::ShutdownClock;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
@@ -96,14 +97,18 @@ pub struct AppState {
     pub test_hooks: bool,
     /// Built-in skeletons, serialised once at start-up.
     pub catalogue: Arc<handlers::Catalogue>,
+    /// The shutdown sequence's clock: answers before the grace period ends.
+    pub shutdown: Arc<ShutdownClock>,
 }
 
 impl AppState {
     /// The state for `settings`.
     pub fn new(settings: &Settings) -> Self {
         let metrics = Arc::new(Metrics::new(settings.workers, settings.queue));
-        let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())));
+        let shutdown = Arc::new(ShutdownClock::default());
+        let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())).with_cutoff(shutdown.cutoff()));
         Self {
+            shutdown,
             catalogue: Arc::new(handlers::Catalogue::new(&engine)),
             engine,
             pool: Pool::new(settings.workers, settings.queue, metrics.clone()),

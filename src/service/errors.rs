@@ -58,6 +58,9 @@ pub enum ApiError {
     Overloaded,
     /// 503: the service is shutting down (readiness).
     Draining,
+    /// 503: the service is shutting down and this request could not be
+    /// answered before the grace period ends.
+    ShutDown,
     /// 500: a bug, e.g. a panic. The text is logged, never sent.
     Internal(String),
 }
@@ -146,6 +149,13 @@ impl ApiError {
                 "Shutting down",
                 "the service is shutting down and takes no new work",
             ),
+            ApiError::ShutDown => Problem::new(
+                503,
+                "shutting-down",
+                "Shutting down",
+                "the service is shutting down and could not finish this request within the shutdown grace period; \
+                 send it to another instance",
+            ),
             ApiError::Internal(_) => Problem::internal(),
         }
     }
@@ -177,7 +187,10 @@ impl IntoResponse for ApiError {
             ApiError::Unauthorized { .. } => {
                 res.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
-            ApiError::Overloaded | ApiError::Draining => {
+            ApiError::Overloaded | ApiError::Draining | ApiError::ShutDown => {
+                res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
+            }
+            ApiError::Problem(p) if p.status == 503 => {
                 res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::Internal(detail) => {

@@ -15,7 +15,7 @@ use crate::service::body::JsonBody;
 use crate::service::errors::ApiError;
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
-use crate::service::pool::Panicked;
+use crate::service::pool::{Panicked, Ticket};
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};
@@ -104,7 +104,8 @@ pub async fn plan(
     headers: HeaderMap,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
-    let result = on_pool(&s, &headers, move |engine| engine.plan_bytes(&body).map(|p| Answer::plan(&p))).await?;
+    let work = on_pool(&s, &headers, move |engine| engine.plan_bytes(&body).map(|p| Answer::plan(&p)));
+    let result = s.shutdown.in_time(work).await??;
     match result {
         Ok(Ok(answer)) => {
             s.metrics.observe_plan(&answer.outcome);
@@ -130,6 +131,12 @@ pub async fn batch(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let ticket = s.pool.admit()?;
+    let clock = s.shutdown.clone();
+    clock.in_time(batch_admitted(s, headers, body, ticket)).await?
+}
+
+/// The batch once admitted: its envelope, its items, its answer.
+async fn batch_admitted(s: AppState, headers: HeaderMap, body: Bytes, ticket: Ticket) -> Result<Response, ApiError> {
     let panic = PanicAt::from_headers(s.test_hooks, &headers);
     let engine = s.engine.clone();
     let envelope = ticket
@@ -170,7 +177,8 @@ pub async fn mobility(
     headers: HeaderMap,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
-    let answer = on_pool(&s, &headers, move |engine| engine.mobility_bytes(&body).map(|m| to_json(&m))).await???;
+    let work = on_pool(&s, &headers, move |engine| engine.mobility_bytes(&body).map(|m| to_json(&m)));
+    let answer = s.shutdown.in_time(work).await????;
     Ok(json(StatusCode::OK, answer))
 }
 

@@ -15,6 +15,7 @@
 //! - [`observe`] — request ids, spans, request metrics, internal-error logs.
 //! - [`metrics`] — the Prometheus registry.
 //! - [`protocol`] — hyper's automatic answers to unparsable requests, as problems.
+//! - [`shutdown`] — the shutdown sequence: drain, grace, every request answered.
 //! - [`server`] — connections (HTTP/1.1 and HTTP/2), timeouts, graceful shutdown, signals.
 //! - [`grpc`] — the gRPC services on the same port (see docs/grpc.md).
 //! - [`hooks`] — test-only fault injection (off by default).
@@ -37,6 +38,7 @@ pub mod pool;
 pub mod protocol;
 pub mod server;
 pub mod settings;
+pub mod shutdown;
 
 pub use settings::{LogFormat, Settings};
 
@@ -119,11 +121,20 @@ pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Futur
         server::ConnectionLimits { header_timeout: settings.header_timeout(), idle_timeout: settings.idle_timeout() };
     let mut grpc = grpc::Grpc::new(&state, &settings).await;
     let routers = server::Routers { http: router, grpc: Some(grpc.router()) };
-    let drain = state.clone();
+    let draining = state.clone();
+    let (drain, grace) = (settings.shutdown_drain(), settings.shutdown_grace());
     let shutdown = async move {
         shutdown.await;
-        drain.drain();
+        let timeline = shutdown::Timeline::new(std::time::Instant::now(), drain, grace);
+        draining.drain();
+        draining.shutdown.begin(&timeline);
         grpc.drain().await;
+        info!(
+            drain_ms = drain.as_millis() as u64,
+            grace_ms = grace.as_millis() as u64,
+            "shutting down: not ready; still serving until the drain ends"
+        );
+        tokio::time::sleep_until(timeline.close.into()).await;
     };
-    server::serve(listener, routers, limits, settings.shutdown_grace(), shutdown).await;
+    server::serve(listener, routers, limits, grace, shutdown).await;
 }

@@ -57,7 +57,13 @@ pub struct Settings {
     #[arg(long = "cors-origin", env = "VIAPOINT_CORS_ORIGIN", value_delimiter = ',', value_parser = origin)]
     pub cors_origins: Vec<String>,
 
-    /// After SIGTERM or Ctrl-C: how long in-flight requests may still take, milliseconds.
+    /// After SIGTERM or Ctrl-C: how long readiness reports 503 while the
+    /// listener still serves (so load balancers stop sending), milliseconds.
+    #[arg(long, env = "VIAPOINT_SHUTDOWN_DRAIN_MS", default_value_t = 5_000)]
+    pub shutdown_drain_ms: u64,
+
+    /// After the drain: how long in-flight requests may still take once the
+    /// listener closed, milliseconds; every one is answered within it.
     #[arg(long, env = "VIAPOINT_SHUTDOWN_GRACE_MS", default_value_t = 20_000)]
     pub shutdown_grace_ms: u64,
 
@@ -185,7 +191,12 @@ impl Settings {
         Duration::from_millis(self.deadline_ms)
     }
 
-    /// How long in-flight requests may take after a shutdown signal.
+    /// How long readiness fails before the listener closes.
+    pub fn shutdown_drain(&self) -> Duration {
+        Duration::from_millis(self.shutdown_drain_ms)
+    }
+
+    /// How long in-flight requests may take once the listener closed.
     pub fn shutdown_grace(&self) -> Duration {
         Duration::from_millis(self.shutdown_grace_ms)
     }

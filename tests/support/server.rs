@@ -86,9 +86,14 @@ impl Deref for TestServer {
 }
 
 impl TestServer {
-    /// Starts the service with these `viapoint serve` flags.
+    /// Starts the service with these `viapoint serve` flags
+    /// (`--shutdown-drain-ms 0` unless they set it).
     pub async fn start(flags: &[&str]) -> Self {
         let mut args = vec!["viapoint", "--log", "warn"];
+        // No readiness drain unless a test asks for one: shutdowns are immediate.
+        if !flags.contains(&"--shutdown-drain-ms") {
+            args.extend_from_slice(&["--shutdown-drain-ms", "0"]);
+        }
         args.extend_from_slice(flags);
         let settings = Settings::from_args(args).expect("test flags parse");
         let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind port 0");

@@ -33,10 +33,12 @@ spec:
         prometheus.io/path: /metrics
     spec:
       automountServiceAccountToken: false
-      # preStop (5 s) + the service's own shutdown grace
-      # (VIAPOINT_SHUTDOWN_GRACE_MS, 20 s) + 5 s to exit: Kubernetes only
-      # sends SIGKILL after the service has had its full grace.
-      terminationGracePeriodSeconds: 30
+      # preStop (5 s) + the service's own shutdown: drain
+      # (VIAPOINT_SHUTDOWN_DRAIN_MS, 5 s: not ready, still serving) + grace
+      # (VIAPOINT_SHUTDOWN_GRACE_MS, 20 s: every admitted request answered)
+      # + 5 s to exit: Kubernetes only sends SIGKILL after the service has
+      # had its full sequence (docs/service.md "Shutdown").
+      terminationGracePeriodSeconds: 35
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001
@@ -76,6 +78,8 @@ spec:
             # (another pod, after Retry-After).
             - name: VIAPOINT_QUEUE
               value: "64"
+            - name: VIAPOINT_SHUTDOWN_DRAIN_MS
+              value: "5000"
             - name: VIAPOINT_SHUTDOWN_GRACE_MS
               value: "20000"
           resources:

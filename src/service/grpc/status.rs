@@ -112,6 +112,7 @@ impl Failure {
         let p = self.problem();
         match self {
             Failure::Problem(p) if p.status == 400 || p.status == 422 => invalid_argument(p),
+            Failure::Problem(p) if p.status == 503 => Status::unavailable(p.detail.clone()),
             Failure::Problem(p) => Status::unknown(p.detail.clone()),
             Failure::Overloaded => Status::with_error_details(
                 Code::ResourceExhausted,
