@@ -209,6 +209,37 @@ impl Engine {
         }
     }
 
+    /// One batch element as its bytes (see [`request::parse_batch`]).
+    pub fn plan_item(&self, item: &[u8]) -> BatchItem {
+        let started = Instant::now();
+        match request::parse_item::<PlanRequest>(item).and_then(|r| self.plan_request(r, started)) {
+            Ok(p) => BatchItem::Plan(Box::new(p)),
+            Err(p) => BatchItem::Error(p),
+        }
+    }
+
+    /// Sampled frames an answer will hold: `frames` of the body, or of each
+    /// batch item, that asks for `include_frames` (the option's defaults
+    /// where absent). `items` is the number of batch items (`None` for a
+    /// plan body).
+    pub fn answer_frames(&self, scanned: &request::scan::Scanned, items: Option<usize>) -> u64 {
+        let d = Options::default();
+        let frames = |s: &request::scan::AnswerShape| {
+            if s.include_frames.unwrap_or(d.include_frames) {
+                s.frames.unwrap_or(d.frames as u64)
+            } else {
+                0
+            }
+        };
+        match items {
+            None => frames(&scanned.body),
+            Some(n) => {
+                let default = request::scan::AnswerShape::default();
+                (0..n).map(|i| frames(scanned.items.get(&i).unwrap_or(&default))).sum()
+            }
+        }
+    }
+
     /// Validates a batch's envelope.
     ///
     /// # Errors

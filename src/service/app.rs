@@ -10,6 +10,7 @@
 
 use crate::api::Engine;
 use crate::service::auth::{require_token, ApiToken};
+use crate::service::budget::MemoryBudget;
 use crate::service::errors::{method_not_allowed, not_found, panic_response};
 use crate::service::handlers;
 use crate::service::metrics::Metrics;
@@ -99,6 +100,12 @@ pub struct AppState {
     pub catalogue: Arc<handlers::Catalogue>,
     /// The shutdown sequence's clock: answers before the grace period ends.
     pub shutdown: Arc<ShutdownClock>,
+    /// Bytes of bodies and answers in flight.
+    pub budget: MemoryBudget,
+    /// Largest answer, bytes.
+    pub max_answer_bytes: usize,
+    /// Sampled frames one answer may hold.
+    pub max_answer_frames: u64,
 }
 
 impl AppState {
@@ -109,6 +116,9 @@ impl AppState {
         let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())).with_cutoff(shutdown.cutoff()));
         Self {
             shutdown,
+            budget: MemoryBudget::new(settings.max_inflight_bytes),
+            max_answer_bytes: settings.max_answer_bytes,
+            max_answer_frames: settings.max_answer_frames as u64,
             catalogue: Arc::new(handlers::Catalogue::new(&engine)),
             engine,
             pool: Pool::new(settings.workers, settings.queue, metrics.clone()),

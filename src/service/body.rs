@@ -7,14 +7,16 @@
 //! of every bad field.
 
 use crate::service::app::AppState;
+use crate::service::budget::Hold;
 use crate::service::errors::ApiError;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::{header, HeaderMap, StatusCode};
 
-/// A JSON request body, not yet parsed.
-#[derive(Debug, Clone)]
-pub struct JsonBody(pub Bytes);
+/// A JSON request body, not yet parsed, and its bytes' share of the memory
+/// budget (reserved before a byte was read; keep it while the body lives).
+#[derive(Debug)]
+pub struct JsonBody(pub Bytes, pub Hold);
 
 impl FromRequest<AppState> for JsonBody {
     type Rejection = ApiError;
@@ -28,11 +30,25 @@ impl FromRequest<AppState> for JsonBody {
                 return Err(ApiError::TooLarge { limit });
             }
         }
+        // Reserved before reading: twice the declared length (or the limit,
+        // for a chunked body), as the chunks and the whole they are gathered
+        // into both live while the last chunk arrives; once read, only the
+        // body's own length stays reserved.
+        let declared = content_length(req.headers()).map_or(limit, |n| n as usize);
+        let mut hold = state.budget.try_reserve(2 * declared).map_err(|e| ApiError::OverBudget { total: e.total })?;
         // `DefaultBodyLimit` (set by the router to the same limit) caps the
         // read for chunked bodies that declare no length.
         match tokio::time::timeout(state.body_timeout, Bytes::from_request(req, state)).await {
             Err(_elapsed) => Err(ApiError::BodyTimeout),
-            Ok(Ok(bytes)) => Ok(JsonBody(bytes)),
+            Ok(Ok(bytes)) => {
+                // The exact share first, then the reading share given back
+                // (if the exact one does not fit at this moment, the larger
+                // one is kept: the bound still holds).
+                if let Ok(exact) = state.budget.try_reserve(bytes.len()) {
+                    hold = exact;
+                }
+                Ok(JsonBody(bytes, hold))
+            }
             Ok(Err(rejection)) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
                 Err(ApiError::TooLarge { limit })
             }

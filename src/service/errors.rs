@@ -56,6 +56,11 @@ pub enum ApiError {
     UnsupportedMediaType(Option<String>),
     /// 503: the worker pool and its queue are full; retry after a second.
     Overloaded,
+    /// 503: the memory budget of bodies and answers in flight is spent.
+    OverBudget {
+        /// The budget, bytes.
+        total: usize,
+    },
     /// 503: the service is shutting down (readiness).
     Draining,
     /// 503: the service is shutting down and this request could not be
@@ -143,6 +148,15 @@ impl ApiError {
                 "Overloaded",
                 format!("every worker is busy and the queue is full; retry after {RETRY_AFTER_SECONDS} s"),
             ),
+            ApiError::OverBudget { total } => Problem::new(
+                503,
+                "overloaded",
+                "Overloaded",
+                format!(
+                    "the requests in flight hold the whole memory budget ({total} bytes of bodies and answers); \
+                     retry after {RETRY_AFTER_SECONDS} s"
+                ),
+            ),
             ApiError::Draining => Problem::new(
                 503,
                 "shutting-down",
@@ -187,7 +201,7 @@ impl IntoResponse for ApiError {
             ApiError::Unauthorized { .. } => {
                 res.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
-            ApiError::Overloaded | ApiError::Draining | ApiError::ShutDown => {
+            ApiError::Overloaded | ApiError::OverBudget { .. } | ApiError::Draining | ApiError::ShutDown => {
                 res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::Problem(p) if p.status == 503 => {

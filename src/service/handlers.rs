@@ -7,11 +7,12 @@
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
 use crate::api::problem::Problem;
-use crate::api::response::Plan;
-use crate::api::{BatchItem, BatchRequest, Engine};
+use crate::api::request::{parse_batch, parse_json_within};
+use crate::api::{BatchItem, Engine, PlanRequest};
 use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
+use crate::service::budget::{to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
@@ -22,6 +23,7 @@ use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use tracing::error;
 
 /// The OpenAPI document, served as shipped at the repository root.
@@ -55,23 +57,41 @@ impl Catalogue {
     }
 }
 
-/// A computed answer and what it means for the metrics.
+/// A computed answer, the budget it holds, and what it means for the metrics.
 struct Answer {
     body: Vec<u8>,
+    hold: Hold,
     outcome: Outcome,
 }
 
-impl Answer {
-    fn plan(p: &Plan) -> Self {
-        Self { body: to_json(p), outcome: Outcome::of_plan(p) }
+/// Refuses an answer over the answer-frames limit (frames × scenes), before
+/// any planning; `path` is where the frames are asked for.
+fn check_answer_frames(frames: u64, max: u64, path: &str) -> Result<(), Problem> {
+    if frames <= max {
+        return Ok(());
     }
+    Err(Problem::field(
+        path,
+        format!(
+            "the answer would hold {frames} sampled frames (include_frames: frames summed over the scenes); the \
+             limit is {max}: ask for fewer frames, leave include_frames out, or split the batch"
+        ),
+    ))
+}
 
-    fn item(item: &BatchItem) -> Self {
-        let outcome = match item {
-            BatchItem::Plan(p) => Outcome::of_plan(p),
-            BatchItem::Error(_) => Outcome::Invalid,
-        };
-        Self { body: to_json(item), outcome }
+/// The problem of an answer that could not be written within its bounds.
+fn refused(r: AnswerRefused) -> ApiError {
+    match r {
+        AnswerRefused::TooLarge(max) => ApiError::Problem(Problem::new(
+            422,
+            "answer-too-large",
+            "Answer too large",
+            format!(
+                "the answer would be over the limit of {max} bytes; ask for less (fewer frames or scenes, \
+                 include_frames or include_candidates left out) or split the batch"
+            ),
+        )),
+        AnswerRefused::Budget(e) => ApiError::OverBudget { total: e.total },
     }
 }
 
@@ -102,18 +122,27 @@ async fn on_pool<T: Send + 'static>(
 pub async fn plan(
     State(s): State<AppState>,
     headers: HeaderMap,
-    JsonBody(body): JsonBody,
+    JsonBody(body, mut hold): JsonBody,
 ) -> Result<Response, ApiError> {
-    let work = on_pool(&s, &headers, move |engine| engine.plan_bytes(&body).map(|p| Answer::plan(&p)));
+    let (budget, cap, max_frames) = (s.budget.clone(), s.max_answer_bytes, s.max_answer_frames);
+    let work = on_pool(&s, &headers, move |engine| -> Result<Answer, ApiError> {
+        let started = std::time::Instant::now();
+        let (request, scanned) = parse_json_within::<PlanRequest>(&body, engine.limits())?;
+        check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
+        let plan = engine.plan_request(request, started)?;
+        let (body, hold) = to_json_within(&plan, &AnswerCap::new(cap), &budget).map_err(refused)?;
+        Ok(Answer { body, hold, outcome: Outcome::of_plan(&plan) })
+    });
     let result = s.shutdown.in_time(work).await??;
     match result {
         Ok(Ok(answer)) => {
             s.metrics.observe_plan(&answer.outcome);
-            Ok(json(StatusCode::OK, answer.body))
+            hold.merge(answer.hold);
+            Ok(held(json(StatusCode::OK, answer.body), hold))
         }
-        Ok(Err(problem)) => {
+        Ok(Err(e)) => {
             s.metrics.observe_plan(&Outcome::Invalid);
-            Err(problem.into())
+            Err(e)
         }
         Err(panicked) => {
             s.metrics.observe_plan(&Outcome::Failed);
@@ -122,60 +151,94 @@ pub async fn plan(
     }
 }
 
-/// `POST /v1/plan/batch`: one admission, the envelope parsed and checked
-/// on a worker, then every item on the pool in parallel ([`batch::fan_out`]);
-/// answered in request order, each item a plan or a problem.
+/// `POST /v1/plan/batch`: one admission, the envelope checked on a worker
+/// (its items kept as byte ranges of the body, not built), then every item
+/// parsed and planned on the pool in parallel ([`batch::fan_out`]);
+/// answered in request order, each item a plan or a problem, the answer
+/// within `--max-answer-bytes` and the memory budget.
 pub async fn batch(
     State(s): State<AppState>,
     headers: HeaderMap,
-    JsonBody(body): JsonBody,
+    JsonBody(body, hold): JsonBody,
 ) -> Result<Response, ApiError> {
     let ticket = s.pool.admit()?;
     let clock = s.shutdown.clone();
-    clock.in_time(batch_admitted(s, headers, body, ticket)).await?
+    clock.in_time(batch_admitted(s, headers, body, hold, ticket)).await?
 }
 
 /// The batch once admitted: its envelope, its items, its answer.
-async fn batch_admitted(s: AppState, headers: HeaderMap, body: Bytes, ticket: Ticket) -> Result<Response, ApiError> {
+async fn batch_admitted(
+    s: AppState,
+    headers: HeaderMap,
+    body: Bytes,
+    mut hold: Hold,
+    ticket: Ticket,
+) -> Result<Response, ApiError> {
     let panic = PanicAt::from_headers(s.test_hooks, &headers);
     let engine = s.engine.clone();
-    let envelope = ticket
-        .run(move || -> Result<BatchRequest, Problem> {
-            let envelope: BatchRequest = engine.parse(&body)?;
-            batch::check_envelope(envelope.requests.len(), engine.limits())?;
-            Ok(envelope)
+    let max_frames = s.max_answer_frames;
+    let whole = body.clone();
+    let ranges = ticket
+        .run(move || -> Result<Vec<std::ops::Range<usize>>, Problem> {
+            let (ranges, scanned) = parse_batch(&whole, engine.limits())?;
+            batch::check_envelope(ranges.len(), engine.limits())?;
+            check_answer_frames(engine.answer_frames(&scanned, Some(ranges.len())), max_frames, "requests")?;
+            Ok(ranges)
         })
         .await??;
+    let items: Vec<Bytes> = ranges.into_iter().map(|r| body.slice(r)).collect();
+    drop(body);
 
     let engine = s.engine.clone();
-    let job = move |request| Answer::item(&engine.plan_value(request));
+    let cap = Arc::new(AnswerCap::new(s.max_answer_bytes));
+    let budget = s.budget.clone();
+    let job = move |item: Bytes| {
+        let answer = engine.plan_item(&item);
+        let outcome = match &answer {
+            BatchItem::Plan(p) => Outcome::of_plan(p),
+            BatchItem::Error(_) => Outcome::Invalid,
+        };
+        match to_json_within(&answer, &cap, &budget) {
+            Ok((body, hold)) => Answer { body, hold, outcome },
+            // A problem is small: it is written outside the bounds.
+            Err(r) => Answer { body: to_json(&BatchItem::Error(refused(r).problem())), hold: Hold::default(), outcome },
+        }
+    };
     let metrics = s.metrics.clone();
     let settle = move |i: usize, result: Result<Answer, Panicked>| {
         let answer = result.unwrap_or_else(|panicked| {
             error!(item = i, detail = %panicked.0, "internal error in a batch item");
-            Answer { body: to_json(&BatchItem::Error(Problem::internal())), outcome: Outcome::Failed }
+            Answer {
+                body: to_json(&BatchItem::Error(Problem::internal())),
+                hold: Hold::default(),
+                outcome: Outcome::Failed,
+            }
         });
         metrics.observe_plan(&answer.outcome);
-        answer.body
+        answer
     };
-    let results = batch::fan_out(&ticket, panic, envelope.requests, job, settle).await;
-    let mut out = Vec::with_capacity(16 + results.iter().map(|r| r.len() + 1).sum::<usize>());
-    out.extend_from_slice(b"{\"results\":[");
-    for (i, r) in results.iter().enumerate() {
+    let results = batch::fan_out(&ticket, panic, items, job, settle).await;
+    // Sent as the items' own buffers, one after the other: the answer is
+    // never copied into one more buffer of its whole size.
+    let mut chunks = Vec::with_capacity(2 * results.len() + 1);
+    chunks.push(Bytes::from_static(b"{\"results\":["));
+    for (i, r) in results.into_iter().enumerate() {
         if i > 0 {
-            out.push(b',');
+            chunks.push(Bytes::from_static(b","));
         }
-        out.extend_from_slice(r);
+        hold.merge(r.hold);
+        chunks.push(Bytes::from(r.body));
     }
-    out.extend_from_slice(b"]}");
-    Ok(json(StatusCode::OK, out))
+    chunks.push(Bytes::from_static(b"]}"));
+    let stream = tokio_stream::iter(chunks.into_iter().map(Ok::<_, std::convert::Infallible>));
+    Ok(held(json(StatusCode::OK, axum::body::Body::from_stream(stream)), hold))
 }
 
 /// `POST /v1/mobility`.
 pub async fn mobility(
     State(s): State<AppState>,
     headers: HeaderMap,
-    JsonBody(body): JsonBody,
+    JsonBody(body, _hold): JsonBody,
 ) -> Result<Response, ApiError> {
     let work = on_pool(&s, &headers, move |engine| engine.mobility_bytes(&body).map(|m| to_json(&m)));
     let answer = s.shutdown.in_time(work).await????;
@@ -229,6 +292,37 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
 /// `GET /openapi.yaml`.
 pub async fn openapi() -> Response {
     ([(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"))], OPENAPI_YAML).into_response()
+}
+
+/// `res` with its body holding `hold` until the body is sent or dropped.
+fn held(res: Response, hold: Hold) -> Response {
+    res.map(|body| axum::body::Body::new(HeldBody { body, _hold: hold }))
+}
+
+/// A response body that holds its share of the memory budget.
+struct HeldBody {
+    body: axum::body::Body,
+    _hold: Hold,
+}
+
+impl http_body::Body for HeldBody {
+    type Data = Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Result<http_body::Frame<Bytes>, axum::Error>>> {
+        std::pin::Pin::new(&mut self.body).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.body.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.body.size_hint()
+    }
 }
 
 fn json(status: StatusCode, body: impl Into<axum::body::Body>) -> Response {

@@ -8,7 +8,8 @@
 //! - [`handlers`] — the endpoints.
 //! - [`batch`] — the batch envelope's rules and the fan-out of its items
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
-//! - [`body`] — the JSON body extractor (415, 413, 408).
+//! - [`body`] — the JSON body extractor (415, 413, 408), its bytes reserved first.
+//! - [`budget`] — the process-wide memory budget of bodies and answers in flight.
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
 //! - [`auth`] — optional bearer token.
@@ -28,6 +29,7 @@ pub mod app;
 pub mod auth;
 pub mod batch;
 pub mod body;
+pub mod budget;
 pub mod errors;
 pub mod grpc;
 pub mod handlers;

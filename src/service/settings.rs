@@ -33,6 +33,21 @@ pub struct Settings {
     #[arg(long, env = "VIAPOINT_MAX_BODY_BYTES", default_value_t = 8 * 1024 * 1024, value_parser = count(1))]
     pub max_body_bytes: usize,
 
+    /// Bytes of request bodies and answers held at once, over every request
+    /// in flight; a request that cannot reserve its share is answered 503.
+    #[arg(long, env = "VIAPOINT_MAX_INFLIGHT_BYTES", default_value_t = 128 * 1024 * 1024, value_parser = count(64 * 1024))]
+    pub max_inflight_bytes: usize,
+
+    /// Largest answer, bytes (a plan, or a whole batch); a larger one is
+    /// refused (422 for a plan, an item's problem in a batch).
+    #[arg(long, env = "VIAPOINT_MAX_ANSWER_BYTES", default_value_t = 32 * 1024 * 1024, value_parser = count(64 * 1024))]
+    pub max_answer_bytes: usize,
+
+    /// Sampled frames one answer may hold (`include_frames`), summed over a
+    /// batch's items: frames × scenes; more is a 422 before any planning.
+    #[arg(long, env = "VIAPOINT_MAX_ANSWER_FRAMES", default_value_t = 20_000, value_parser = count(2))]
+    pub max_answer_frames: usize,
+
     /// Compute deadline of one plan, milliseconds, from the moment a worker
     /// takes it; a request's `options.deadline_ms` can only lower it.
     #[arg(long, env = "VIAPOINT_DEADLINE_MS", default_value_t = 10_000, value_parser = millis(1))]

@@ -16,7 +16,7 @@ mod obstacles;
 mod parse;
 pub mod scan;
 
-pub use parse::{from_value, parse_json, parse_json_within};
+pub use parse::{from_value, parse_batch, parse_item, parse_json, parse_json_within};
 
 use crate::core::collision::ObstacleSpec;
 use crate::core::skeleton::SkeletonSpec;

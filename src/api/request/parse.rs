@@ -44,6 +44,61 @@ pub fn parse_json_within<T: DeserializeOwned>(body: &[u8], limits: &Limits) -> R
     Ok((value, scanned))
 }
 
+/// A batch body's envelope: `{"requests": [..]}` checked as a whole by the
+/// first pass, each element kept as the byte range it spans in `body` (not
+/// built into a value: it is read by [`parse_item`] on its own worker).
+///
+/// # Errors
+/// As [`parse_json_within`], for the whole body.
+pub fn parse_batch(body: &[u8], limits: &Limits) -> Result<(Vec<std::ops::Range<usize>>, Scanned), Problem> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields, expecting = "a batch request object")]
+    struct Envelope<'a> {
+        #[serde(borrow)]
+        requests: Vec<&'a serde_json::value::RawValue>,
+    }
+    let scanned = check_syntax(body, limits)?;
+    let root = scanned.root.unwrap_or(JsonType::Null);
+    if root != JsonType::Object {
+        return Err(Problem::field("$", format!("the body must be a JSON object, got {}", root.described())));
+    }
+    let de = &mut serde_json::Deserializer::from_slice(body);
+    let envelope: Envelope<'_> = serde_path_to_error::deserialize(de)
+        .map_err(|e| shape_problem(&e.path().to_string(), &e.inner().to_string()))?;
+    let start = body.as_ptr() as usize;
+    let ranges = envelope
+        .requests
+        .iter()
+        .map(|r| {
+            // Each raw value borrows from `body`: its offset is where it lies.
+            let at = r.get().as_ptr() as usize - start;
+            at..at + r.get().len()
+        })
+        .collect();
+    Ok((ranges, scanned))
+}
+
+/// Reads one batch element — bytes the first pass of its batch already
+/// checked — into `T`, which reads objects; paths are relative to the element.
+///
+/// # Errors
+/// 422 with the path of the first shape mistake.
+pub fn parse_item<T: DeserializeOwned>(item: &[u8]) -> Result<T, Problem> {
+    let first = item.iter().find(|b| !b.is_ascii_whitespace()).copied();
+    if first != Some(b'{') {
+        let got = match first {
+            Some(b'[') => JsonType::Array,
+            Some(b'"') => JsonType::String,
+            Some(b't' | b'f') => JsonType::Boolean,
+            Some(b'n') => JsonType::Null,
+            _ => JsonType::Number,
+        };
+        return Err(Problem::field("$", format!("a request must be a JSON object, got {}", got.described())));
+    }
+    let de = &mut serde_json::Deserializer::from_slice(item);
+    serde_path_to_error::deserialize(de).map_err(|e| shape_problem(&e.path().to_string(), &e.inner().to_string()))
+}
+
 /// Reads a JSON value (a batch element) into `T`, which reads objects.
 ///
 /// # Errors
