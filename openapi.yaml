@@ -53,6 +53,14 @@ info:
     (`--deadline-ms`, 10 s by default; `options.deadline_ms` can lower it);
     a plan that reaches it answers `unresolved` with reason `deadline`.
 
+    **Memory.** Array sizes are counted against the limits while a body is
+    first read, before anything is built. An answer may return at most
+    `--max-answer-frames` sampled frames (frames × scenes with
+    `include_frames`; more is a 422 before planning) and
+    `--max-answer-bytes` bytes (422 `answer-too-large`). Bodies and answers
+    in flight share one budget (`--max-inflight-bytes`); past it the answer
+    is 503 `overloaded` at once.
+
     **Shutdown.** On SIGTERM, `/readyz` turns 503 while the service keeps
     serving for `--shutdown-drain-ms`; then it stops accepting and answers
     every admitted request within `--shutdown-grace-ms`: plans get the
@@ -624,8 +632,10 @@ components:
         Valid JSON that breaks the contract: NaN or infinite numbers,
         unknown fields, joints, arms or skeletons, wrong DOF counts,
         unsorted times, angles outside the limits in an input keyframe, bad
-        shapes, cyclic skeletons, sizes over the limits. `errors` names
-        every bad field by its JSON path (at most 50).
+        shapes, cyclic skeletons, sizes over the limits, a duplicate key in
+        any object, `null` where the schema has none, an answer over the
+        frames or bytes limit (`answer-too-large`). `errors` names every
+        bad field by its JSON path (at most 50).
       content:
         application/problem+json:
           schema:

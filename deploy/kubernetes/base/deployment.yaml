@@ -78,6 +78,12 @@ spec:
             # (another pod, after Retry-After).
             - name: VIAPOINT_QUEUE
               value: "64"
+            # Bytes of bodies and answers in flight (docs/service.md
+            # "Memory"): with it, peak RSS <= 25 MiB + 128 MiB + workers x
+            # 8 MiB + 32 MiB slack = 201 MiB for 2 workers, under the
+            # memory limit below; change the two together.
+            - name: VIAPOINT_MAX_INFLIGHT_BYTES
+              value: "134217728"
             - name: VIAPOINT_SHUTDOWN_DRAIN_MS
               value: "5000"
             - name: VIAPOINT_SHUTDOWN_GRACE_MS
@@ -86,10 +92,10 @@ spec:
             # CPU: whole CPUs, requests = limits, so the pod plans at the
             # rate BENCHMARKS.md measured for 2 cores and the HPA's
             # utilisation means what it says. Memory: the process peaked at
-            # 25 MiB under every load-test run (request 64Mi); each large
-            # mesh scene in flight adds a few MiB (32 concurrent 10 000-vertex
-            # meshes peaked at 70 MiB), so the limit leaves room for those.
-            # docs/deploy.md has the arithmetic.
+            # 25 MiB under every load-test run (request 64Mi); large
+            # requests in flight are bounded by VIAPOINT_MAX_INFLIGHT_BYTES,
+            # so the limit follows the formula above (201 MiB) with room to
+            # spare. docs/deploy.md has the arithmetic.
             requests:
               cpu: "2"
               memory: 64Mi
