@@ -460,7 +460,7 @@ mod tests {
                 ("requests".to_string(), "3 requests; the limit is 2".to_string()),
             ]
         );
-        let points = format!("[{}]", vec!["[0,0,0]"; 5].join(","));
+        let points = format!("[{}]", ["[0,0,0]"; 5].join(","));
         assert_eq!(
             broken(&format!(r#"{{"obstacles":[{{"shape":{{"points":{points}}}}}]}}"#), &limits),
             [("obstacles[0].shape.points".to_string(), "5 vertices; the limit is 4".to_string())]
