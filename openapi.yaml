@@ -1000,11 +1000,16 @@ components:
           description: |
             Plan requests (1 to `--max-batch`, 256 by default). Each is
             validated on its own: an invalid one yields an `error` result
-            and does not fail the batch.
+            and does not fail the batch. Only the rules of the whole body
+            fail it with 422: no `null` outside a joint's `parent`, no
+            duplicate key, array sizes within the limits, the frames of
+            the answer within `--max-answer-frames`.
           type: array
           minItems: 1
           items:
-            $ref: '#/components/schemas/PlanRequest'
+            description: A plan request (see `PlanRequest`). Read on its own, so an item that is not a valid `PlanRequest` — not even an object — is answered with its own `error` result, not a 422 of the batch.
+            not:
+              type: 'null'
     MobilityRequest:
       type: object
       additionalProperties: false
