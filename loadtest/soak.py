@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+"""Soak test: mixed load against one viapoint process, its RSS sampled every second.
+
+Starts the binary ($VIAPOINT_BIN, default target/release/viapoint) on a free
+loopback port, then for --seconds (600 by default) keeps --clients threads
+sending a mix: valid plans, invalid bodies (malformed, null, duplicate
+keys), oversized bodies (413), the 256-scene batch asking for 2 000 frames
+each (refused), the 210 000-keyframe batch item (refused), small batches,
+and slow clients (a head, then a trickling body; a client that stops
+reading its answer). RSS (VmRSS of /proc/PID/status) is sampled every
+second into --out (CSV: seconds, rss_kib). At the end it prints the RSS
+after warm-up (the first --warmup seconds) and fails (exit 1) if RSS grew
+by more than --max-growth (25 % by default) from its warm-up level, or if
+the service answered any 5xx other than 503.
+
+Standard library only. Example: loadtest/soak.py --seconds 30 --clients 4
+"""
+import argparse
+import http.client
+import json
+import os
+import random
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def free_port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def rss_kib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
+def bodies():
+    with open(os.path.join(ROOT, "examples", "cx_right.json")) as f:
+        cx = json.load(f)
+    frames = json.loads(json.dumps(cx))
+    frames.setdefault("options", {}).update({"frames": 2000, "include_frames": True})
+    kf = '{"time":0,"pose":{"r_elbow":[1,0]}}'
+    return {
+        "valid": ("/v1/plan", json.dumps(cx).encode()),
+        "batch": ("/v1/plan/batch", json.dumps({"requests": [cx] * 4}).encode()),
+        "malformed": ("/v1/plan", b'{"keyframes": ['),
+        "null": ("/v1/plan", json.dumps(dict(cx, skeleton=None)).encode()),
+        "duplicate": ("/v1/plan", b'{"keyframes":[],"keyframes":[]}'),
+        "frames": ("/v1/plan/batch", json.dumps({"requests": [frames] * 256}).encode()),
+        "hostile": ("/v1/plan/batch", ('{"requests":[{"keyframes":[' + ",".join([kf] * 210_000) + "]}]}").encode()),
+        "oversized": ("/v1/plan", b" " * (9 * 1024 * 1024)),
+    }
+
+
+class Counts:
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.by_status = {}
+        self.errors = 0
+
+    def add(self, status):
+        with self.lock:
+            self.by_status[status] = self.by_status.get(status, 0) + 1
+
+    def error(self):
+        with self.lock:
+            self.errors += 1
+
+
+def post(port, path, body, counts):
+    try:
+        c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        c.request("POST", path, body=body, headers={"content-type": "application/json"})
+        r = c.getresponse()
+        r.read()
+        counts.add(r.status)
+        c.close()
+    except OSError:
+        counts.error()
+
+
+def slow_client(port, counts):
+    """A head, then a body that trickles (answered 408), or a client that stops reading."""
+    try:
+        s = socket.create_connection(("127.0.0.1", port), timeout=60)
+        if random.random() < 0.5:
+            s.sendall(b"POST /v1/plan HTTP/1.1\r\nhost: t\r\ncontent-type: application/json\r\ncontent-length: 100\r\n\r\n{")
+            time.sleep(2)
+        else:
+            s.sendall(b"GET /v1/skeletons HTTP/1.1\r\nhost: t\r\n\r\n")
+            time.sleep(2)  # never reads the answer
+        s.close()
+        counts.add("slow")
+    except OSError:
+        counts.error()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=int, default=600)
+    ap.add_argument("--warmup", type=int, default=60)
+    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--max-growth", type=float, default=0.25)
+    ap.add_argument("--out", default=os.path.join(HERE, "out", "soak_rss.csv"))
+    args = ap.parse_args()
+    warmup = min(args.warmup, max(args.seconds // 3, 1))
+
+    binary = os.environ.get("VIAPOINT_BIN", os.path.join(ROOT, "target", "release", "viapoint"))
+    port = free_port()
+    env = dict(os.environ, VIAPOINT_BIND=f"127.0.0.1:{port}", VIAPOINT_LOG="warn",
+               VIAPOINT_SHUTDOWN_DRAIN_MS="0", VIAPOINT_BODY_TIMEOUT_MS="1000")
+    proc = subprocess.Popen([binary, "serve"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(100):
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                time.sleep(0.1)
+        mix = bodies()
+        weights = {"valid": 40, "batch": 10, "malformed": 8, "null": 8, "duplicate": 8, "frames": 4,
+                   "hostile": 2, "oversized": 4, "slow": 6}
+        kinds = [k for k, w in weights.items() for _ in range(w)]
+        counts = Counts()
+        stop = time.monotonic() + args.seconds
+
+        def client():
+            while time.monotonic() < stop:
+                kind = random.choice(kinds)
+                if kind == "slow":
+                    slow_client(port, counts)
+                else:
+                    path, body = mix[kind]
+                    post(port, path, body, counts)
+
+        threads = [threading.Thread(target=client, daemon=True) for _ in range(args.clients)]
+        for t in threads:
+            t.start()
+        os.makedirs(os.path.dirname(args.out), exist_ok=True)
+        samples = []
+        started = time.monotonic()
+        with open(args.out, "w") as f:
+            f.write("seconds,rss_kib\n")
+            while time.monotonic() < stop:
+                time.sleep(1)
+                t, r = round(time.monotonic() - started), rss_kib(proc.pid)
+                samples.append((t, r))
+                f.write(f"{t},{r}\n")
+                f.flush()
+        for t in threads:
+            t.join(timeout=70)
+        after = [r for t, r in samples if t > warmup]
+        level = after[0] if after else 0
+        peak = max(after) if after else 0
+        print(f"answers: {dict(sorted(counts.by_status.items(), key=str))}; connection errors: {counts.errors}")
+        print(f"RSS after {warmup} s warm-up: {level / 1024:.1f} MiB, then at most {peak / 1024:.1f} MiB, "
+              f"last {after[-1] / 1024 if after else 0:.1f} MiB; samples in {args.out}")
+        bad = {s: n for s, n in counts.by_status.items() if isinstance(s, int) and s >= 500 and s != 503}
+        ok = not bad and (level == 0 or peak <= level * (1 + args.max_growth))
+        if bad:
+            print(f"FAIL: server errors {bad}")
+        if not ok and not bad:
+            print(f"FAIL: RSS grew more than {args.max_growth:.0%} after warm-up")
+        return 0 if ok else 1
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
