@@ -209,7 +209,8 @@ async fn readiness_fails_first_while_the_listener_still_serves() {
     // New connections are still accepted and served during the drain.
     let text = raw_exchange(s.addr, b"GET /healthz HTTP/1.1\r\nhost: t\r\nconnection: close\r\n\r\n").await;
     assert!(text.starts_with("HTTP/1.1 200"), "{text}");
-    let res = s.post_json("/v1/plan", &support::scene(0)).await;
+    // (A mobility request: work on the pool, quick even on a loaded machine.)
+    let res = s.post_json("/v1/mobility", &support::mobility_request()).await;
     assert_eq!(res.status(), 200, "work is still served during the drain");
     assert!(signalled.elapsed() < Duration::from_millis(3000), "the checks ran within the drain");
     // Then the listener closes.
