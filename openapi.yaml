@@ -36,9 +36,16 @@ info:
     are for requests that cannot be understood.
 
     **Errors** are RFC 9457 problem details (`application/problem+json`)
-    everywhere, including unknown routes (404) and methods (405). Contract
-    violations (422) list the JSON path and reason of every bad field in
-    `errors`.
+    everywhere, including unknown routes (404) and methods (405), and
+    requests that are not HTTP/1.1 at all (400 `bad-http-request`, 431
+    `headers-too-large`, 414 `uri-too-long`, answered before any route).
+    Contract violations (422) list the JSON path and reason of every bad
+    field in `errors`.
+
+    **JSON, exactly.** A key appears at most once in any object of a
+    request (pose maps included); a duplicate is a 422 naming its path.
+    `null` is accepted only where a schema lists it (a joint's `parent`);
+    elsewhere it is a 422: leave an optional field out to take its default.
 
     **Capacity.** Plans compute on a bounded worker pool (one worker per
     core by default) behind a bounded queue; when both are full the answer
@@ -46,13 +53,29 @@ info:
     (`--deadline-ms`, 10 s by default; `options.deadline_ms` can lower it);
     a plan that reaches it answers `unresolved` with reason `deadline`.
 
+    **Memory.** Array sizes are counted against the limits while a body is
+    first read, before anything is built. An answer may return at most
+    `--max-answer-frames` sampled frames (frames × scenes with
+    `include_frames`; more is a 422 before planning) and
+    `--max-answer-bytes` bytes (422 `answer-too-large`). Bodies and answers
+    in flight share one budget (`--max-inflight-bytes`); past it the answer
+    is 503 `overloaded` at once.
+
+    **Shutdown.** On SIGTERM, `/readyz` turns 503 while the service keeps
+    serving for `--shutdown-drain-ms`; then it stops accepting and answers
+    every admitted request within `--shutdown-grace-ms`: plans get the
+    grace's remainder as their deadline, and a request that cannot start
+    or finish in time is a 503 `shutting-down`.
+
     **Authentication** is off by default. With `--api-token`, every `/v1/*`
     route needs `Authorization: Bearer <token>`; `/healthz`, `/readyz`,
     `/metrics` and `/openapi.yaml` stay open.
 
     **Request ids.** Send `x-request-id` (1–128 visible ASCII characters)
     to have it in the service's logs; otherwise one is generated. Either
-    way it is echoed in the response.
+    way it is echoed in the response. On `/v1/*` an id outside that schema
+    is a 400 (`bad-request-id`); the operations routes, which do not
+    declare the header, replace it with a generated one.
   license:
     name: Apache-2.0
     identifier: Apache-2.0
@@ -331,6 +354,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/SkeletonList'
+        '400':
+          $ref: '#/components/responses/BadRequestId'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '405':
@@ -366,6 +391,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Skeleton'
+        '400':
+          $ref: '#/components/responses/BadRequestId'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '404':
@@ -493,10 +520,12 @@ components:
       name: x-request-id
       in: header
       required: false
-      description: Your id for this request (1–128 visible ASCII characters), logged and echoed; generated when absent.
+      description: Your id for this request (1–128 visible ASCII characters), logged and echoed; generated when absent. An id outside this schema is refused with 400 `bad-request-id` (the answer carries a generated id).
       schema:
         type: string
+        minLength: 1
         maxLength: 128
+        pattern: '^[!-~]+$'
       example: tick-1042/npc-7
 
   headers:
@@ -512,7 +541,7 @@ components:
 
   responses:
     BadRequest:
-      description: The body is not JSON (or could not be read).
+      description: The body is not JSON (or could not be read), or `x-request-id` is outside its schema (`bad-request-id`).
       content:
         application/problem+json:
           schema:
@@ -522,6 +551,17 @@ components:
             title: Malformed JSON
             status: 400
             detail: 'the body is not valid JSON: EOF while parsing a list at line 1 column 15'
+    BadRequestId:
+      description: '`x-request-id` is outside its schema (empty, over 128 characters, or not visible ASCII).'
+      content:
+        application/problem+json:
+          schema:
+            $ref: '#/components/schemas/Problem'
+          example:
+            type: https://viapoint.dev/problems/bad-request-id
+            title: Bad request id
+            status: 400
+            detail: x-request-id must be 1 to 128 visible ASCII characters; got 129 bytes
     Unauthorized:
       description: Authentication is on and the bearer token is missing or wrong.
       headers:
@@ -592,8 +632,10 @@ components:
         Valid JSON that breaks the contract: NaN or infinite numbers,
         unknown fields, joints, arms or skeletons, wrong DOF counts,
         unsorted times, angles outside the limits in an input keyframe, bad
-        shapes, cyclic skeletons, sizes over the limits. `errors` names
-        every bad field by its JSON path (at most 50).
+        shapes, cyclic skeletons, sizes over the limits, a duplicate key in
+        any object, `null` where the schema has none, an answer over the
+        frames or bytes limit (`answer-too-large`). `errors` names every
+        bad field by its JSON path (at most 50).
       content:
         application/problem+json:
           schema:
@@ -633,7 +675,7 @@ components:
             status: 500
             detail: the request could not be completed; it has been logged and did not affect other requests
     Overloaded:
-      description: Every worker is busy and the admission queue is full. Retry after `Retry-After` seconds.
+      description: Every worker is busy and the admission queue is full (`overloaded`), or the service is shutting down and this request could not be started or finished within its shutdown grace period (`shutting-down`). Retry after `Retry-After` seconds (on another instance when shutting down).
       headers:
         Retry-After:
           $ref: '#/components/headers/RetryAfter'
@@ -958,11 +1000,16 @@ components:
           description: |
             Plan requests (1 to `--max-batch`, 256 by default). Each is
             validated on its own: an invalid one yields an `error` result
-            and does not fail the batch.
+            and does not fail the batch. Only the rules of the whole body
+            fail it with 422: no `null` outside a joint's `parent`, no
+            duplicate key, array sizes within the limits, the frames of
+            the answer within `--max-answer-frames`.
           type: array
           minItems: 1
           items:
-            $ref: '#/components/schemas/PlanRequest'
+            description: A plan request (see `PlanRequest`). Read on its own, so an item that is not a valid `PlanRequest` — not even an object — is answered with its own `error` result, not a 422 of the batch.
+            not:
+              type: 'null'
     MobilityRequest:
       type: object
       additionalProperties: false

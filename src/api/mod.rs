@@ -12,7 +12,9 @@ pub mod problem;
 pub mod request;
 pub mod response;
 
-pub use request::{parse_json, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef};
+pub use request::{
+    parse_json, parse_json_within, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, SkeletonRef,
+};
 
 use crate::core::collision::Obstacle;
 use crate::core::error::{did_you_mean, Errors};
@@ -27,7 +29,7 @@ use response::Plan;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
 /// The default skeleton when a request names none.
@@ -96,6 +98,24 @@ pub enum BatchItem {
 // The engine
 // ---------------------------------------------------------------------------
 
+/// A moment after which no plan may start or compute, set once (by the
+/// service when it begins to shut down); shared by every clone of an
+/// [`Engine`].
+#[derive(Debug, Default)]
+pub struct Cutoff(OnceLock<Instant>);
+
+impl Cutoff {
+    /// Sets the moment; later calls change nothing.
+    pub fn set(&self, at: Instant) {
+        let _ = self.0.set(at);
+    }
+
+    /// The moment, once set.
+    pub fn get(&self) -> Option<Instant> {
+        self.0.get().copied()
+    }
+}
+
 /// Validates requests and runs the core. Cheap to share across threads.
 #[derive(Debug, Clone)]
 pub struct Engine {
@@ -103,6 +123,8 @@ pub struct Engine {
     builtins: HashMap<&'static str, Arc<Skeleton>>,
     /// The server's own cap on a request's compute time.
     max_deadline: Option<Duration>,
+    /// No plan computes past it (shutdown).
+    cutoff: Arc<Cutoff>,
 }
 
 impl Default for Engine {
@@ -118,7 +140,15 @@ impl Engine {
             .iter()
             .map(|&n| (n, Arc::new(skeleton::builtin(n).expect("built-ins are valid"))))
             .collect();
-        Self { limits, builtins, max_deadline }
+        Self { limits, builtins, max_deadline, cutoff: Arc::default() }
+    }
+
+    /// This engine with `cutoff` shared: once it is set, a plan whose
+    /// scene is built after it answers 503 `shutting-down` without
+    /// computing, and every other plan's deadline is at most the cutoff.
+    pub fn with_cutoff(mut self, cutoff: Arc<Cutoff>) -> Self {
+        self.cutoff = cutoff;
+        self
     }
 
     /// The limits in force.
@@ -134,7 +164,7 @@ impl Engine {
     /// that is not an object, of the wrong shape, or with NaN, infinite or
     /// out-of-range numbers.
     pub fn parse<T: DeserializeOwned>(&self, body: &[u8]) -> Result<T, Problem> {
-        parse_json(body)
+        request::parse_json_within(body, &self.limits).map(|(v, _)| v)
     }
 
     /// Validates a plan request into a scene.
@@ -176,6 +206,37 @@ impl Engine {
         match request::from_value::<PlanRequest>(v).and_then(|r| self.plan_request(r, started)) {
             Ok(p) => BatchItem::Plan(Box::new(p)),
             Err(p) => BatchItem::Error(p),
+        }
+    }
+
+    /// One batch element as its bytes (see [`request::parse_batch`]).
+    pub fn plan_item(&self, item: &[u8]) -> BatchItem {
+        let started = Instant::now();
+        match request::parse_item::<PlanRequest>(item).and_then(|r| self.plan_request(r, started)) {
+            Ok(p) => BatchItem::Plan(Box::new(p)),
+            Err(p) => BatchItem::Error(p),
+        }
+    }
+
+    /// Sampled frames an answer will hold: `frames` of the body, or of each
+    /// batch item, that asks for `include_frames` (the option's defaults
+    /// where absent). `items` is the number of batch items (`None` for a
+    /// plan body).
+    pub fn answer_frames(&self, scanned: &request::scan::Scanned, items: Option<usize>) -> u64 {
+        let d = Options::default();
+        let frames = |s: &request::scan::AnswerShape| {
+            if s.include_frames.unwrap_or(d.include_frames) {
+                s.frames.unwrap_or(d.frames as u64)
+            } else {
+                0
+            }
+        };
+        match items {
+            None => frames(&scanned.body),
+            Some(n) => {
+                let default = request::scan::AnswerShape::default();
+                (0..n).map(|i| frames(scanned.items.get(&i).unwrap_or(&default))).sum()
+            }
         }
     }
 
@@ -347,10 +408,25 @@ impl Engine {
             e.push("options.deadline_ms", "must be at least 1 millisecond");
         }
         e.finish()?;
+        let cutoff = self.cutoff.get();
+        if cutoff.is_some_and(|c| Instant::now() >= c) {
+            return Err(Problem::new(
+                503,
+                "shutting-down",
+                "Shutting down",
+                "the service is shutting down and this plan could not start within the shutdown grace period; \
+                 send it to another instance",
+            ));
+        }
         let asked = o.deadline_ms.map(Duration::from_millis);
         let budget = match (asked, self.max_deadline) {
             (Some(a), Some(m)) => Some(a.min(m)),
             (a, m) => a.or(m),
+        };
+        let deadline = budget.and_then(|b| started.checked_add(b)).or(d.deadline);
+        let deadline = match (deadline, cutoff) {
+            (Some(d), Some(c)) => Some(d.min(c)),
+            (d, c) => d.or(c),
         };
         Ok(Options {
             frames,
@@ -360,7 +436,7 @@ impl Engine {
             max_keyframes_inserted: max_ins,
             self_collision: o.self_collision.unwrap_or(d.self_collision),
             caution,
-            deadline: budget.and_then(|b| started.checked_add(b)).or(d.deadline),
+            deadline,
             include_frames: o.include_frames.unwrap_or(d.include_frames),
             include_candidates: o.include_candidates.unwrap_or(d.include_candidates),
         })
@@ -554,6 +630,25 @@ mod tests {
         let engine = Engine::default();
         let o = engine.options(OptionsSpec::default(), Instant::now()).unwrap();
         assert_eq!(format!("{o:?}"), format!("{:?}", Options::default()));
+    }
+
+    #[test]
+    fn a_cutoff_caps_the_deadline_then_refuses() {
+        let cutoff = Arc::new(Cutoff::default());
+        let engine = Engine::new(Limits::default(), Some(Duration::from_secs(10))).with_cutoff(cutoff.clone());
+        let now = Instant::now();
+        let free = engine.options(OptionsSpec::default(), now).unwrap();
+        assert_eq!(free.deadline, Some(now + Duration::from_secs(10)));
+        cutoff.set(now + Duration::from_secs(3));
+        cutoff.set(now + Duration::from_secs(60));
+        let capped = engine.clone().options(OptionsSpec::default(), now).unwrap();
+        assert_eq!(capped.deadline, Some(now + Duration::from_secs(3)), "the first cutoff holds, for every clone");
+        let short = OptionsSpec { deadline_ms: Some(5), ..OptionsSpec::default() };
+        assert_eq!(engine.options(short, now).unwrap().deadline, Some(now + Duration::from_millis(5)));
+        let late = Engine::default().with_cutoff(Arc::new(Cutoff::default()));
+        late.cutoff.set(Instant::now());
+        let p = late.plan_bytes(format!("{{{KF}}}").as_bytes()).unwrap_err();
+        assert_eq!((p.status, p.title.as_str()), (503, "Shutting down"));
     }
 
     #[test]

@@ -10,12 +10,14 @@
 
 use crate::api::Engine;
 use crate::service::auth::{require_token, ApiToken};
+use crate::service::budget::MemoryBudget;
 use crate::service::errors::{method_not_allowed, not_found, panic_response};
 use crate::service::handlers;
 use crate::service::metrics::Metrics;
 use crate::service::observe::{observe, X_REQUEST_ID};
 use crate::service::pool::Pool;
 use crate::service::settings::Settings;
+use crate::service::shutdown::ShutdownClock;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
@@ -96,14 +98,27 @@ pub struct AppState {
     pub test_hooks: bool,
     /// Built-in skeletons, serialised once at start-up.
     pub catalogue: Arc<handlers::Catalogue>,
+    /// The shutdown sequence's clock: answers before the grace period ends.
+    pub shutdown: Arc<ShutdownClock>,
+    /// Bytes of bodies and answers in flight.
+    pub budget: MemoryBudget,
+    /// Largest answer, bytes.
+    pub max_answer_bytes: usize,
+    /// Sampled frames one answer may hold.
+    pub max_answer_frames: u64,
 }
 
 impl AppState {
     /// The state for `settings`.
     pub fn new(settings: &Settings) -> Self {
         let metrics = Arc::new(Metrics::new(settings.workers, settings.queue));
-        let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())));
+        let shutdown = Arc::new(ShutdownClock::default());
+        let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())).with_cutoff(shutdown.cutoff()));
         Self {
+            shutdown,
+            budget: MemoryBudget::new(settings.max_inflight_bytes),
+            max_answer_bytes: settings.max_answer_bytes,
+            max_answer_frames: settings.max_answer_frames as u64,
             catalogue: Arc::new(handlers::Catalogue::new(&engine)),
             engine,
             pool: Pool::new(settings.workers, settings.queue, metrics.clone()),
