@@ -1,15 +1,20 @@
 //! The `plan` and `mobility` subcommands: the same answers as `POST /v1/plan`
-//! and `POST /v1/mobility`, from a file or standard input.
+//! and `POST /v1/mobility`, from a file or standard input; `plan --gltf` and
+//! `plan --bvh` write the plan for game engines instead (docs/engines.md).
 
+use crate::api::export::ExportFormat;
 use crate::api::problem::Problem;
 use crate::api::Engine;
 use serde::Serialize;
 use std::io::{Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Exit code for input that breaks the contract.
 pub const EXIT_INVALID: u8 = 2;
+
+/// Exit code when an output file cannot be written.
+pub const EXIT_IO: u8 = 1;
 
 /// Reads `path` (`-` for stdin).
 fn read_input(path: &Path) -> Result<Vec<u8>, String> {
@@ -51,4 +56,51 @@ pub fn plan(engine: &Engine, path: &Path, pretty: bool) -> ExitCode {
 /// `viapoint mobility FILE`: prints the mobility JSON.
 pub fn mobility(engine: &Engine, path: &Path, pretty: bool) -> ExitCode {
     run(path, pretty, |b| engine.mobility_bytes(b))
+}
+
+/// `viapoint plan FILE --gltf OUT --bvh OUT [--rate-hz HZ]`: writes the plan
+/// in each format asked for (`-` for standard output, at most one), and a
+/// one-line summary per file on stderr. Exit 0 also for `unresolved`; 2
+/// with a problem on stderr for invalid input (the rate included); 1 when a
+/// file cannot be written.
+pub fn export(engine: &Engine, path: &Path, outputs: &[(ExportFormat, PathBuf)], rate_hz: Option<f64>) -> ExitCode {
+    if outputs.iter().filter(|(_, o)| o == Path::new("-")).count() > 1 {
+        eprintln!("viapoint: at most one of --gltf and --bvh can write to standard output (-)");
+        return ExitCode::from(EXIT_INVALID);
+    }
+    let body = match read_input(path) {
+        Ok(b) => b,
+        Err(msg) => {
+            eprintln!("{}", Problem::new(400, "unreadable-input", "Unreadable input", msg).to_json());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    for (format, out) in outputs {
+        let export = match engine.export_bytes(&body, *format, rate_hz, "--rate-hz") {
+            Ok(e) => e,
+            Err(p) => {
+                eprintln!("{}", p.to_json());
+                return ExitCode::from(EXIT_INVALID);
+            }
+        };
+        let written = if out == Path::new("-") {
+            std::io::stdout().lock().write_all(&export.bytes)
+        } else {
+            std::fs::write(out, &export.bytes)
+        };
+        if let Err(e) = written {
+            eprintln!("viapoint: cannot write {}: {e}", out.display());
+            return ExitCode::from(EXIT_IO);
+        }
+        let status = serde_json::to_value(export.plan.status).ok().and_then(|v| v.as_str().map(str::to_owned));
+        eprintln!(
+            "viapoint: wrote {} ({}, {} bytes at {} Hz); plan {}",
+            out.display(),
+            format.media_type(),
+            export.bytes.len(),
+            rate_hz.unwrap_or(crate::api::export::DEFAULT_RATE_HZ),
+            status.unwrap_or_default()
+        );
+    }
+    ExitCode::SUCCESS
 }

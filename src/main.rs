@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
 use viapoint::service::{self, Settings};
 
@@ -18,13 +19,25 @@ struct Cli {
 enum Command {
     /// Run the HTTP service (the default with no subcommand).
     Serve(Box<Settings>),
-    /// Plan one request (JSON file, `-` for stdin); prints the response of POST /v1/plan.
+    /// Plan one request (JSON file, `-` for stdin); prints the response of POST /v1/plan,
+    /// or writes it as glTF or BVH for game engines.
     Plan {
         /// Request file, or `-` for standard input.
         file: PathBuf,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
+        /// Write the plan as binary glTF 2.0 (.glb) to this file (`-`: standard output)
+        /// instead of printing JSON.
+        #[arg(long, value_name = "OUT.glb")]
+        gltf: Option<PathBuf>,
+        /// Write the corrected motion as BVH to this file (`-`: standard output)
+        /// instead of printing JSON.
+        #[arg(long, value_name = "OUT.bvh")]
+        bvh: Option<PathBuf>,
+        /// Frame rate of --gltf and --bvh, Hz (default 30).
+        #[arg(long, value_name = "HZ")]
+        rate_hz: Option<f64>,
     },
     /// Mobility of one arm posture; prints the response of POST /v1/mobility.
     Mobility {
@@ -39,7 +52,20 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, pretty }) => return viapoint::cli::plan(&Engine::default(), &file, pretty),
+        Some(Command::Plan { file, pretty, gltf, bvh, rate_hz }) => {
+            let outputs: Vec<(ExportFormat, PathBuf)> = [(ExportFormat::Gltf, gltf), (ExportFormat::Bvh, bvh)]
+                .into_iter()
+                .filter_map(|(f, o)| Some((f, o?)))
+                .collect();
+            if outputs.is_empty() {
+                if rate_hz.is_some() {
+                    eprintln!("viapoint: --rate-hz sets the frame rate of --gltf and --bvh; give one of them");
+                    return ExitCode::from(viapoint::cli::EXIT_INVALID);
+                }
+                return viapoint::cli::plan(&Engine::default(), &file, pretty);
+            }
+            return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz);
+        }
         Some(Command::Mobility { file, pretty }) => return viapoint::cli::mobility(&Engine::default(), &file, pretty),
         Some(Command::Serve(settings)) => *settings,
         None => Settings::parse_default(),

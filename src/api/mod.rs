@@ -8,6 +8,7 @@
 //! the rules JSON cannot express (known names, DOF counts, time order,
 //! bounds) with the same paths.
 
+pub mod export;
 pub mod problem;
 pub mod request;
 pub mod response;

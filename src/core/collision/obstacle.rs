@@ -265,6 +265,38 @@ impl Obstacle {
         (self.aabb.mins, self.aabb.maxs)
     }
 
+    /// The obstacle's pose: its local frame in world coordinates.
+    pub fn pose(&self) -> Isometry3<f64> {
+        self.iso
+    }
+
+    /// The obstacle's surface as triangles in its local frame (see
+    /// [`Obstacle::pose`]), counter-clockwise seen from outside: for
+    /// drawing and export, never for queries. Round shapes are divided into
+    /// `segments` around their axis (at least 3) and half as many from pole
+    /// to pole, so the facets lie inside the true surface; a convex obstacle
+    /// is the hull parry computed, a mesh its own triangles.
+    pub fn surface(&self, segments: u32) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+        let n = segments.max(3);
+        let rings = (n / 2).max(2);
+        if let Some(b) = self.shape.as_ball() {
+            b.to_trimesh(n, rings)
+        } else if let Some(c) = self.shape.as_cylinder() {
+            c.to_trimesh(n)
+        } else if let Some(c) = self.shape.as_cuboid() {
+            c.to_trimesh()
+        } else if let Some(c) = self.shape.as_capsule() {
+            c.to_trimesh(n, rings)
+        } else if let Some(c) = self.shape.as_convex_polyhedron() {
+            c.to_trimesh()
+        } else if let Some(m) = self.shape.as_trimesh() {
+            (m.vertices().to_vec(), m.indices().to_vec())
+        } else {
+            // Every shape `build_shape` makes is one of the above.
+            unreachable!("obstacle shapes are balls, cylinders, boxes, capsules, hulls or meshes")
+        }
+    }
+
     /// Point-in-mesh by ray parity: odd crossings of a ray from `p` mean inside.
     fn contains(&self, p: &Point3<f64>) -> bool {
         if !self.aabb.contains_local_point(p) {

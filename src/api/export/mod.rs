@@ -1,0 +1,359 @@
+//! Answers for game engines and DCC tools: a plan as a binary glTF 2.0 scene
+//! ([`gltf`]) or as a BVH motion-capture clip ([`bvh`]) — the same plan as
+//! the JSON answer of `POST /v1/plan`, baked at a frame rate (docs/engines.md).
+//!
+//! The motion is sampled from the core's own spline (docs/contract.md §3
+//! step 1) at `rate_hz`, so what an engine plays between two baked frames
+//! is its own interpolation of two points of that spline. The figure
+//! stands at its fixed root, as in the JSON answer.
+//!
+//! This module holds what both formats share: the sampled [`Clip`], the
+//! sample grids, the via-point [`Marker`]s, the rate's bounds, and
+//! [`Engine::export_bytes`], which validates, plans and writes one request.
+
+pub mod bvh;
+pub mod gltf;
+mod mesh;
+
+use crate::api::problem::Problem;
+use crate::api::response::Plan;
+use crate::api::{Engine, PlanRequest};
+use crate::core::collision::Obstacle;
+use crate::core::kinematics::forward;
+use crate::core::mobility::{task_point, TaskPoint};
+use crate::core::plan::{plan, Outcome};
+use crate::core::scene::Scene;
+use crate::core::skeleton::Skeleton;
+use crate::core::spline::Spline;
+use nalgebra::{Isometry3, Point3};
+use std::time::Instant;
+
+/// The frame rate of an export when the request names none, Hz: the rate
+/// most engines and DCC tools default to.
+pub const DEFAULT_RATE_HZ: f64 = 30.0;
+
+/// Highest export rate, Hz: above any display or motion-capture rate in
+/// use (VR runs at 72–144 Hz, optical capture at up to a few hundred), so
+/// a larger value is a slip (a period in milliseconds for a rate).
+pub const MAX_RATE_HZ: f64 = 1000.0;
+
+/// Most samples in one exported clip: 11 minutes at 30 Hz, 3.7 minutes at
+/// 90 Hz. A glTF export of the built-in figure holds about 450 bytes per
+/// sample (two animations of 14 joints), so this keeps an answer under
+/// 10 MB.
+pub const MAX_EXPORT_SAMPLES: usize = 20_000;
+
+/// An export format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExportFormat {
+    /// Binary glTF 2.0 (`model/gltf-binary`, `.glb`).
+    Gltf,
+    /// Biovision hierarchy (`application/x-bvh`, `.bvh`).
+    Bvh,
+}
+
+impl ExportFormat {
+    /// The media type of the format.
+    pub fn media_type(self) -> &'static str {
+        match self {
+            ExportFormat::Gltf => "model/gltf-binary",
+            ExportFormat::Bvh => "application/x-bvh",
+        }
+    }
+
+    /// The usual file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            ExportFormat::Gltf => "glb",
+            ExportFormat::Bvh => "bvh",
+        }
+    }
+}
+
+/// One sampled motion of the figure: a pose per sample time.
+#[derive(Debug, Clone)]
+pub struct Clip {
+    /// Name of the animation (`corrected`, `original`).
+    pub name: String,
+    /// Sample times, seconds, strictly increasing.
+    pub times: Vec<f64>,
+    /// Full pose vectors (degrees), one per time.
+    pub poses: Vec<Vec<f64>>,
+    /// The figure's root placement per sample (world from figure), when the
+    /// figure moves; `None` keeps the root joint at its rest offset.
+    pub root: Option<Vec<Isometry3<f64>>>,
+}
+
+impl Clip {
+    /// Samples a spline at `times`.
+    pub fn sample(name: &str, spline: &Spline, times: &[f64]) -> Self {
+        Clip {
+            name: name.to_owned(),
+            times: times.to_vec(),
+            poses: times.iter().map(|&t| spline.eval(t)).collect(),
+            root: None,
+        }
+    }
+}
+
+/// A via point: where the task point of a corrected arm passes, as a named
+/// marker.
+#[derive(Debug, Clone)]
+pub struct Marker {
+    /// Marker name, e.g. `via 0: r_hand past Cy at 0.447 s`.
+    pub name: String,
+    /// World position of the task point at the via posture, metres.
+    pub position: Point3<f64>,
+    /// Time of the via posture, seconds.
+    pub time: f64,
+    /// Index of the correction in the JSON answer's `corrections`.
+    pub correction: usize,
+    /// The arm corrected.
+    pub arm: String,
+    /// `hand` or `elbow`.
+    pub task: TaskPoint,
+    /// What the arm keeps clear of: an obstacle id or a body limb.
+    pub obstacle: String,
+}
+
+/// Everything an export writes: the figure, the scene, the clips and the
+/// via points.
+#[derive(Debug, Clone)]
+pub struct ExportScene<'a> {
+    /// The figure.
+    pub skeleton: &'a Skeleton,
+    /// The obstacles, in request order.
+    pub obstacles: &'a [Obstacle],
+    /// The clips; the first is the corrected motion.
+    pub clips: Vec<Clip>,
+    /// Via points.
+    pub markers: Vec<Marker>,
+    /// Frame rate the clips were sampled at, Hz.
+    pub rate_hz: f64,
+    /// `collision_free` or `unresolved`.
+    pub status: String,
+}
+
+/// Sample times for an animation over `[first, last]` at `rate_hz`: every
+/// `1/rate_hz` from `first`, and `last` itself when it falls between two
+/// (glTF keeps the exact end; an engine holds the last pose after it).
+pub fn clip_times(first: f64, last: f64, rate_hz: f64) -> Vec<f64> {
+    let span = last - first;
+    // A few ulps of slack, so a span that is a whole number of frames in
+    // decimal (1 s at 30 Hz) does not lose its last grid point.
+    let steps = (span * rate_hz * (1.0 + 1e-12)).floor() as usize;
+    let mut t: Vec<f64> = (0..=steps).map(|i| (first + i as f64 / rate_hz).min(last)).collect();
+    // The end joins the grid unless a grid point already stands on it
+    // (closer than a hundredth of a frame: it moves onto the end).
+    match t.last_mut() {
+        Some(end) if last - *end <= 0.01 / rate_hz => *end = last,
+        _ => t.push(last),
+    }
+    t
+}
+
+/// Uniform sample times for formats with a fixed frame time (BVH): every
+/// `1/rate_hz` from `first` until `last` is reached, the final frame held
+/// at `last` when the span is not a whole number of frames.
+pub fn uniform_times(first: f64, last: f64, rate_hz: f64) -> Vec<f64> {
+    let span = last - first;
+    let frames = (span * rate_hz * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+    (0..=frames).map(|i| if i == frames { last } else { (first + i as f64 / rate_hz).min(last) }).collect()
+}
+
+/// Checks an export rate and the number of samples it makes of
+/// `[first, last]`; `path` names the field that gave the rate.
+///
+/// # Errors
+/// 422 when the rate is not a finite number in (0, [`MAX_RATE_HZ`]], or the
+/// clip would have more than [`MAX_EXPORT_SAMPLES`] samples.
+pub fn check_rate(rate_hz: f64, first: f64, last: f64, path: &str) -> Result<(), Problem> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= MAX_RATE_HZ) {
+        return Err(Problem::field(
+            path,
+            format!("must be a frame rate above 0 and at most {MAX_RATE_HZ} Hz, got {rate_hz}"),
+        ));
+    }
+    let samples = (last - first) * rate_hz + 2.0;
+    if samples > MAX_EXPORT_SAMPLES as f64 {
+        return Err(Problem::field(
+            path,
+            format!(
+                "{:.0} samples over the animation's {} s at {rate_hz} Hz; an export holds at most {MAX_EXPORT_SAMPLES} \
+                 (lower the rate)",
+                samples.floor(),
+                last - first
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The via points of a plan: for each correction, the task point of its arm
+/// at the inserted keyframe nearest its time.
+pub fn markers(sk: &Skeleton, obstacles: &[Obstacle], outcome: &Outcome) -> Vec<Marker> {
+    let mut out = Vec::with_capacity(outcome.corrections.len());
+    for (i, c) in outcome.corrections.iter().enumerate() {
+        let key = outcome
+            .keyframes
+            .iter()
+            .filter(|k| k.inserted())
+            .min_by(|a, b| (a.time - c.time).abs().total_cmp(&(b.time - c.time).abs()));
+        let Some(key) = key else { continue };
+        let arm = &sk.arms[c.arm];
+        let frames = forward(sk, &key.pose);
+        let (position, _) = task_point(sk, arm, &frames, c.task);
+        let limb = match c.task {
+            TaskPoint::Hand => &sk.limbs[arm.hand_point_limb].name,
+            TaskPoint::Elbow => &sk.joints[arm.elbow].name,
+        };
+        let obstacle = match c.other {
+            crate::core::collision::Other::Obstacle(o) => obstacles[o].id.clone(),
+            crate::core::collision::Other::Limb(l) => sk.limbs[l].name.clone(),
+        };
+        out.push(Marker {
+            name: format!("via {i}: {limb} past {obstacle} at {:.3} s", key.time),
+            position,
+            time: key.time,
+            correction: i,
+            arm: arm.name.clone(),
+            task: c.task,
+            obstacle,
+        });
+    }
+    out
+}
+
+/// An export: the file's bytes and the plan it was made from (for its
+/// status and the metrics).
+#[derive(Debug, Clone)]
+pub struct Export {
+    /// The file.
+    pub bytes: Vec<u8>,
+    /// The plan, as the JSON answer would have it.
+    pub plan: Plan,
+}
+
+impl Engine {
+    /// Parses, validates and plans one request body, and writes the plan in
+    /// `format`, sampled at `rate_hz` (default [`DEFAULT_RATE_HZ`]);
+    /// `rate_path` names where the rate came from, for errors.
+    ///
+    /// # Errors
+    /// Those of [`Engine::plan_bytes`], and 422 at `rate_path` for a rate
+    /// out of bounds (see [`check_rate`]).
+    pub fn export_bytes(
+        &self,
+        body: &[u8],
+        format: ExportFormat,
+        rate_hz: Option<f64>,
+        rate_path: &str,
+    ) -> Result<Export, Problem> {
+        let started = Instant::now();
+        let req: PlanRequest = self.parse(body)?;
+        let scene = self.scene(req, started)?;
+        let rate = rate_hz.unwrap_or(DEFAULT_RATE_HZ);
+        let (first, last) = span(&scene);
+        check_rate(rate, first, last, rate_path)?;
+        let outcome = plan(&scene);
+        let bytes = write(&scene, &outcome, format, rate);
+        let mut plan = Plan::from_outcome(&scene.skeleton, &scene.obstacles, outcome);
+        plan.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+        Ok(Export { bytes, plan })
+    }
+}
+
+/// The first and last keyframe times of a scene.
+fn span(scene: &Scene) -> (f64, f64) {
+    // A validated scene has at least two keyframes.
+    (scene.keyframes[0].time, scene.keyframes[scene.keyframes.len() - 1].time)
+}
+
+/// The corrected and the original motion of a planned scene, sampled at
+/// `times`.
+pub fn clips(scene: &Scene, outcome: &Outcome, times: &[f64]) -> [Clip; 2] {
+    let corrected = {
+        let t: Vec<f64> = outcome.keyframes.iter().map(|k| k.time).collect();
+        let v: Vec<&[f64]> = outcome.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+        Spline::interpolate(&t, &v)
+    };
+    let original = {
+        let t: Vec<f64> = scene.keyframes.iter().map(|k| k.time).collect();
+        let v: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+        Spline::interpolate(&t, &v)
+    };
+    [Clip::sample("corrected", &corrected, times), Clip::sample("original", &original, times)]
+}
+
+/// Writes a planned scene in `format` at `rate_hz` (already checked).
+pub fn write(scene: &Scene, outcome: &Outcome, format: ExportFormat, rate_hz: f64) -> Vec<u8> {
+    let (first, last) = span(scene);
+    let sk = &scene.skeleton;
+    let status = match outcome.verdict {
+        crate::core::plan::Verdict::CollisionFree => "collision_free",
+        crate::core::plan::Verdict::Unresolved => "unresolved",
+    };
+    match format {
+        ExportFormat::Gltf => {
+            let [corrected, original] = clips(scene, outcome, &clip_times(first, last, rate_hz));
+            let export = ExportScene {
+                skeleton: sk,
+                obstacles: &scene.obstacles,
+                clips: vec![corrected, original],
+                markers: markers(sk, &scene.obstacles, outcome),
+                rate_hz,
+                status: status.to_owned(),
+            };
+            gltf::write_glb(&export)
+        }
+        ExportFormat::Bvh => {
+            let [corrected, _] = clips(scene, outcome, &uniform_times(first, last, rate_hz));
+            bvh::write_bvh(sk, &corrected, rate_hz).into_bytes()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clip_times_end_exactly_at_the_last_keyframe() {
+        let t = clip_times(0.0, 1.0, 30.0);
+        assert_eq!(t.len(), 31);
+        assert_eq!(t[0], 0.0);
+        assert_eq!(t[30], 1.0);
+        assert!((t[7] - 7.0 / 30.0).abs() < 1e-15);
+        // 0.95 s at 10 Hz: the grid to 0.9, then the end.
+        let t = clip_times(0.0, 0.95, 10.0);
+        assert_eq!(t.len(), 11);
+        assert!((t[9] - 0.9).abs() < 1e-15 && t[10] == 0.95);
+        assert!(t.windows(2).all(|w| w[1] > w[0]));
+        // A negative start is kept (the glTF writer shifts to 0 itself).
+        let t = clip_times(-0.5, 0.5, 4.0);
+        assert_eq!(t, vec![-0.5, -0.25, 0.0, 0.25, 0.5]);
+    }
+
+    #[test]
+    fn uniform_times_cover_the_span_at_the_frame_time() {
+        let t = uniform_times(0.0, 1.0, 30.0);
+        assert_eq!(t.len(), 31);
+        assert_eq!(t[30], 1.0);
+        // 0.95 s at 10 Hz: 11 frames 0.1 s apart, the last held at 0.95.
+        let t = uniform_times(0.0, 0.95, 10.0);
+        assert_eq!(t.len(), 11);
+        assert!((t[9] - 0.9).abs() < 1e-15);
+        assert_eq!(t[10], 0.95);
+    }
+
+    #[test]
+    fn rates_out_of_bounds_are_rejected_with_the_path() {
+        for bad in [0.0, -30.0, f64::NAN, f64::INFINITY, 1000.5] {
+            let p = check_rate(bad, 0.0, 1.0, "rate_hz").unwrap_err();
+            assert_eq!((p.status, p.errors[0].path.as_str()), (422, "rate_hz"), "{bad}");
+        }
+        let p = check_rate(1000.0, 0.0, 100.0, "rate_hz").unwrap_err();
+        assert!(p.errors[0].reason.contains("at most 20000"), "{p:?}");
+        assert!(check_rate(1000.0, 0.0, 1.0, "rate_hz").is_ok());
+    }
+}

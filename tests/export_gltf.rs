@@ -1,0 +1,340 @@
+//! The glTF export read back by a reader written here from the glTF 2.0
+//! specification (not by the writer's code): the GLB container, every
+//! accessor inside its buffer view and the buffer, the animations' sample
+//! counts, unit quaternions, the skin's inverse bind matrices, and the
+//! figure's joint positions — composed from the file's node hierarchy and
+//! animation samples — against the core's forward kinematics of the JSON
+//! answer's own keyframes.
+
+mod support;
+
+use nalgebra::{Isometry3, Matrix4, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde_json::Value;
+use viapoint::api::export::ExportFormat;
+use viapoint::api::Engine;
+use viapoint::core::kinematics::forward;
+use viapoint::core::skeleton::{builtin, Skeleton};
+use viapoint::core::spline::Spline;
+
+/// A parsed GLB: its JSON document and BIN chunk.
+struct Glb {
+    doc: Value,
+    bin: Vec<u8>,
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().unwrap())
+}
+
+/// Reads the container (glTF 2.0 §4.4), checking every length.
+fn parse(bytes: &[u8]) -> Glb {
+    assert_eq!(&bytes[0..4], b"glTF", "magic");
+    assert_eq!(u32_at(bytes, 4), 2, "version");
+    assert_eq!(u32_at(bytes, 8) as usize, bytes.len(), "declared length");
+    let json_len = u32_at(bytes, 12) as usize;
+    assert_eq!(u32_at(bytes, 16), 0x4E4F_534A, "first chunk is JSON");
+    assert_eq!(json_len % 4, 0, "JSON chunk aligned");
+    let json = &bytes[20..20 + json_len];
+    let at = 20 + json_len;
+    let bin_len = u32_at(bytes, at) as usize;
+    assert_eq!(u32_at(bytes, at + 4), 0x004E_4942, "second chunk is BIN");
+    assert_eq!(bin_len % 4, 0, "BIN chunk aligned");
+    assert_eq!(at + 8 + bin_len, bytes.len(), "nothing after the BIN chunk");
+    let doc: Value = serde_json::from_slice(json).expect("JSON chunk parses");
+    let declared = doc["buffers"][0]["byteLength"].as_u64().unwrap() as usize;
+    assert!(declared <= bin_len && bin_len - declared < 4, "buffer {declared} in chunk {bin_len}");
+    Glb { doc, bin: bytes[at + 8..at + 8 + bin_len].to_vec() }
+}
+
+fn components(kind: &str) -> usize {
+    match kind {
+        "SCALAR" => 1,
+        "VEC3" => 3,
+        "VEC4" => 4,
+        "MAT4" => 16,
+        other => panic!("unexpected accessor type {other}"),
+    }
+}
+
+impl Glb {
+    /// Accessor `i` as f64 rows, after checking it lies inside its view and
+    /// the view inside the buffer.
+    fn accessor(&self, i: usize) -> Vec<Vec<f64>> {
+        let a = &self.doc["accessors"][i];
+        let view = &self.doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+        let (v_off, v_len) =
+            (view["byteOffset"].as_u64().unwrap_or(0) as usize, view["byteLength"].as_u64().unwrap() as usize);
+        assert!(v_off + v_len <= self.doc["buffers"][0]["byteLength"].as_u64().unwrap() as usize, "view in buffer");
+        let size = match a["componentType"].as_u64().unwrap() {
+            5126 | 5125 => 4,
+            5123 => 2,
+            5121 => 1,
+            c => panic!("component type {c}"),
+        };
+        let width = components(a["type"].as_str().unwrap());
+        let count = a["count"].as_u64().unwrap() as usize;
+        let offset = a["byteOffset"].as_u64().unwrap_or(0) as usize;
+        assert!(offset + count * width * size <= v_len, "accessor {i} inside its view");
+        assert_eq!((v_off + offset) % size, 0, "accessor {i} aligned");
+        let data = &self.bin[v_off + offset..v_off + offset + count * width * size];
+        let value = |k: usize| -> f64 {
+            let b = &data[k * size..(k + 1) * size];
+            match a["componentType"].as_u64().unwrap() {
+                5126 => f64::from(f32::from_le_bytes(b.try_into().unwrap())),
+                5125 => f64::from(u32::from_le_bytes(b.try_into().unwrap())),
+                5123 => f64::from(u16::from_le_bytes(b.try_into().unwrap())),
+                _ => f64::from(b[0]),
+            }
+        };
+        let rows: Vec<Vec<f64>> = (0..count).map(|r| (0..width).map(|c| value(r * width + c)).collect()).collect();
+        if let (Some(min), Some(max)) = (a["min"].as_array(), a["max"].as_array()) {
+            for c in 0..width {
+                let lo = rows.iter().map(|r| r[c]).fold(f64::INFINITY, f64::min);
+                let hi = rows.iter().map(|r| r[c]).fold(f64::NEG_INFINITY, f64::max);
+                assert_eq!((min[c].as_f64().unwrap(), max[c].as_f64().unwrap()), (lo, hi), "accessor {i} bounds");
+            }
+        }
+        rows
+    }
+
+    fn animation(&self, name: &str) -> &Value {
+        self.doc["animations"].as_array().unwrap().iter().find(|a| a["name"] == name).expect("animation present")
+    }
+
+    /// The channels of an animation: target node, path and output rows.
+    fn channels(&self, animation: &Value) -> Vec<(usize, String, Vec<Vec<f64>>)> {
+        animation["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|ch| {
+                let sampler = &animation["samplers"][ch["sampler"].as_u64().unwrap() as usize];
+                let out = self.accessor(sampler["output"].as_u64().unwrap() as usize);
+                (
+                    ch["target"]["node"].as_u64().unwrap() as usize,
+                    ch["target"]["path"].as_str().unwrap().to_owned(),
+                    out,
+                )
+            })
+            .collect()
+    }
+
+    /// World transform of every node at sample `s` of an animation's
+    /// `channels`: the nodes' TRS with each animated property replaced by
+    /// its sample.
+    fn world_at(&self, channels: &[(usize, String, Vec<Vec<f64>>)], s: usize) -> Vec<Isometry3<f64>> {
+        let nodes = self.doc["nodes"].as_array().unwrap();
+        let mut local: Vec<Isometry3<f64>> = nodes
+            .iter()
+            .map(|n| {
+                let t = n["translation"].as_array().map_or(Vector3::zeros(), |t| {
+                    Vector3::new(t[0].as_f64().unwrap(), t[1].as_f64().unwrap(), t[2].as_f64().unwrap())
+                });
+                let r = n["rotation"].as_array().map_or(UnitQuaternion::identity(), |r| {
+                    let q = Quaternion::new(
+                        r[3].as_f64().unwrap(),
+                        r[0].as_f64().unwrap(),
+                        r[1].as_f64().unwrap(),
+                        r[2].as_f64().unwrap(),
+                    );
+                    UnitQuaternion::new_unchecked(q)
+                });
+                Isometry3::from_parts(Translation3::from(t), r)
+            })
+            .collect();
+        for (node, path, out) in channels {
+            let node = *node;
+            match path.as_str() {
+                "rotation" => {
+                    let q = &out[s];
+                    local[node].rotation = UnitQuaternion::new_unchecked(Quaternion::new(q[3], q[0], q[1], q[2]));
+                }
+                "translation" => local[node].translation = Translation3::new(out[s][0], out[s][1], out[s][2]),
+                p => panic!("unexpected path {p}"),
+            }
+        }
+        let mut parent = vec![None; nodes.len()];
+        for (i, n) in nodes.iter().enumerate() {
+            for c in n["children"].as_array().into_iter().flatten() {
+                parent[c.as_u64().unwrap() as usize] = Some(i);
+            }
+        }
+        (0..nodes.len())
+            .map(|mut i| {
+                let mut w = local[i];
+                while let Some(p) = parent[i] {
+                    w = local[p] * w;
+                    i = p;
+                }
+                w
+            })
+            .collect()
+    }
+
+    fn node_index(&self, name: &str) -> usize {
+        self.doc["nodes"].as_array().unwrap().iter().position(|n| n["name"] == name).expect("node present")
+    }
+}
+
+/// A keyframe of the JSON answer as a full pose vector (joints it does not
+/// name at 0, as the contract says).
+fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
+    let mut q = vec![0.0; sk.dof_count];
+    for (name, angles) in pose.as_object().unwrap() {
+        let j = &sk.joints[sk.joint_index(name).unwrap()];
+        for (k, a) in angles.as_array().unwrap().iter().enumerate() {
+            q[j.first_dof + k] = a.as_f64().unwrap();
+        }
+    }
+    q
+}
+
+/// The spline of an answer's (or a request's) keyframes.
+fn spline_of(sk: &Skeleton, keyframes: &Value) -> Spline {
+    let keys = keyframes.as_array().unwrap();
+    let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
+    let poses: Vec<Vec<f64>> = keys.iter().map(|k| pose_vector(sk, &k["pose"])).collect();
+    let refs: Vec<&[f64]> = poses.iter().map(Vec::as_slice).collect();
+    Spline::interpolate(&times, &refs)
+}
+
+fn export(body: &str, rate: Option<f64>) -> (Glb, Value) {
+    let engine = Engine::default();
+    let e = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, rate, "rate_hz").expect("exports");
+    (parse(&e.bytes), serde_json::to_value(&e.plan).unwrap())
+}
+
+/// Largest distance between the file's joint nodes and the core's forward
+/// kinematics of `pose`.
+fn joint_error(glb: &Glb, sk: &Skeleton, channels: &[(usize, String, Vec<Vec<f64>>)], s: usize, pose: &[f64]) -> f64 {
+    let world = glb.world_at(channels, s);
+    let fk = forward(sk, pose);
+    sk.joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| (world[glb.node_index(&joint.name)].translation.vector - fk.origin(j).coords).norm())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn every_example_reads_back_with_accessors_in_bounds_and_unit_quaternions() {
+    let sk = builtin("adult-50th").unwrap();
+    for name in support::example_names() {
+        let (glb, plan) = export(&support::example(&name), None);
+        for i in 0..glb.doc["accessors"].as_array().unwrap().len() {
+            glb.accessor(i);
+        }
+        // 1 s at 30 Hz: 31 samples, 0 to 1 s.
+        for animation in ["corrected", "original"] {
+            let a = glb.animation(animation);
+            for s in a["samplers"].as_array().unwrap() {
+                assert_eq!(s["interpolation"], "LINEAR");
+                let t = glb.accessor(s["input"].as_u64().unwrap() as usize);
+                assert_eq!(t.len(), 31, "{name} {animation}");
+                assert_eq!((t[0][0], t[30][0]), (0.0, 1.0));
+                assert!(t.windows(2).all(|w| w[1][0] > w[0][0]));
+                for q in glb.accessor(s["output"].as_u64().unwrap() as usize) {
+                    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    assert!((n - 1.0).abs() < 1e-6, "{name}: |q| = {n}");
+                }
+            }
+            // One channel per joint with DOFs.
+            let with_dofs = sk.joints.iter().filter(|j| !j.dofs.is_empty()).count();
+            assert_eq!(a["channels"].as_array().unwrap().len(), with_dofs);
+        }
+        // Every obstacle is a node with a mesh; every correction a marker.
+        for o in support::example_value(&name)["obstacles"].as_array().unwrap() {
+            let n = &glb.doc["nodes"][glb.node_index(o["id"].as_str().unwrap())];
+            assert!(n["mesh"].is_u64(), "{name}: obstacle {} has a mesh", o["id"]);
+        }
+        let markers = glb.doc["nodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|n| {
+                n["name"]
+                    .as_str()
+                    .unwrap()
+                    .strip_prefix("via ")
+                    .is_some_and(|r| r.starts_with(|c: char| c.is_ascii_digit()))
+            })
+            .count();
+        assert_eq!(markers, plan["corrections"].as_array().unwrap().len(), "{name}");
+        assert_eq!(glb.doc["asset"]["extras"]["status"], plan["status"]);
+    }
+}
+
+#[test]
+fn joint_positions_match_forward_kinematics_at_every_sample() {
+    let sk = builtin("adult-50th").unwrap();
+    for name in ["cy_right", "cz_left", "two_obstacles"] {
+        let request = support::example_value(name);
+        let (glb, plan) = export(&support::example(name), None);
+        let corrected = spline_of(&sk, &plan["keyframes"]);
+        let original = spline_of(&sk, &request["keyframes"]);
+        for (animation, spline) in [("corrected", &corrected), ("original", &original)] {
+            let a = glb.channels(glb.animation(animation));
+            let a = a.as_slice();
+            // t = 0 is the first keyframe itself.
+            let first = pose_vector(&sk, &request["keyframes"][0]["pose"]);
+            let e0 = joint_error(&glb, &sk, a, 0, &first);
+            assert!(e0 < 1e-6, "{name} {animation} at t = 0: {e0} m");
+            for s in 0..31 {
+                let e = joint_error(&glb, &sk, a, s, &spline.eval(s as f64 / 30.0));
+                assert!(e < 1e-6, "{name} {animation} sample {s}: {e} m");
+            }
+        }
+        // The two animations differ where a via point was inserted.
+        if plan["corrections"].as_array().unwrap().is_empty() {
+            continue;
+        }
+        let original = glb.channels(glb.animation("original"));
+        let mid =
+            (0..31).map(|s| joint_error(&glb, &sk, &original, s, &corrected.eval(s as f64 / 30.0))).fold(0.0, f64::max);
+        assert!(mid > 0.01, "{name}: the original animation is not the corrected one ({mid} m)");
+    }
+}
+
+#[test]
+fn the_skin_binds_the_rest_pose_and_markers_sit_at_the_via_points() {
+    let sk = builtin("adult-50th").unwrap();
+    let (glb, plan) = export(&support::example("cy_right"), None);
+    let skin = &glb.doc["skins"][0];
+    let ibm = glb.accessor(skin["inverseBindMatrices"].as_u64().unwrap() as usize);
+    let rest = forward(&sk, &vec![0.0; sk.dof_count]);
+    for (k, joint) in skin["joints"].as_array().unwrap().iter().enumerate() {
+        let node = joint.as_u64().unwrap() as usize;
+        let j = sk.joint_index(glb.doc["nodes"][node]["name"].as_str().unwrap()).unwrap();
+        let m = Matrix4::from_column_slice(&ibm[k]);
+        let product = m * rest.joint[j].to_homogeneous();
+        assert!((product - Matrix4::identity()).abs().max() < 1e-6, "joint {j}: {product}");
+    }
+    // The body's vertices are bound to one joint each, weight 1.
+    let prim = &glb.doc["meshes"][0]["primitives"][0];
+    let weights = glb.accessor(prim["attributes"]["WEIGHTS_0"].as_u64().unwrap() as usize);
+    assert!(weights.iter().all(|w| w == &[1.0, 0.0, 0.0, 0.0]));
+    // The Cy via point: the hand's tip at the inserted keyframe.
+    let inserted = plan["keyframes"].as_array().unwrap().iter().find(|k| k["inserted"] == true).unwrap();
+    let fk = forward(&sk, &pose_vector(&sk, &inserted["pose"]));
+    let hand = &sk.limbs[sk.limb_index("r_hand").unwrap()];
+    let tip = fk.point(hand.joint, &hand.end);
+    let marker =
+        glb.doc["nodes"].as_array().unwrap().iter().find(|n| n["name"].as_str().unwrap().starts_with("via 0")).unwrap();
+    let p: Vec<f64> = marker["translation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!((Point3::new(p[0], p[1], p[2]) - tip).norm() < 1e-6, "{p:?} vs {tip}");
+    assert_eq!(marker["extras"]["obstacle"], "Cy");
+}
+
+#[test]
+fn the_rate_sets_the_sample_count_and_an_uneven_span_keeps_its_end() {
+    let body = support::example("cy_right").replace("\"time\": 1", "\"time\": 0.95");
+    let (glb, _) = export(&body, Some(10.0));
+    let a = glb.animation("corrected");
+    let t = glb.accessor(a["samplers"][0]["input"].as_u64().unwrap() as usize);
+    let t: Vec<f64> = t.iter().map(|r| r[0]).collect();
+    assert_eq!(t.len(), 11, "{t:?}");
+    assert!((t[9] - 0.9).abs() < 1e-6 && t[10] == f64::from(0.95f32), "{t:?}");
+    let engine = Engine::default();
+    let p = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, Some(0.0), "rate_hz").unwrap_err();
+    assert_eq!((p.status, p.errors[0].path.as_str()), (422, "rate_hz"));
+}
