@@ -58,49 +58,57 @@ pub fn mobility(engine: &Engine, path: &Path, pretty: bool) -> ExitCode {
     run(path, pretty, |b| engine.mobility_bytes(b))
 }
 
-/// `viapoint plan FILE --gltf OUT --bvh OUT [--rate-hz HZ]`: writes the plan
-/// in each format asked for (`-` for standard output, at most one), and a
-/// one-line summary per file on stderr. Exit 0 also for `unresolved`; 2
-/// with a problem on stderr for invalid input (the rate included); 1 when a
-/// file cannot be written.
-pub fn export(engine: &Engine, path: &Path, outputs: &[(ExportFormat, PathBuf)], rate_hz: Option<f64>) -> ExitCode {
-    if outputs.iter().filter(|(_, o)| o == Path::new("-")).count() > 1 {
+/// `viapoint plan FILE --gltf OUT --bvh OUT [--rate-hz HZ] [--pretty]`:
+/// plans once and writes the plan in each format asked for, with a
+/// one-line summary per file on stderr; the JSON answer is printed on
+/// stdout as without them, unless an export writes there (`-`, at most
+/// one). Exit 0 also for `unresolved`; 2 with a problem on stderr for
+/// invalid input (the rate included); 1 when a file cannot be written.
+pub fn export(
+    engine: &Engine,
+    path: &Path,
+    outputs: &[(ExportFormat, PathBuf)],
+    rate_hz: Option<f64>,
+    pretty: bool,
+) -> ExitCode {
+    let to_stdout = outputs.iter().filter(|(_, o)| o == Path::new("-")).count();
+    if to_stdout > 1 {
         eprintln!("viapoint: at most one of --gltf and --bvh can write to standard output (-)");
         return ExitCode::from(EXIT_INVALID);
     }
-    let body = match read_input(path) {
-        Ok(b) => b,
-        Err(msg) => {
-            eprintln!("{}", Problem::new(400, "unreadable-input", "Unreadable input", msg).to_json());
+    let formats: Vec<ExportFormat> = outputs.iter().map(|(f, _)| *f).collect();
+    let result = read_input(path)
+        .map_err(|msg| Problem::new(400, "unreadable-input", "Unreadable input", msg))
+        .and_then(|body| engine.export(&body, &formats, rate_hz, "--rate-hz"));
+    let exports = match result {
+        Ok(e) => e,
+        Err(p) => {
+            eprintln!("{}", p.to_json());
             return ExitCode::from(EXIT_INVALID);
         }
     };
-    for (format, out) in outputs {
-        let export = match engine.export_bytes(&body, *format, rate_hz, "--rate-hz") {
-            Ok(e) => e,
-            Err(p) => {
-                eprintln!("{}", p.to_json());
-                return ExitCode::from(EXIT_INVALID);
-            }
-        };
-        let written = if out == Path::new("-") {
-            std::io::stdout().lock().write_all(&export.bytes)
-        } else {
-            std::fs::write(out, &export.bytes)
-        };
+    let status = serde_json::to_value(exports.plan.status).ok().and_then(|v| v.as_str().map(str::to_owned));
+    for ((format, out), bytes) in outputs.iter().zip(&exports.files) {
+        let written =
+            if out == Path::new("-") { std::io::stdout().lock().write_all(bytes) } else { std::fs::write(out, bytes) };
         if let Err(e) = written {
             eprintln!("viapoint: cannot write {}: {e}", out.display());
             return ExitCode::from(EXIT_IO);
         }
-        let status = serde_json::to_value(export.plan.status).ok().and_then(|v| v.as_str().map(str::to_owned));
         eprintln!(
             "viapoint: wrote {} ({}, {} bytes at {} Hz); plan {}",
             out.display(),
             format.media_type(),
-            export.bytes.len(),
+            bytes.len(),
             rate_hz.unwrap_or(crate::api::export::DEFAULT_RATE_HZ),
-            status.unwrap_or_default()
+            status.as_deref().unwrap_or_default()
         );
+    }
+    if to_stdout == 0 {
+        let text =
+            if pretty { serde_json::to_string_pretty(&exports.plan) } else { serde_json::to_string(&exports.plan) };
+        // Plans hold only finite numbers and strings: serialising cannot fail.
+        let _ = writeln!(std::io::stdout().lock(), "{}", text.expect("answers serialise"));
     }
     ExitCode::SUCCESS
 }

@@ -27,12 +27,12 @@ enum Command {
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
-        /// Write the plan as binary glTF 2.0 (.glb) to this file (`-`: standard output)
-        /// instead of printing JSON.
+        /// Also write the plan as binary glTF 2.0 (.glb) to this file (`-`: to standard
+        /// output, instead of the JSON).
         #[arg(long, value_name = "OUT.glb")]
         gltf: Option<PathBuf>,
-        /// Write the corrected motion as BVH to this file (`-`: standard output)
-        /// instead of printing JSON.
+        /// Also write the corrected motion as BVH to this file (`-`: to standard output,
+        /// instead of the JSON).
         #[arg(long, value_name = "OUT.bvh")]
         bvh: Option<PathBuf>,
         /// Frame rate of --gltf and --bvh, Hz (default 30).
@@ -64,7 +64,7 @@ fn main() -> ExitCode {
                 }
                 return viapoint::cli::plan(&Engine::default(), &file, pretty);
             }
-            return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz);
+            return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz, pretty);
         }
         Some(Command::Mobility { file, pretty }) => return viapoint::cli::mobility(&Engine::default(), &file, pretty),
         Some(Command::Serve(settings)) => *settings,

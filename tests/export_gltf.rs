@@ -200,8 +200,8 @@ fn spline_of(sk: &Skeleton, keyframes: &Value) -> Spline {
 
 fn export(body: &str, rate: Option<f64>) -> (Glb, Value) {
     let engine = Engine::default();
-    let e = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, rate, "rate_hz").expect("exports");
-    (parse(&e.bytes), serde_json::to_value(&e.plan).unwrap())
+    let (bytes, plan) = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, rate, "rate_hz").expect("exports");
+    (parse(&bytes), serde_json::to_value(&plan).unwrap())
 }
 
 /// Largest distance between the file's joint nodes and the core's forward

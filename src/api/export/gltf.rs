@@ -151,6 +151,8 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
     let mut bin = Bin::default();
     let mut nodes: Vec<Value> = Vec::new();
     let mut meshes: Vec<Value> = Vec::new();
+    // Materials are added as first used: validators flag unused ones.
+    let mut materials = vec![material("body", [0.80, 0.62, 0.50, 1.0], false)];
     let root = sk.fk_order[0];
 
     // Joint nodes: node j is joint j, at its rest offset.
@@ -204,13 +206,15 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
 
     // Obstacles, each at its pose.
     if !scene.obstacles.is_empty() {
+        materials.push(material("obstacle", [0.35, 0.55, 0.85, 1.0], true));
+        let obstacle_material = materials.len() - 1;
         let mut children = Vec::new();
         for o in scene.obstacles {
             let (v, t) = o.surface(OBSTACLE_SEGMENTS);
             meshes.push(json!({ "name": o.id, "primitives": [{
                 "attributes": { "POSITION": bin.floats(&positions(&v), "VEC3", 3, true, Some(ARRAY_BUFFER)) },
                 "indices": bin.indices(&t, v.len()),
-                "material": 1,
+                "material": obstacle_material,
             }]}));
             let pose = o.pose();
             let q = pose.rotation.coords;
@@ -229,11 +233,13 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
 
     // Via points: a small sphere at each.
     if !scene.markers.is_empty() {
+        materials.push(material("via point", [0.90, 0.15, 0.15, 1.0], false));
+        let marker_material = materials.len() - 1;
         let (v, t) = mesh::capsule(Point3::origin(), Point3::origin(), MARKER_RADIUS_M);
         meshes.push(json!({ "name": "via point", "primitives": [{
             "attributes": { "POSITION": bin.floats(&positions(&v), "VEC3", 3, true, Some(ARRAY_BUFFER)) },
             "indices": bin.indices(&t, v.len()),
-            "material": 2,
+            "material": marker_material,
         }]}));
         let marker_mesh = meshes.len() - 1;
         let mut children = Vec::new();
@@ -259,14 +265,13 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
                 a
             }
         };
-        animations.push(animation(sk, clip, input, &mut bin));
+        let a = animation(sk, clip, input, &mut bin);
+        // glTF requires at least one channel (a figure without DOFs has none).
+        if a["channels"].as_array().is_some_and(|c| !c.is_empty()) {
+            animations.push(a);
+        }
     }
 
-    let materials = json!([
-        material("body", [0.80, 0.62, 0.50, 1.0], false),
-        material("obstacle", [0.35, 0.55, 0.85, 1.0], true),
-        material("via point", [0.90, 0.15, 0.15, 1.0], false),
-    ]);
     let mut doc = json!({
         "asset": {
             "version": "2.0",

@@ -224,31 +224,32 @@ pub fn markers(sk: &Skeleton, obstacles: &[Obstacle], outcome: &Outcome) -> Vec<
     out
 }
 
-/// An export: the file's bytes and the plan it was made from (for its
-/// status and the metrics).
+/// Exports: the files' bytes, one per format asked for, and the plan they
+/// were made from (the JSON answer, for its status and the metrics).
 #[derive(Debug, Clone)]
-pub struct Export {
-    /// The file.
-    pub bytes: Vec<u8>,
-    /// The plan, as the JSON answer would have it.
+pub struct Exports {
+    /// One file per format, in the order asked.
+    pub files: Vec<Vec<u8>>,
+    /// The plan, as the JSON answer has it.
     pub plan: Plan,
 }
 
 impl Engine {
-    /// Parses, validates and plans one request body, and writes the plan in
-    /// `format`, sampled at `rate_hz` (default [`DEFAULT_RATE_HZ`]);
-    /// `rate_path` names where the rate came from, for errors.
+    /// Parses, validates and plans one request body once, and writes the
+    /// plan in each of `formats`, sampled at `rate_hz` (default
+    /// [`DEFAULT_RATE_HZ`]); `rate_path` names where the rate came from, for
+    /// errors.
     ///
     /// # Errors
     /// Those of [`Engine::plan_bytes`], and 422 at `rate_path` for a rate
     /// out of bounds (see [`check_rate`]).
-    pub fn export_bytes(
+    pub fn export(
         &self,
         body: &[u8],
-        format: ExportFormat,
+        formats: &[ExportFormat],
         rate_hz: Option<f64>,
         rate_path: &str,
-    ) -> Result<Export, Problem> {
+    ) -> Result<Exports, Problem> {
         let started = Instant::now();
         let req: PlanRequest = self.parse(body)?;
         let scene = self.scene(req, started)?;
@@ -256,10 +257,25 @@ impl Engine {
         let (first, last) = span(&scene);
         check_rate(rate, first, last, rate_path)?;
         let outcome = plan(&scene);
-        let bytes = write(&scene, &outcome, format, rate);
+        let files = formats.iter().map(|&f| write(&scene, &outcome, f, rate)).collect();
         let mut plan = Plan::from_outcome(&scene.skeleton, &scene.obstacles, outcome);
         plan.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(Export { bytes, plan })
+        Ok(Exports { files, plan })
+    }
+
+    /// [`Engine::export`] in one format: the file and the plan.
+    ///
+    /// # Errors
+    /// See [`Engine::export`].
+    pub fn export_bytes(
+        &self,
+        body: &[u8],
+        format: ExportFormat,
+        rate_hz: Option<f64>,
+        rate_path: &str,
+    ) -> Result<(Vec<u8>, Plan), Problem> {
+        let mut e = self.export(body, &[format], rate_hz, rate_path)?;
+        Ok((e.files.remove(0), e.plan))
     }
 }
 
