@@ -79,11 +79,32 @@ paths:
         and inserts via points until the animation is collision-free, no
         candidate is valid, `max_keyframes_inserted` is reached, or the
         deadline passes. Input keyframes are never changed, dropped or moved.
+
+        The `Accept` header chooses the answer (docs/engines.md): JSON (the
+        default, also for `*/*`), `model/gltf-binary` (a binary glTF 2.0
+        scene: the figure as a skin, limb capsules and obstacles as meshes,
+        the `corrected` and `original` motions as animations, via points as
+        marker nodes) or `application/x-bvh` (the corrected motion as BVH).
+        Files are sampled from the planner's spline at `rate_hz`; the plan's
+        status is in the `x-viapoint-status` header. Accepting none of the
+        three is a 406.
       security:
         - {}
         - bearer: []
       parameters:
         - $ref: '#/components/parameters/RequestId'
+        - name: rate_hz
+          in: query
+          required: false
+          description: >-
+            Frame rate of a glTF or BVH answer, Hz (default 30; above 0, at
+            most 1000, and at most 20 000 samples over the animation). Only
+            with a glTF or BVH `Accept`; a 422 with a JSON answer.
+          schema:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1000
+            default: 30
       requestBody:
         required: true
         content:
@@ -128,6 +149,11 @@ paths:
           headers:
             x-request-id:
               $ref: '#/components/headers/RequestId'
+            x-viapoint-status:
+              description: The plan's `status` (`collision_free` or `unresolved`), on glTF and BVH answers.
+              schema:
+                type: string
+                enum: [collision_free, unresolved]
           content:
             application/json:
               schema:
@@ -135,12 +161,31 @@ paths:
               examples:
                 corrected:
                   $ref: '#/components/examples/Plan'
+            model/gltf-binary:
+              schema:
+                description: A binary glTF 2.0 file (.glb), metres, +Y up, the figure facing +Z.
+                type: string
+                contentMediaType: model/gltf-binary
+            application/x-bvh:
+              schema:
+                description: >-
+                  BVH text: HIERARCHY from the skeleton (offsets in metres),
+                  MOTION of the corrected animation at `rate_hz` (angles in
+                  degrees).
+                type: string
+                contentMediaType: application/x-bvh
         '400':
           $ref: '#/components/responses/BadRequest'
         '401':
           $ref: '#/components/responses/Unauthorized'
         '405':
           $ref: '#/components/responses/MethodNotAllowed'
+        '406':
+          description: The `Accept` header allows none of JSON, `model/gltf-binary` and `application/x-bvh`.
+          content:
+            application/problem+json:
+              schema:
+                $ref: '#/components/schemas/Problem'
         '408':
           $ref: '#/components/responses/BodyTimeout'
         '413':

@@ -185,7 +185,7 @@ fn cors(origins: &[String]) -> Option<CorsLayer> {
             .allow_origin(allow)
             .allow_methods([Method::GET, Method::POST])
             .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, X_REQUEST_ID.clone()])
-            .expose_headers([X_REQUEST_ID.clone(), header::RETRY_AFTER])
+            .expose_headers([X_REQUEST_ID.clone(), header::RETRY_AFTER, handlers::X_VIAPOINT_STATUS])
             .max_age(Duration::from_secs(600)),
     )
 }

@@ -6,20 +6,23 @@
 //! the CLI does (`serde_json` compact), so `POST /v1/plan` and
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
+use crate::api::export::ExportFormat;
 use crate::api::problem::Problem;
 use crate::api::response::Plan;
 use crate::api::{BatchItem, BatchRequest, Engine};
+use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
 use crate::service::errors::ApiError;
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
+use crate::service::negotiate::{self, PlanFormat};
 use crate::service::pool::Panicked;
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
-use axum::extract::{Path, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::extract::{Path, RawQuery, State};
+use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::collections::BTreeMap;
 use tracing::error;
@@ -98,17 +101,65 @@ async fn on_pool<T: Send + 'static>(
         .await)
 }
 
-/// `POST /v1/plan`.
+/// `POST /v1/plan`: the JSON answer, or by the `Accept` header a glTF or
+/// BVH file ([`negotiate`]).
 pub async fn plan(
     State(s): State<AppState>,
     headers: HeaderMap,
+    RawQuery(query): RawQuery,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
+    let format = negotiate::plan_format(&headers)?;
+    let rate = negotiate::rate_hz(query.as_deref(), format)?;
+    let PlanFormat::Export(format) = format else {
+        return plan_json(s, headers, body).await;
+    };
+    let result = on_pool(&s, &headers, move |engine| {
+        engine.export_bytes(&body, format, rate, "rate_hz").map(|(file, p)| (file, Outcome::of_plan(&p), p.status))
+    })
+    .await?;
+    match result {
+        Ok(Ok((file, outcome, status))) => {
+            s.metrics.observe_plan(&outcome);
+            let status = match status {
+                Verdict::CollisionFree => HeaderValue::from_static("collision_free"),
+                Verdict::Unresolved => HeaderValue::from_static("unresolved"),
+            };
+            let disposition = match format {
+                ExportFormat::Gltf => HeaderValue::from_static("attachment; filename=\"plan.glb\""),
+                ExportFormat::Bvh => HeaderValue::from_static("attachment; filename=\"plan.bvh\""),
+            };
+            let headers = [
+                (header::CONTENT_TYPE, HeaderValue::from_static(format.media_type())),
+                (header::CONTENT_DISPOSITION, disposition),
+                (header::VARY, HeaderValue::from_static("accept")),
+                (X_VIAPOINT_STATUS, status),
+            ];
+            Ok((StatusCode::OK, headers, file).into_response())
+        }
+        Ok(Err(problem)) => {
+            s.metrics.observe_plan(&Outcome::Invalid);
+            Err(problem.into())
+        }
+        Err(panicked) => {
+            s.metrics.observe_plan(&Outcome::Failed);
+            Err(panicked.into())
+        }
+    }
+}
+
+/// The plan's status on a glTF or BVH answer, which has no JSON to carry it.
+pub const X_VIAPOINT_STATUS: HeaderName = HeaderName::from_static("x-viapoint-status");
+
+/// `POST /v1/plan` answered in JSON.
+async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes) -> Result<Response, ApiError> {
     let result = on_pool(&s, &headers, move |engine| engine.plan_bytes(&body).map(|p| Answer::plan(&p))).await?;
     match result {
         Ok(Ok(answer)) => {
             s.metrics.observe_plan(&answer.outcome);
-            Ok(json(StatusCode::OK, answer.body))
+            let mut res = json(StatusCode::OK, answer.body);
+            res.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
+            Ok(res)
         }
         Ok(Err(problem)) => {
             s.metrics.observe_plan(&Outcome::Invalid);

@@ -9,6 +9,7 @@
 //! - [`batch`] — the batch envelope's rules and the fan-out of its items
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
 //! - [`body`] — the JSON body extractor (415, 413, 408).
+//! - [`negotiate`] — the answer format of `POST /v1/plan` by `Accept` (JSON, glTF, BVH; 406).
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
 //! - [`auth`] — optional bearer token.
@@ -31,6 +32,7 @@ pub mod grpc;
 pub mod handlers;
 pub mod hooks;
 pub mod metrics;
+pub mod negotiate;
 pub mod observe;
 pub mod pool;
 pub mod server;
