@@ -338,3 +338,44 @@ fn the_rate_sets_the_sample_count_and_an_uneven_span_keeps_its_end() {
     let p = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, Some(0.0), "rate_hz").unwrap_err();
     assert_eq!((p.status, p.errors[0].path.as_str()), (422, "rate_hz"));
 }
+
+#[test]
+fn a_root_transform_animates_the_root_joint() {
+    use viapoint::api::export::{clip_times, gltf, Clip, ExportScene};
+    let sk = builtin("adult-50th").unwrap();
+    let mut q = vec![0.0; sk.dof_count];
+    q[sk.joints[sk.joint_index("l_elbow").unwrap()].first_dof] = 90.0;
+    let spline = Spline::interpolate(&[0.0, 1.0], &[&vec![0.0; sk.dof_count], &q]);
+    let t = clip_times(0.0, 1.0, 10.0);
+    let place = |t: f64| {
+        Isometry3::from_parts(
+            Translation3::new(0.0, 0.5 * t, 3.0 * t),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), (30.0 * t).to_radians()),
+        )
+    };
+    let mut clip = Clip::sample("corrected", &spline, &t);
+    clip.root = Some(t.iter().map(|&t| place(t)).collect());
+    let mut original = Clip::sample("original", &spline, &t);
+    original.root = clip.root.clone();
+    let scene = ExportScene {
+        skeleton: &sk,
+        obstacles: &[],
+        clips: vec![clip, original],
+        markers: vec![],
+        rate_hz: 10.0,
+        status: "collision_free".into(),
+    };
+    let glb = parse(&gltf::write_glb(&scene));
+    let channels = glb.channels(glb.animation("corrected"));
+    assert!(channels.iter().any(|(n, p, _)| *n == sk.fk_order[0] && p == "translation"));
+    let mut worst: f64 = 0.0;
+    for (s, &time) in t.iter().enumerate() {
+        let world = glb.world_at(&channels, s);
+        let fk = forward(&sk, &spline.eval(time));
+        for (j, joint) in sk.joints.iter().enumerate() {
+            let p = world[glb.node_index(&joint.name)].translation.vector;
+            worst = worst.max((Point3::from(p) - place(time) * fk.origin(j)).norm());
+        }
+    }
+    assert!(worst < 1e-6, "{worst} m");
+}

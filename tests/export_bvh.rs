@@ -1,0 +1,214 @@
+//! The BVH export read back by a reader written here from the format's
+//! description (channels applied in the order listed, each about a
+//! coordinate axis of the joint's frame, after the joint's OFFSET; the root
+//! placed by its position channels): joint positions composed from the
+//! file match the core's forward kinematics of the plan's spline at every
+//! frame, for the built-in figure (one channel per DOF) and for a figure
+//! with oblique axes and joints without DOFs (Euler channels).
+
+mod support;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde_json::Value;
+use viapoint::api::export::{bvh, uniform_times, Clip, ExportFormat};
+use viapoint::api::Engine;
+use viapoint::core::kinematics::forward;
+use viapoint::core::limits::Limits;
+use viapoint::core::skeleton::{builtin, Skeleton, SkeletonSpec};
+use viapoint::core::spline::Spline;
+
+/// A parsed BVH file: joints (name, parent, offset, channels) in file
+/// order, the frame time and the frames.
+struct Parsed {
+    joints: Vec<(String, Option<usize>, Vector3<f64>, Vec<String>)>,
+    frame_time: f64,
+    frames: Vec<Vec<f64>>,
+}
+
+fn parse(text: &str) -> Parsed {
+    let mut joints: Vec<(String, Option<usize>, Vector3<f64>, Vec<String>)> = Vec::new();
+    let mut stack: Vec<Option<usize>> = Vec::new();
+    let mut lines = text.lines().map(str::trim);
+    assert_eq!(lines.next(), Some("HIERARCHY"));
+    let mut in_end_site = false;
+    let mut pending: Option<usize> = None;
+    for line in lines.by_ref() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.first().copied() {
+            Some("ROOT") | Some("JOINT") => {
+                let parent = stack.last().copied().flatten();
+                joints.push((words[1].to_string(), parent, Vector3::zeros(), Vec::new()));
+                pending = Some(joints.len() - 1);
+            }
+            Some("End") => {
+                in_end_site = true;
+                pending = None;
+            }
+            Some("{") => stack.push(pending),
+            Some("}") => {
+                stack.pop();
+                in_end_site = false;
+            }
+            Some("OFFSET") if !in_end_site => {
+                let j = stack.last().copied().flatten().unwrap();
+                joints[j].2 =
+                    Vector3::new(words[1].parse().unwrap(), words[2].parse().unwrap(), words[3].parse().unwrap());
+            }
+            Some("OFFSET") => {}
+            Some("CHANNELS") => {
+                let j = stack.last().copied().flatten().unwrap();
+                let n: usize = words[1].parse().unwrap();
+                joints[j].3 = words[2..2 + n].iter().map(|w| w.to_string()).collect();
+            }
+            Some("MOTION") => break,
+            other => panic!("unexpected line {other:?}"),
+        }
+    }
+    let frames_line = lines.next().unwrap();
+    let count: usize = frames_line.strip_prefix("Frames:").unwrap().trim().parse().unwrap();
+    let frame_time: f64 = lines.next().unwrap().strip_prefix("Frame Time:").unwrap().trim().parse().unwrap();
+    let frames: Vec<Vec<f64>> =
+        lines.filter(|l| !l.is_empty()).map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(frames.len(), count);
+    let width: usize = joints.iter().map(|j| j.3.len()).sum();
+    assert!(frames.iter().all(|f| f.len() == width));
+    Parsed { joints, frame_time, frames }
+}
+
+impl Parsed {
+    /// World position of every joint (by name) at frame `f`.
+    fn positions(&self, f: usize) -> Vec<(String, Point3<f64>)> {
+        let mut world: Vec<Isometry3<f64>> = Vec::with_capacity(self.joints.len());
+        let mut at = 0;
+        for (name, parent, offset, channels) in &self.joints {
+            let mut local = Isometry3::from_parts(Translation3::from(*offset), UnitQuaternion::identity());
+            for c in channels {
+                let v = self.frames[f][at];
+                at += 1;
+                let axis = match &c[..1] {
+                    "X" => Vector3::x_axis(),
+                    "Y" => Vector3::y_axis(),
+                    "Z" => Vector3::z_axis(),
+                    _ => panic!("channel {c}"),
+                };
+                if c.ends_with("position") {
+                    local.translation.vector += axis.into_inner() * v;
+                } else {
+                    local.rotation *= UnitQuaternion::from_axis_angle(&axis, v.to_radians());
+                }
+            }
+            let _ = name;
+            world.push(match parent {
+                Some(p) => world[*p] * local,
+                None => local,
+            });
+        }
+        self.joints.iter().zip(&world).map(|(j, w)| (j.0.clone(), Point3::from(w.translation.vector))).collect()
+    }
+}
+
+fn worst_error(parsed: &Parsed, sk: &Skeleton, spline: &Spline, times: &[f64]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (f, &t) in times.iter().enumerate() {
+        let fk = forward(sk, &spline.eval(t));
+        for (name, p) in parsed.positions(f) {
+            worst = worst.max((p - fk.origin(sk.joint_index(&name).unwrap())).norm());
+        }
+    }
+    worst
+}
+
+fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
+    let mut q = vec![0.0; sk.dof_count];
+    for (name, angles) in pose.as_object().unwrap() {
+        let j = &sk.joints[sk.joint_index(name).unwrap()];
+        for (k, a) in angles.as_array().unwrap().iter().enumerate() {
+            q[j.first_dof + k] = a.as_f64().unwrap();
+        }
+    }
+    q
+}
+
+#[test]
+fn the_built_in_figure_reads_back_to_its_forward_kinematics() {
+    let sk = builtin("adult-50th").unwrap();
+    for (name, rate) in [("cy_right", 30.0), ("two_obstacles", 24.0)] {
+        let (bytes, plan) = Engine::default()
+            .export_bytes(support::example(name).as_bytes(), ExportFormat::Bvh, Some(rate), "")
+            .unwrap();
+        let parsed = parse(std::str::from_utf8(&bytes).unwrap());
+        assert_eq!(parsed.joints.len(), sk.joints.len());
+        assert!((parsed.frame_time - 1.0 / rate).abs() < 1e-15);
+        let plan = serde_json::to_value(plan).unwrap();
+        let keys = plan["keyframes"].as_array().unwrap();
+        let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
+        let poses: Vec<Vec<f64>> = keys.iter().map(|k| pose_vector(&sk, &k["pose"])).collect();
+        let spline = Spline::interpolate(&times, &poses.iter().map(Vec::as_slice).collect::<Vec<_>>());
+        let t = uniform_times(0.0, 1.0, rate);
+        assert_eq!(parsed.frames.len(), t.len(), "{name}: 1 s at {rate} Hz");
+        let e = worst_error(&parsed, &sk, &spline, &t);
+        assert!(e < 1e-9, "{name}: joints {e} m from forward kinematics");
+    }
+}
+
+#[test]
+fn oblique_axes_and_joints_without_dofs_are_written_as_euler_angles() {
+    let spec: SkeletonSpec = serde_json::from_str(
+        r#"{"name":"oblique","joints":[
+            {"name":"base","parent":null,"offset":[0.1,1.0,0.2],"dofs":[{"name":"turn","axis":[0,1,0],"min":-90,"max":90}]},
+            {"name":"sh","parent":"base","offset":[0,0.3,0],"dofs":[
+                {"name":"a","axis":[0.6,0.8,0],"min":-120,"max":120},
+                {"name":"b","axis":[0,0,1],"min":-120,"max":120},
+                {"name":"c","axis":[0,0.6,0.8],"min":-120,"max":120}]},
+            {"name":"fixed","parent":"sh","offset":[0,-0.2,0.05]},
+            {"name":"el","parent":"fixed","offset":[0,-0.1,0],"dofs":[
+                {"name":"x1","axis":[1,0,0],"min":0,"max":150},
+                {"name":"x2","axis":[1,0,0],"min":-30,"max":30}]}
+        ],"limbs":[
+            {"name":"up","joint":"sh","start":[0,0,0],"end":[0,-0.3,0],"radius":0.04,"mass":2,"com":0.5},
+            {"name":"lo","joint":"el","start":[0,0,0],"end":[0,-0.25,0],"radius":0.035,"mass":1.5,"com":0.5}
+        ]}"#,
+    )
+    .unwrap();
+    let sk = Skeleton::from_spec(spec, &Limits::default()).unwrap();
+    let chans: Vec<bvh::Channels> = (0..sk.joints.len()).map(|j| bvh::channels(&sk, j, false)).collect();
+    // base: one channel about +Y; sh: oblique axes; fixed: none; el: X twice.
+    assert_eq!(chans[0], bvh::Channels::Dofs(vec![(1, 1.0)]));
+    assert!(chans[1..].iter().all(|c| *c == bvh::Channels::Zxy), "{chans:?}");
+    let keys: [Vec<f64>; 3] =
+        [vec![10.0, 20.0, -30.0, 40.0, 30.0, 5.0], vec![-40.0, 90.0, 60.0, -70.0, 120.0, -20.0], vec![0.0; 6]];
+    let times = [0.0, 0.6, 1.3];
+    let spline = Spline::interpolate(&times, &keys.iter().map(Vec::as_slice).collect::<Vec<_>>());
+    let t = uniform_times(0.0, 1.3, 20.0);
+    assert_eq!(t.len(), 27, "1.3 s at 20 Hz: 26 steps and the end");
+    let clip = Clip::sample("corrected", &spline, &t);
+    let parsed = parse(&bvh::write_bvh(&sk, &clip, 20.0));
+    let e = worst_error(&parsed, &sk, &spline, &t);
+    assert!(e < 1e-9, "joints {e} m from forward kinematics");
+}
+
+#[test]
+fn a_root_transform_moves_the_whole_figure() {
+    let sk = builtin("adult-50th").unwrap();
+    let mut q = vec![0.0; sk.dof_count];
+    q[sk.joints[sk.joint_index("r_shoulder").unwrap()].first_dof] = 45.0;
+    let spline = Spline::interpolate(&[0.0, 1.0], &[&vec![0.0; sk.dof_count], &q]);
+    let t = uniform_times(0.0, 1.0, 10.0);
+    let mut clip = Clip::sample("corrected", &spline, &t);
+    let place = |t: f64| {
+        Isometry3::from_parts(
+            Translation3::new(2.0 * t, 0.0, -1.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), (90.0 * t).to_radians()),
+        )
+    };
+    clip.root = Some(t.iter().map(|&t| place(t)).collect());
+    let parsed = parse(&bvh::write_bvh(&sk, &clip, 10.0));
+    let mut worst: f64 = 0.0;
+    for (f, &time) in t.iter().enumerate() {
+        let fk = forward(&sk, &spline.eval(time));
+        for (name, p) in parsed.positions(f) {
+            worst = worst.max((p - place(time) * fk.origin(sk.joint_index(&name).unwrap())).norm());
+        }
+    }
+    assert!(worst < 1e-9, "{worst} m");
+}
