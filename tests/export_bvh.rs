@@ -17,16 +17,18 @@ use viapoint::core::limits::Limits;
 use viapoint::core::skeleton::{builtin, Skeleton, SkeletonSpec};
 use viapoint::core::spline::Spline;
 
-/// A parsed BVH file: joints (name, parent, offset, channels) in file
-/// order, the frame time and the frames.
+/// A joint of a parsed file: name, parent, offset and channels.
+type BvhJoint = (String, Option<usize>, Vector3<f64>, Vec<String>);
+
+/// A parsed BVH file: joints in file order, the frame time and the frames.
 struct Parsed {
-    joints: Vec<(String, Option<usize>, Vector3<f64>, Vec<String>)>,
+    joints: Vec<BvhJoint>,
     frame_time: f64,
     frames: Vec<Vec<f64>>,
 }
 
 fn parse(text: &str) -> Parsed {
-    let mut joints: Vec<(String, Option<usize>, Vector3<f64>, Vec<String>)> = Vec::new();
+    let mut joints: Vec<BvhJoint> = Vec::new();
     let mut stack: Vec<Option<usize>> = Vec::new();
     let mut lines = text.lines().map(str::trim);
     assert_eq!(lines.next(), Some("HIERARCHY"));
