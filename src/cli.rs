@@ -112,3 +112,63 @@ pub fn export(
     }
     ExitCode::SUCCESS
 }
+
+/// `viapoint import-bvh CLIP.bvh --map cmu|mixamo|MAP.json --times T,T,…`:
+/// prints `{"keyframes": [...]}` for `adult-50th` (ready to merge into a plan
+/// request) and, on stderr, every angle that had to be clamped into its
+/// limits. Exit 2 with a problem on stderr for an unreadable clip, map or
+/// time list.
+pub fn import_bvh(clip: &Path, map: &str, times: &str, pretty: bool) -> ExitCode {
+    use crate::api::import::{self, parse::parse_bvh, BoneMap};
+    let result = (|| -> Result<import::Imported, Problem> {
+        let unreadable = |msg: String| Problem::new(400, "unreadable-input", "Unreadable input", msg);
+        let text = String::from_utf8(read_input(clip).map_err(unreadable)?)
+            .map_err(|_| Problem::new(422, "invalid-bvh", "Invalid BVH", "the clip is not UTF-8 text"))?;
+        let clip = parse_bvh(&text)?;
+        let map: BoneMap = match import::builtin_map(map) {
+            Some(m) => m,
+            None if map.ends_with(".json") || Path::new(map).exists() => {
+                let bytes = std::fs::read(map).map_err(|e| unreadable(format!("cannot read the map {map}: {e}")))?;
+                crate::api::parse_json(&bytes)?
+            }
+            None => {
+                return Err(Problem::field(
+                    "map",
+                    format!("'{map}' is neither a built-in map ({}) nor a JSON file", import::BUILTIN_MAPS.join(", ")),
+                ))
+            }
+        };
+        let times = times
+            .split(',')
+            .enumerate()
+            .map(|(k, t)| {
+                t.trim().parse::<f64>().map_err(|_| {
+                    Problem::field(format!("times[{k}]"), format!("'{}' is not a number of seconds", t.trim()))
+                })
+            })
+            .collect::<Result<Vec<f64>, Problem>>()?;
+        // The built-in skeleton is valid (a unit test pins it).
+        let sk = crate::core::skeleton::builtin(crate::api::DEFAULT_SKELETON).expect("the built-in skeleton");
+        import::import(&sk, &clip, &map, &times)
+    })();
+    match result {
+        Ok(imported) => {
+            for (t, dof, asked, kept) in &imported.clamped {
+                eprintln!("viapoint: at {t} s, {dof} {asked:.3}° is outside its limits; kept {kept}°");
+            }
+            #[derive(Serialize)]
+            struct Out<'a> {
+                keyframes: &'a [import::ImportedKeyframe],
+            }
+            let out = Out { keyframes: &imported.keyframes };
+            let text = if pretty { serde_json::to_string_pretty(&out) } else { serde_json::to_string(&out) };
+            // Keyframes hold finite numbers and names: serialising cannot fail.
+            let _ = writeln!(std::io::stdout().lock(), "{}", text.expect("keyframes serialise"));
+            ExitCode::SUCCESS
+        }
+        Err(p) => {
+            eprintln!("{}", p.to_json());
+            ExitCode::from(EXIT_INVALID)
+        }
+    }
+}

@@ -39,6 +39,21 @@ enum Command {
         #[arg(long, value_name = "HZ")]
         rate_hz: Option<f64>,
     },
+    /// Keyframes for adult-50th from a BVH motion-capture clip, at the times named;
+    /// prints `{"keyframes": [...]}` (docs/engines.md).
+    ImportBvh {
+        /// The BVH clip, or `-` for standard input.
+        clip: PathBuf,
+        /// Bone map: `cmu`, `mixamo`, or a JSON file (see docs/engines.md).
+        #[arg(long)]
+        map: String,
+        /// Times, seconds from the clip's first frame, comma-separated, increasing.
+        #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
+        times: String,
+        /// Indent the output.
+        #[arg(long)]
+        pretty: bool,
+    },
     /// Mobility of one arm posture; prints the response of POST /v1/mobility.
     Mobility {
         /// Request file, or `-` for standard input.
@@ -65,6 +80,9 @@ fn main() -> ExitCode {
                 return viapoint::cli::plan(&Engine::default(), &file, pretty);
             }
             return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz, pretty);
+        }
+        Some(Command::ImportBvh { clip, map, times, pretty }) => {
+            return viapoint::cli::import_bvh(&clip, &map, &times, pretty)
         }
         Some(Command::Mobility { file, pretty }) => return viapoint::cli::mobility(&Engine::default(), &file, pretty),
         Some(Command::Serve(settings)) => *settings,

@@ -9,6 +9,7 @@
 //! bounds) with the same paths.
 
 pub mod export;
+pub mod import;
 pub mod problem;
 pub mod request;
 pub mod response;

@@ -1,0 +1,514 @@
+//! Keyframes from a motion-capture clip: a BVH file read ([`parse`]),
+//! its bones mapped onto a viapoint skeleton by a [`BoneMap`] (built-in
+//! maps for CMU and Mixamo bone names onto `adult-50th`, or a custom one in
+//! JSON), and the mapped joints' rotations turned into DOF angles at the
+//! times the client names (docs/engines.md, "Importing a clip").
+//!
+//! ## How a pose is carried over
+//! A BVH skeleton's rest pose (every channel 0) has no rotation anywhere:
+//! every bone's world rotation then is the identity. At time t, bone s has
+//! world rotation `W_s(t)`; relative to the clip's root bone (the hips),
+//! whose own motion is dropped because viapoint's figure stands at a fixed
+//! root, that is `D_s = H(t)⁻¹·W_s(t)`: how far the bone has turned from
+//! its rest orientation, in the figure's frame. The target joint j mapped
+//! to s is given the same turn from *its* rest — but from the target posed
+//! as the clip's rest pose (the **T-pose offset**: `adult-50th` stands with
+//! its arms down, CMU and Mixamo skeletons rest in a T-pose, so the map's
+//! `rest_pose` abducts both shoulders 90°): the desired world rotation is
+//! `G_j = D_s·W_j(rest_pose)`. Joints are solved parents first: the local
+//! rotation `W_parent⁻¹·G_j`, with the parent as actually fitted, is split
+//! into the joint's DOF angles (the nearest within its limits; angles that
+//! must be clamped are reported). Unmapped joints stay at 0.
+//!
+//! Rotations between two frames are interpolated per bone (slerp of the
+//! local rotations); positions are not used.
+
+pub mod parse;
+
+use crate::api::problem::Problem;
+use crate::core::error::did_you_mean;
+use crate::core::kinematics::forward;
+use crate::core::skeleton::Skeleton;
+use nalgebra::{Matrix3, Quaternion, Unit, UnitQuaternion, Vector3};
+use parse::BvhClip;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Names of the built-in bone maps (onto `adult-50th`).
+pub const BUILTIN_MAPS: [&str; 2] = ["cmu", "mixamo"];
+
+/// Angles may leave a DOF's limits by this much (degrees) without being
+/// reported: the same slack as input keyframes (docs/contract.md §2.4).
+const LIMIT_SLACK_DEG: f64 = 1e-6;
+
+/// How a clip's bones drive a skeleton's joints (the JSON form of a custom
+/// map).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoneMap {
+    /// The clip's root bone (its motion is dropped); default `Hips`.
+    #[serde(default = "default_root")]
+    pub root: String,
+    /// Target joint → source bone.
+    pub bones: BTreeMap<String, String>,
+    /// The target's angles (degrees, per joint, one per DOF) that put it in
+    /// the clip's rest pose: the T-pose offset. Joints left out are at 0.
+    #[serde(default)]
+    pub rest_pose: BTreeMap<String, Vec<f64>>,
+    /// Rotation `[x, y, z, w]` from the clip's frame to viapoint's (+Y up,
+    /// facing +Z, +X the figure's left); identity when the clip already
+    /// faces +Z with +Y up, as CMU and Mixamo files do.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_rotation: Option<[f64; 4]>,
+}
+
+fn default_root() -> String {
+    "Hips".to_owned()
+}
+
+/// A built-in map by name: CMU and Mixamo share their limb bone names
+/// (Mixamo's `mixamorig:` prefix is ignored by the lookup) and differ in
+/// the spine: the chest is `Spine1` in CMU files, `Spine2` in Mixamo's.
+pub fn builtin_map(name: &str) -> Option<BoneMap> {
+    let chest = match name {
+        "cmu" => "Spine1",
+        "mixamo" => "Spine2",
+        _ => return None,
+    };
+    let bones = [
+        ("thorax", chest),
+        ("neck", "Head"),
+        ("r_shoulder", "RightArm"),
+        ("r_elbow", "RightForeArm"),
+        ("r_wrist", "RightHand"),
+        ("l_shoulder", "LeftArm"),
+        ("l_elbow", "LeftForeArm"),
+        ("l_wrist", "LeftHand"),
+        ("r_hip", "RightUpLeg"),
+        ("r_knee", "RightLeg"),
+        ("r_ankle", "RightFoot"),
+        ("l_hip", "LeftUpLeg"),
+        ("l_knee", "LeftLeg"),
+        ("l_ankle", "LeftFoot"),
+    ];
+    Some(BoneMap {
+        root: "Hips".to_owned(),
+        bones: bones.iter().map(|(t, s)| (t.to_string(), s.to_string())).collect(),
+        // Both arms raised sideways to the horizontal: abduction 90°.
+        rest_pose: [("r_shoulder", vec![0.0, 90.0, 0.0]), ("l_shoulder", vec![0.0, 90.0, 0.0])]
+            .into_iter()
+            .map(|(j, a)| (j.to_owned(), a))
+            .collect(),
+        source_rotation: None,
+    })
+}
+
+/// One imported keyframe, in the request's shape (docs/contract.md §2.4).
+#[derive(Debug, Clone, Serialize)]
+pub struct ImportedKeyframe {
+    /// Seconds, as asked.
+    pub time: f64,
+    /// Degrees, the mapped joints in skeleton order.
+    pub pose: crate::api::response::PoseOut,
+}
+
+/// Keyframes from a clip, and what had to be changed to make them valid.
+#[derive(Debug, Clone)]
+pub struct Imported {
+    /// One per time asked.
+    pub keyframes: Vec<ImportedKeyframe>,
+    /// Angles clamped into their DOF's limits: `time`, `joint.dof`, the
+    /// angle the clip asked for and the one kept, degrees.
+    pub clamped: Vec<(f64, String, f64, f64)>,
+}
+
+/// Keyframes of `sk` from `clip` at `times` (seconds from the clip's first
+/// frame) through `map`.
+///
+/// # Errors
+/// 422 at `map.…` for joints or bones that do not exist, DOF counts that do
+/// not match, non-finite or non-unit numbers; at `times[k]` for times that
+/// are not finite, not increasing or outside the clip.
+pub fn import(sk: &Skeleton, clip: &BvhClip, map: &BoneMap, times: &[f64]) -> Result<Imported, Problem> {
+    let resolved = resolve(sk, clip, map)?;
+    check_times(clip, times)?;
+    let rest_frames = forward(sk, &resolved.rest_pose);
+    let mut keyframes = Vec::with_capacity(times.len());
+    let mut clamped = Vec::new();
+    for &t in times {
+        let source = source_rotations(clip, t);
+        let root_inv = source[resolved.root].inverse();
+        let mut q = vec![0.0; sk.dof_count];
+        let mut world = vec![UnitQuaternion::identity(); sk.joints.len()];
+        for &j in &sk.fk_order {
+            let joint = &sk.joints[j];
+            let parent = joint.parent.map_or(UnitQuaternion::identity(), |p| world[p]);
+            if let Some(&s) = resolved.bones.get(&j) {
+                let turn = resolved.source_rotation * (root_inv * source[s]) * resolved.source_rotation.inverse();
+                let goal = turn * rest_frames.joint[j].rotation;
+                let local = parent.inverse() * goal;
+                let axes: Vec<Unit<Vector3<f64>>> = joint.dofs.iter().map(|d| d.axis).collect();
+                let limits: Vec<(f64, f64)> = joint.dofs.iter().map(|d| (d.min_deg, d.max_deg)).collect();
+                for (k, (asked, kept)) in split(&axes, &limits, &local).into_iter().enumerate() {
+                    if (asked - kept).abs() > LIMIT_SLACK_DEG {
+                        clamped.push((t, format!("{}.{}", joint.name, joint.dofs[k].name), asked, kept));
+                    }
+                    q[joint.first_dof + k] = kept;
+                }
+            }
+            world[j] = parent * crate::api::export::gltf::local_rotation(sk, j, &q);
+        }
+        let mut mapped: Vec<usize> = resolved.bones.keys().copied().collect();
+        mapped.sort_unstable();
+        keyframes.push(ImportedKeyframe { time: t, pose: crate::api::response::PoseOut::of(sk, &q, &mapped) });
+    }
+    Ok(Imported { keyframes, clamped })
+}
+
+/// A map checked against a skeleton and a clip.
+struct Resolved {
+    root: usize,
+    bones: BTreeMap<usize, usize>,
+    rest_pose: Vec<f64>,
+    source_rotation: UnitQuaternion<f64>,
+}
+
+fn resolve(sk: &Skeleton, clip: &BvhClip, map: &BoneMap) -> Result<Resolved, Problem> {
+    let mut e = crate::core::error::Errors::default();
+    // Suggestions without namespace prefixes, as the lookup ignores them.
+    let bone_names = || clip.joints.iter().map(|j| j.name.rsplit_once(':').map_or(j.name.as_str(), |(_, n)| n));
+    let bone = |e: &mut crate::core::error::Errors, path: String, name: &str| {
+        let found = clip.joint(name);
+        if found.is_none() {
+            e.push(path, format!("the clip has no bone '{name}'{}", did_you_mean(name, bone_names())));
+        }
+        found
+    };
+    let root = bone(&mut e, "map.root".into(), &map.root);
+    let mut bones = BTreeMap::new();
+    for (target, source) in &map.bones {
+        let path = format!("map.bones.{target}");
+        match sk.joint_index(target) {
+            None => e.push(
+                path.clone(),
+                format!("unknown joint '{target}' in skeleton '{}'{}", sk.name, sk.joint_names().suggestion(target)),
+            ),
+            Some(j) if sk.joints[j].dofs.is_empty() => {
+                e.push(path.clone(), format!("joint '{target}' has no DOFs to drive"))
+            }
+            Some(j) => {
+                if let Some(s) = bone(&mut e, path, source) {
+                    bones.insert(j, s);
+                }
+            }
+        }
+    }
+    let mut rest_pose = vec![0.0; sk.dof_count];
+    for (target, angles) in &map.rest_pose {
+        let path = format!("map.rest_pose.{target}");
+        let Some(j) = sk.joint_index(target) else {
+            e.push(
+                path,
+                format!("unknown joint '{target}' in skeleton '{}'{}", sk.name, sk.joint_names().suggestion(target)),
+            );
+            continue;
+        };
+        let joint = &sk.joints[j];
+        if angles.len() != joint.dofs.len() {
+            e.push(
+                path,
+                format!(
+                    "joint '{target}' has {} DOFs, so it needs {} angles; got {}",
+                    joint.dofs.len(),
+                    joint.dofs.len(),
+                    angles.len()
+                ),
+            );
+            continue;
+        }
+        for (k, &a) in angles.iter().enumerate() {
+            if !a.is_finite() || a.abs() > 360.0 {
+                e.push(format!("{path}[{k}]"), format!("must be a finite angle within ±360 degrees, got {a}"));
+            }
+            rest_pose[joint.first_dof + k] = a;
+        }
+    }
+    let source_rotation = match map.source_rotation {
+        None => UnitQuaternion::identity(),
+        Some([x, y, z, w]) => {
+            let q = Quaternion::new(w, x, y, z);
+            let n = q.norm();
+            if !n.is_finite() || (n - 1.0).abs() > 0.01 {
+                e.push(
+                    "map.source_rotation",
+                    format!("must be a unit quaternion [x, y, z, w] (within 1%); its norm is {n}"),
+                );
+            }
+            UnitQuaternion::from_quaternion(q)
+        }
+    };
+    if map.bones.is_empty() {
+        e.push("map.bones", "the map drives no joint");
+    }
+    e.finish().map_err(Problem::from)?;
+    // Every error path above returned; `root` was found.
+    let root = root.unwrap_or(0);
+    Ok(Resolved { root, bones, rest_pose, source_rotation })
+}
+
+fn check_times(clip: &BvhClip, times: &[f64]) -> Result<(), Problem> {
+    if times.is_empty() {
+        return Err(Problem::field("times", "name at least one time, in seconds from the clip's first frame"));
+    }
+    let end = clip.duration();
+    let mut e = crate::core::error::Errors::default();
+    for (k, &t) in times.iter().enumerate() {
+        if !t.is_finite() || t < 0.0 || t > end + 1e-9 {
+            e.push(format!("times[{k}]"), format!("{t} s is outside the clip, which lasts {end} s"));
+        } else if k > 0 && t <= times[k - 1] {
+            e.push(format!("times[{k}]"), format!("times must strictly increase: {t} follows {}", times[k - 1]));
+        }
+    }
+    e.finish().map_err(Problem::from)
+}
+
+/// World rotation of every bone of the clip at time `t`, each bone's local
+/// rotation slerped between the two frames around `t`.
+fn source_rotations(clip: &BvhClip, t: f64) -> Vec<UnitQuaternion<f64>> {
+    let last = clip.frames.len() - 1;
+    let u = (t / clip.frame_time).clamp(0.0, last as f64);
+    let f0 = (u.floor() as usize).min(last);
+    let f1 = (f0 + 1).min(last);
+    let w = u - f0 as f64;
+    let mut world: Vec<UnitQuaternion<f64>> = Vec::with_capacity(clip.joints.len());
+    for (j, joint) in clip.joints.iter().enumerate() {
+        let a = clip.local_rotation(j, f0);
+        let local = if w > 0.0 && f1 != f0 {
+            let b = clip.local_rotation(j, f1);
+            // Two frames of a clip are close, far from opposite.
+            a.try_slerp(&b, w, 1e-9).unwrap_or(a)
+        } else {
+            a
+        };
+        world.push(match joint.parent {
+            Some(p) => world[p] * local,
+            None => local,
+        });
+    }
+    world
+}
+
+/// Splits a local rotation into DOF angles (degrees): for each DOF, the
+/// angle asked for (the nearest rebuild of the rotation) and the one kept
+/// (shifted by whole turns into the limits, else clamped to them).
+pub fn split(axes: &[Unit<Vector3<f64>>], limits: &[(f64, f64)], r: &UnitQuaternion<f64>) -> Vec<(f64, f64)> {
+    let candidates: Vec<Vec<f64>> = match axes.len() {
+        0 => vec![vec![]],
+        1 => vec![vec![twist(&axes[0], r)]],
+        2 if axes[0].dot(&axes[1]).abs() < 1e-9 => {
+            // R·a₂ = Rot(a₁, q₁)·a₂: q₁ turns a₂ to where R sends it.
+            let (a1, a2) = (axes[0], axes[1]);
+            let target = r * a2.into_inner();
+            let q1 = signed_angle(&a1, &a2, &target);
+            let rest = UnitQuaternion::from_axis_angle(&a1, -q1) * r;
+            vec![vec![q1, twist(&a2, &rest)]]
+        }
+        3 if orthonormal(axes) => euler(axes, r),
+        _ => vec![gauss_newton(axes, r)],
+    };
+    let fit = |q: &[f64]| -> Vec<(f64, f64)> {
+        q.iter()
+            .zip(limits)
+            .map(|(&a, &(lo, hi))| {
+                let deg = a.to_degrees();
+                let kept = into_limits(deg, lo, hi);
+                (deg, kept)
+            })
+            .collect()
+    };
+    // Of the equivalent splits, the one that needs the least clamping.
+    candidates
+        .iter()
+        .map(|q| fit(q))
+        .min_by(|a, b| {
+            let cost = |v: &Vec<(f64, f64)>| v.iter().map(|(x, k)| (x - k).abs()).sum::<f64>();
+            cost(a).total_cmp(&cost(b))
+        })
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(asked, kept)| {
+            // An angle a whole number of turns from the kept one is the same angle.
+            let d = (asked - kept).rem_euclid(360.0);
+            (if d.min(360.0 - d) < 1e-9 { kept } else { asked }, kept)
+        })
+        .collect()
+}
+
+/// An angle shifted by whole turns into `[lo, hi]`, else clamped.
+fn into_limits(deg: f64, lo: f64, hi: f64) -> f64 {
+    for k in [0.0, 360.0, -360.0, 720.0, -720.0] {
+        let a = deg + k;
+        if a >= lo - LIMIT_SLACK_DEG && a <= hi + LIMIT_SLACK_DEG {
+            return a.clamp(lo, hi);
+        }
+    }
+    // Clamp to whichever limit is nearer on the circle.
+    let gap = |x: f64| {
+        let d = (deg - x).rem_euclid(360.0);
+        d.min(360.0 - d)
+    };
+    if gap(lo) <= gap(hi) {
+        lo
+    } else {
+        hi
+    }
+}
+
+/// The twist of `r` about the unit axis `a` (radians): the angle of the
+/// rotation about `a` nearest to `r`.
+fn twist(a: &Unit<Vector3<f64>>, r: &UnitQuaternion<f64>) -> f64 {
+    let q = r.quaternion();
+    2.0 * q.imag().dot(a).atan2(q.w)
+}
+
+/// The angle about `axis` that turns `from` towards `to` (both projected
+/// on the plane perpendicular to `axis`).
+fn signed_angle(axis: &Unit<Vector3<f64>>, from: &Vector3<f64>, to: &Vector3<f64>) -> f64 {
+    let p = |v: &Vector3<f64>| v - axis.into_inner() * axis.dot(v);
+    let (f, t) = (p(from), p(to));
+    f.cross(&t).dot(axis).atan2(f.dot(&t))
+}
+
+fn orthonormal(axes: &[Unit<Vector3<f64>>]) -> bool {
+    (0..axes.len()).all(|i| (i + 1..axes.len()).all(|k| axes[i].dot(&axes[k]).abs() < 1e-9))
+}
+
+/// Both splits of `r = Rot(a₁,q₁)·Rot(a₂,q₂)·Rot(a₃,q₃)` for orthonormal
+/// axes: in the basis of the axes it is the Tait–Bryan `X·Y·Z` sequence.
+fn euler(axes: &[Unit<Vector3<f64>>], r: &UnitQuaternion<f64>) -> Vec<Vec<f64>> {
+    let (a1, a2) = (axes[0].into_inner(), axes[1].into_inner());
+    // A left-handed set has a₃ = −(a₁ × a₂): solve for −q₃ about a₁ × a₂.
+    let right = a1.cross(&a2);
+    let flip = if right.dot(&axes[2]) < 0.0 { -1.0 } else { 1.0 };
+    let b = Matrix3::from_columns(&[a1, a2, right]);
+    let m = b.transpose() * r.to_rotation_matrix().into_inner() * b;
+    // Rx(x)·Ry(y)·Rz(z) has m[0][2] = sin y, m[1][2] = −sin x cos y,
+    // m[2][2] = cos x cos y, m[0][1] = −cos y sin z, m[0][0] = cos y cos z.
+    let y = m[(0, 2)].clamp(-1.0, 1.0).asin();
+    let (x, z) = if m[(0, 2)].abs() < 1.0 - 1e-12 {
+        ((-m[(1, 2)]).atan2(m[(2, 2)]), (-m[(0, 1)]).atan2(m[(0, 0)]))
+    } else {
+        (m[(2, 1)].atan2(m[(1, 1)]), 0.0)
+    };
+    let pi = std::f64::consts::PI;
+    vec![vec![x, y, flip * z], vec![x + pi, pi - y, flip * (z + pi)]]
+}
+
+/// The angles (radians) whose DOF product is nearest `r`, by Gauss–Newton
+/// on the rotation error: for axes no closed form covers. Started from a
+/// grid of postures (every angle at −90°, 0 or 90°), since one start can
+/// settle in a local minimum; the best end wins.
+fn gauss_newton(axes: &[Unit<Vector3<f64>>], r: &UnitQuaternion<f64>) -> Vec<f64> {
+    let n = axes.len();
+    let product = |q: &[f64]| {
+        axes.iter().zip(q).fold(UnitQuaternion::identity(), |acc, (a, &x)| acc * UnitQuaternion::from_axis_angle(a, x))
+    };
+    let descend = |mut q: Vec<f64>| {
+        // 30 steps: each is quadratic near the answer, far more than a
+        // reachable rotation needs; an unreachable one ends at its nearest.
+        for _ in 0..30 {
+            let err = (r * product(&q).inverse()).scaled_axis();
+            if err.norm() < 1e-14 {
+                break;
+            }
+            // Column k: the world axis of DOF k after the DOFs before it.
+            let mut jac = nalgebra::DMatrix::zeros(3, n);
+            let mut acc = UnitQuaternion::identity();
+            for k in 0..n {
+                jac.set_column(k, &(acc * axes[k].into_inner()));
+                acc *= UnitQuaternion::from_axis_angle(&axes[k], q[k]);
+            }
+            let e = nalgebra::DVector::from_column_slice(err.as_slice());
+            let Ok(step) = jac.svd(true, true).solve(&e, 1e-12) else { break };
+            // Steps of at most half a radian keep the linearisation honest.
+            let scale = (0.5 / step.amax()).min(1.0);
+            for k in 0..n {
+                q[k] += step[k] * scale;
+            }
+        }
+        let residual = r.angle_to(&product(&q));
+        (residual, q)
+    };
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let starts = 3usize.pow(n as u32);
+    (0..starts)
+        .map(|mut i| {
+            let q: Vec<f64> = (0..n)
+                .map(|_| {
+                    let v = (i % 3) as f64 - 1.0;
+                    i /= 3;
+                    v * quarter
+                })
+                .collect();
+            descend(q)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, q)| q)
+        .unwrap_or_else(|| vec![0.0; n])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rnd(seed: &mut u64) -> f64 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    fn rebuild(axes: &[Unit<Vector3<f64>>], q: &[f64]) -> UnitQuaternion<f64> {
+        axes.iter()
+            .zip(q)
+            .fold(UnitQuaternion::identity(), |acc, (a, &x)| acc * UnitQuaternion::from_axis_angle(a, x.to_radians()))
+    }
+
+    #[test]
+    fn splits_rebuild_reachable_rotations() {
+        let mut seed = 5u64;
+        let wide = [(-360.0, 360.0); 3];
+        let sets: Vec<Vec<Unit<Vector3<f64>>>> = vec![
+            vec![-Vector3::x_axis(), -Vector3::z_axis(), Vector3::y_axis()],
+            vec![Vector3::x_axis(), Vector3::y_axis()],
+            vec![Vector3::z_axis()],
+            vec![
+                Unit::new_normalize(Vector3::new(0.6, 0.8, 0.0)),
+                Vector3::z_axis(),
+                Unit::new_normalize(Vector3::new(0.0, 0.6, 0.8)),
+            ],
+        ];
+        for axes in &sets {
+            for _ in 0..100 {
+                let q: Vec<f64> = axes.iter().map(|_| rnd(&mut seed) * 80.0).collect();
+                let r = rebuild(axes, &q);
+                let got: Vec<f64> = split(axes, &wide[..axes.len()], &r).into_iter().map(|(_, k)| k).collect();
+                assert!(rebuild(axes, &got).angle_to(&r) < 1e-9, "{axes:?} {q:?} -> {got:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn limits_pick_the_branch_and_clamp_the_rest() {
+        let axes = [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()];
+        // Rot(x, 180°)·Rot(y, 180°) is Rot(z, 180°): within [−10, 190] for z
+        // only, the split must choose (0, 0, 180).
+        let r = rebuild(&axes, &[0.0, 0.0, 180.0]);
+        let got = split(&axes, &[(-10.0, 10.0), (-10.0, 10.0), (-10.0, 190.0)], &r);
+        assert!(got.iter().zip([0.0, 0.0, 180.0]).all(|((_, k), w)| (k - w).abs() < 1e-9), "{got:?}");
+        // Out of reach: kept at the limit, the asked angle reported.
+        let r = rebuild(&axes[..1], &[-10.0]);
+        let got = split(&axes[..1], &[(0.0, 150.0)], &r);
+        assert!((got[0].0 + 10.0).abs() < 1e-9 && got[0].1 == 0.0, "{got:?}");
+    }
+}
