@@ -157,7 +157,8 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
 
     // Joint nodes: node j is joint j, at its rest offset.
     for j in &sk.joints {
-        nodes.push(json!({ "name": j.name, "translation": [j.offset.x as f32, j.offset.y as f32, j.offset.z as f32] }));
+        // Node transforms are JSON numbers (doubles), not buffer data: kept exact.
+        nodes.push(json!({ "name": j.name, "translation": [j.offset.x, j.offset.y, j.offset.z] }));
     }
     for (j, joint) in sk.joints.iter().enumerate() {
         if let Some(p) = joint.parent {
@@ -223,8 +224,8 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
             nodes.push(json!({
                 "name": o.id,
                 "mesh": meshes.len() - 1,
-                "translation": [tr.x as f32, tr.y as f32, tr.z as f32],
-                "rotation": [q.x as f32, q.y as f32, q.z as f32, q.w as f32],
+                "translation": [tr.x, tr.y, tr.z],
+                "rotation": [q.x, q.y, q.z, q.w],
             }));
         }
         scene_nodes.push(nodes.len());
@@ -353,7 +354,7 @@ fn marker_node(m: &Marker, mesh: usize) -> Value {
     json!({
         "name": m.name,
         "mesh": mesh,
-        "translation": [p.x as f32, p.y as f32, p.z as f32],
+        "translation": [p.x, p.y, p.z],
         "extras": {
             "time_s": m.time,
             "correction": m.correction,
