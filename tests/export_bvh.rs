@@ -82,7 +82,7 @@ impl Parsed {
     fn positions(&self, f: usize) -> Vec<(String, Point3<f64>)> {
         let mut world: Vec<Isometry3<f64>> = Vec::with_capacity(self.joints.len());
         let mut at = 0;
-        for (name, parent, offset, channels) in &self.joints {
+        for (_, parent, offset, channels) in &self.joints {
             let mut local = Isometry3::from_parts(Translation3::from(*offset), UnitQuaternion::identity());
             for c in channels {
                 let v = self.frames[f][at];
@@ -99,7 +99,6 @@ impl Parsed {
                     local.rotation *= UnitQuaternion::from_axis_angle(&axis, v.to_radians());
                 }
             }
-            let _ = name;
             world.push(match parent {
                 Some(p) => world[*p] * local,
                 None => local,

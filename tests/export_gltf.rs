@@ -198,6 +198,22 @@ fn spline_of(sk: &Skeleton, keyframes: &Value) -> Spline {
     Spline::interpolate(&times, &refs)
 }
 
+/// The export of every example at the default rate, made once for all
+/// tests and in parallel (planning is the slow part).
+fn example_export(name: &str) -> &'static (Glb, Value) {
+    type Exports = std::collections::BTreeMap<String, (Glb, Value)>;
+    static EXPORTS: std::sync::OnceLock<Exports> = std::sync::OnceLock::new();
+    &EXPORTS.get_or_init(|| {
+        std::thread::scope(|scope| {
+            let jobs: Vec<_> = support::example_names()
+                .into_iter()
+                .map(|n| scope.spawn(move || (n.clone(), export(&support::example(&n), None))))
+                .collect();
+            jobs.into_iter().map(|j| j.join().expect("an export")).collect()
+        })
+    })[name]
+}
+
 fn export(body: &str, rate: Option<f64>) -> (Glb, Value) {
     let engine = Engine::default();
     let (bytes, plan) = engine.export_bytes(body.as_bytes(), ExportFormat::Gltf, rate, "rate_hz").expect("exports");
@@ -220,7 +236,7 @@ fn joint_error(glb: &Glb, sk: &Skeleton, channels: &[(usize, String, Vec<Vec<f64
 fn every_example_reads_back_with_accessors_in_bounds_and_unit_quaternions() {
     let sk = builtin("adult-50th").unwrap();
     for name in support::example_names() {
-        let (glb, plan) = export(&support::example(&name), None);
+        let (glb, plan) = example_export(&name);
         for i in 0..glb.doc["accessors"].as_array().unwrap().len() {
             glb.accessor(i);
         }
@@ -269,7 +285,7 @@ fn joint_positions_match_forward_kinematics_at_every_sample() {
     let sk = builtin("adult-50th").unwrap();
     for name in ["cy_right", "cz_left", "two_obstacles"] {
         let request = support::example_value(name);
-        let (glb, plan) = export(&support::example(name), None);
+        let (glb, plan) = example_export(name);
         let corrected = spline_of(&sk, &plan["keyframes"]);
         let original = spline_of(&sk, &request["keyframes"]);
         for (animation, spline) in [("corrected", &corrected), ("original", &original)] {
@@ -277,10 +293,10 @@ fn joint_positions_match_forward_kinematics_at_every_sample() {
             let a = a.as_slice();
             // t = 0 is the first keyframe itself.
             let first = pose_vector(&sk, &request["keyframes"][0]["pose"]);
-            let e0 = joint_error(&glb, &sk, a, 0, &first);
+            let e0 = joint_error(glb, &sk, a, 0, &first);
             assert!(e0 < 1e-6, "{name} {animation} at t = 0: {e0} m");
             for s in 0..31 {
-                let e = joint_error(&glb, &sk, a, s, &spline.eval(s as f64 / 30.0));
+                let e = joint_error(glb, &sk, a, s, &spline.eval(s as f64 / 30.0));
                 assert!(e < 1e-6, "{name} {animation} sample {s}: {e} m");
             }
         }
@@ -290,7 +306,7 @@ fn joint_positions_match_forward_kinematics_at_every_sample() {
         }
         let original = glb.channels(glb.animation("original"));
         let mid =
-            (0..31).map(|s| joint_error(&glb, &sk, &original, s, &corrected.eval(s as f64 / 30.0))).fold(0.0, f64::max);
+            (0..31).map(|s| joint_error(glb, &sk, &original, s, &corrected.eval(s as f64 / 30.0))).fold(0.0, f64::max);
         assert!(mid > 0.01, "{name}: the original animation is not the corrected one ({mid} m)");
     }
 }
@@ -298,7 +314,7 @@ fn joint_positions_match_forward_kinematics_at_every_sample() {
 #[test]
 fn the_skin_binds_the_rest_pose_and_markers_sit_at_the_via_points() {
     let sk = builtin("adult-50th").unwrap();
-    let (glb, plan) = export(&support::example("cy_right"), None);
+    let (glb, plan) = example_export("cy_right");
     let skin = &glb.doc["skins"][0];
     let ibm = glb.accessor(skin["inverseBindMatrices"].as_u64().unwrap() as usize);
     let rest = forward(&sk, &vec![0.0; sk.dof_count]);
