@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
 use viapoint::service::{self, Settings};
 
@@ -25,10 +26,37 @@ struct Cli {
 enum Command {
     /// Run the HTTP service (the default with no subcommand).
     Serve(Box<Settings>),
-    /// Plan one request (JSON file, `-` for stdin); prints the response of POST /v1/plan.
+    /// Plan one request (JSON file, `-` for stdin); prints the response of POST /v1/plan,
+    /// or writes it as glTF or BVH for game engines.
     Plan {
         /// Request file, or `-` for standard input.
         file: PathBuf,
+        /// Indent the output.
+        #[arg(long)]
+        pretty: bool,
+        /// Also write the plan as binary glTF 2.0 (.glb) to this file (`-`: to standard
+        /// output, instead of the JSON).
+        #[arg(long, value_name = "OUT.glb")]
+        gltf: Option<PathBuf>,
+        /// Also write the corrected motion as BVH to this file (`-`: to standard output,
+        /// instead of the JSON).
+        #[arg(long, value_name = "OUT.bvh")]
+        bvh: Option<PathBuf>,
+        /// Frame rate of --gltf and --bvh, Hz (default 30).
+        #[arg(long, value_name = "HZ")]
+        rate_hz: Option<f64>,
+    },
+    /// Keyframes for adult-50th from a BVH motion-capture clip, at the times named;
+    /// prints `{"keyframes": [...]}` (docs/engines.md).
+    ImportBvh {
+        /// The BVH clip, or `-` for standard input.
+        clip: PathBuf,
+        /// Bone map: `cmu`, `mixamo`, or a JSON file (see docs/engines.md).
+        #[arg(long)]
+        map: String,
+        /// Times, seconds from the clip's first frame, comma-separated, increasing.
+        #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
+        times: String,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -46,7 +74,23 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, pretty }) => return viapoint::cli::plan(&Engine::default(), &file, pretty),
+        Some(Command::Plan { file, pretty, gltf, bvh, rate_hz }) => {
+            let outputs: Vec<(ExportFormat, PathBuf)> = [(ExportFormat::Gltf, gltf), (ExportFormat::Bvh, bvh)]
+                .into_iter()
+                .filter_map(|(f, o)| Some((f, o?)))
+                .collect();
+            if outputs.is_empty() {
+                if rate_hz.is_some() {
+                    eprintln!("viapoint: --rate-hz sets the frame rate of --gltf and --bvh; give one of them");
+                    return ExitCode::from(viapoint::cli::EXIT_INVALID);
+                }
+                return viapoint::cli::plan(&Engine::default(), &file, pretty);
+            }
+            return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz, pretty);
+        }
+        Some(Command::ImportBvh { clip, map, times, pretty }) => {
+            return viapoint::cli::import_bvh(&clip, &map, &times, pretty)
+        }
         Some(Command::Mobility { file, pretty }) => return viapoint::cli::mobility(&Engine::default(), &file, pretty),
         Some(Command::Serve(settings)) => *settings,
         None => Settings::parse_default(),

@@ -8,6 +8,8 @@
 //! the rules JSON cannot express (known names, DOF counts, time order,
 //! bounds) with the same paths.
 
+pub mod export;
+pub mod import;
 pub mod problem;
 pub mod request;
 pub mod response;

@@ -6,9 +6,11 @@
 //! the CLI does (`serde_json` compact), so `POST /v1/plan` and
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
+use crate::api::export::ExportFormat;
 use crate::api::problem::Problem;
 use crate::api::request::{parse_batch, parse_json_within};
 use crate::api::{BatchItem, Engine, PlanRequest};
+use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
@@ -16,11 +18,12 @@ use crate::service::budget::{to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
+use crate::service::negotiate::{self, PlanFormat};
 use crate::service::pool::{Panicked, Ticket};
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
-use axum::extract::{Path, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::extract::{Path, RawQuery, State};
+use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -118,12 +121,60 @@ async fn on_pool<T: Send + 'static>(
         .await)
 }
 
-/// `POST /v1/plan`.
+/// `POST /v1/plan`: the JSON answer, or by the `Accept` header a glTF or
+/// BVH file ([`negotiate`]).
 pub async fn plan(
     State(s): State<AppState>,
     headers: HeaderMap,
-    JsonBody(body, mut hold): JsonBody,
+    RawQuery(query): RawQuery,
+    JsonBody(body, hold): JsonBody,
 ) -> Result<Response, ApiError> {
+    let format = negotiate::plan_format(&headers)?;
+    let rate = negotiate::rate_hz(query.as_deref(), format)?;
+    let PlanFormat::Export(format) = format else {
+        return plan_json(s, headers, body, hold).await;
+    };
+    let work = on_pool(&s, &headers, move |engine| {
+        engine.export_bytes(&body, format, rate, "rate_hz").map(|(file, p)| (file, Outcome::of_plan(&p), p.status))
+    });
+    let result = s.shutdown.in_time(work).await??;
+    match result {
+        Ok(Ok((file, outcome, status))) => {
+            s.metrics.observe_plan(&outcome);
+            let status = match status {
+                Verdict::CollisionFree => HeaderValue::from_static("collision_free"),
+                Verdict::Unresolved => HeaderValue::from_static("unresolved"),
+            };
+            let disposition = match format {
+                ExportFormat::Gltf => HeaderValue::from_static("attachment; filename=\"plan.glb\""),
+                ExportFormat::Bvh => HeaderValue::from_static("attachment; filename=\"plan.bvh\""),
+            };
+            let headers = [
+                (header::CONTENT_TYPE, HeaderValue::from_static(format.media_type())),
+                (header::CONTENT_DISPOSITION, disposition),
+                (header::VARY, HeaderValue::from_static("accept")),
+                (X_VIAPOINT_STATUS, status),
+            ];
+            Ok(held((StatusCode::OK, headers, file).into_response(), hold))
+        }
+        Ok(Err(problem)) => {
+            s.metrics.observe_plan(&Outcome::Invalid);
+            Err(problem.into())
+        }
+        Err(panicked) => {
+            s.metrics.observe_plan(&Outcome::Failed);
+            Err(panicked.into())
+        }
+    }
+}
+
+/// The plan's status on a glTF or BVH answer, which has no JSON to carry it.
+pub const X_VIAPOINT_STATUS: HeaderName = HeaderName::from_static("x-viapoint-status");
+
+/// `POST /v1/plan` answered in JSON: the body read within the limits, the
+/// answer within `--max-answer-frames`, `--max-answer-bytes` and the
+/// memory budget.
+async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes, mut hold: Hold) -> Result<Response, ApiError> {
     let (budget, cap, max_frames) = (s.budget.clone(), s.max_answer_bytes, s.max_answer_frames);
     let work = on_pool(&s, &headers, move |engine| -> Result<Answer, ApiError> {
         let started = std::time::Instant::now();
@@ -138,7 +189,9 @@ pub async fn plan(
         Ok(Ok(answer)) => {
             s.metrics.observe_plan(&answer.outcome);
             hold.merge(answer.hold);
-            Ok(held(json(StatusCode::OK, answer.body), hold))
+            let mut res = held(json(StatusCode::OK, answer.body), hold);
+            res.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
+            Ok(res)
         }
         Ok(Err(e)) => {
             s.metrics.observe_plan(&Outcome::Invalid);

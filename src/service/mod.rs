@@ -10,6 +10,7 @@
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
 //! - [`body`] — the JSON body extractor (415, 413, 408), its bytes reserved first.
 //! - [`budget`] — the process-wide memory budget of bodies and answers in flight.
+//! - [`negotiate`] — the answer format of `POST /v1/plan` by `Accept` (JSON, glTF, BVH; 406).
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
 //! - [`auth`] — optional bearer token.
@@ -35,6 +36,7 @@ pub mod grpc;
 pub mod handlers;
 pub mod hooks;
 pub mod metrics;
+pub mod negotiate;
 pub mod observe;
 pub mod pool;
 pub mod protocol;
