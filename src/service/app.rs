@@ -16,6 +16,7 @@ use crate::service::metrics::Metrics;
 use crate::service::observe::{observe, X_REQUEST_ID};
 use crate::service::pool::Pool;
 use crate::service::settings::Settings;
+use crate::service::viewer;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
@@ -137,6 +138,8 @@ pub fn app(state: AppState, cors_origins: &[String]) -> Router {
         }
         router = router.route(route.path, endpoint);
     }
+    // The viewer's static page and files: open, whatever the token.
+    let router = router.merge(viewer::router());
     // Fallbacks before layers, so the layers wrap them too.
     let mut router = router
         .method_not_allowed_fallback(method_not_allowed)

@@ -17,6 +17,7 @@
 //! - [`server`] — connections (HTTP/1.1 and HTTP/2), timeouts, graceful shutdown, signals.
 //! - [`grpc`] — the gRPC services on the same port (see docs/grpc.md).
 //! - [`hooks`] — test-only fault injection (off by default).
+//! - [`viewer`] — the browser viewer's page and files at `/viewer`, embedded.
 //!
 //! [`run`] takes a bound listener and a shutdown future, so tests start the
 //! service on port 0 and stop it when they like; [`serve`] is what the
@@ -35,6 +36,7 @@ pub mod observe;
 pub mod pool;
 pub mod server;
 pub mod settings;
+pub mod viewer;
 
 pub use settings::{LogFormat, Settings};
 
