@@ -4,7 +4,9 @@
 # kept file's sha256 is recorded in viewer/vendor/three/SHA256SUMS (committed
 # with the files), so a re-fetch proves the committed files are the
 # registry's, byte for byte. The files are committed so that
-# `cargo run --release` needs no extra step; run this only to change version.
+# `cargo run --release` needs no extra step; run this only to check them
+# against the registry or to change version (set VERSION and
+# TARBALL_SHA256, delete vendor/three/SHA256SUMS, run, review, commit).
 #
 #   viewer/fetch-three.sh           fetch, check the tarball, replace the files, check them
 #   viewer/fetch-three.sh --check   only check the committed files against SHA256SUMS (offline)
@@ -20,7 +22,6 @@ FILES=(
   build/three.core.min.js
   build/three.module.min.js
   examples/jsm/controls/OrbitControls.js
-  examples/jsm/geometries/ConvexGeometry.js
   examples/jsm/math/ConvexHull.js
   examples/jsm/loaders/GLTFLoader.js
   examples/jsm/utils/BufferGeometryUtils.js

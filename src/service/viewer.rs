@@ -9,7 +9,7 @@
 //! stay open when `--api-token` is set; the page sends the token the user
 //! enters with its calls to `/v1/*`. They are not in
 //! [`crate::service::app::ROUTES`]: they are not part of the JSON contract
-//! (`openapi.yaml`), and docs/service.md, "Viewer", describes them.
+//! (`openapi.yaml`), and docs/viewer.md describes them.
 //!
 //! - `GET /viewer` — the page (`viewer/index.html`).
 //! - `GET /viewer/assets/{path}` — its scripts and styles, and three.js
@@ -65,7 +65,6 @@ pub const ASSETS: &[Asset] = &[
     asset!("vendor/three/build/three.core.min.js", JS),
     asset!("vendor/three/build/three.module.min.js", JS),
     asset!("vendor/three/examples/jsm/controls/OrbitControls.js", JS),
-    asset!("vendor/three/examples/jsm/geometries/ConvexGeometry.js", JS),
     asset!("vendor/three/examples/jsm/math/ConvexHull.js", JS),
     asset!("vendor/three/examples/jsm/loaders/GLTFLoader.js", JS),
     asset!("vendor/three/examples/jsm/utils/BufferGeometryUtils.js", JS),

@@ -3,7 +3,7 @@
 // on the viewer's clock. Kept apart from the rest of the viewer, which
 // draws the JSON answer of POST /v1/plan: this is the way in for a glTF
 // export of an answer. Not yet exercised by the browser test (no such
-// export ships yet); see docs/service.md, "Viewer".
+// export ships yet); see docs/viewer.md.
 
 import * as THREE from 'three';
 import { GLTFLoader } from '/viewer/assets/vendor/three/examples/jsm/loaders/GLTFLoader.js';
