@@ -130,6 +130,8 @@ def browser():
     ]:
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    # Debian's browser and driver only: never let selenium fetch one.
+    os.environ.setdefault("SE_OFFLINE", "true")
     driver_path = os.environ.get("CHROMEDRIVER", "/usr/bin/chromedriver")
     d = webdriver.Chrome(service=Service(driver_path), options=opts)
     d.execute_cdp_cmd(
@@ -263,8 +265,10 @@ def check_lists(d, name, answer):
         check(same, f"{name}: correction #{it['index']} listed with its TCol {c['time']:.3f} s, {c['limb']} ↔ {c['obstacle']}, via #{c['selected']}")
     reasons = d.execute_script("return [...document.querySelectorAll('#unresolved li.unresolved')].map(li => li.dataset.reason)")
     check(reasons == [u["reason"] for u in answer["unresolved"]], f"{name}: unresolved listed {reasons}")
-    warnings = d.execute_script("return document.querySelectorAll('#warnings li.warning').length")
-    check(warnings == len(answer["warnings"]), f"{name}: {warnings} warning(s) listed")
+    warnings = d.execute_script("return [...document.querySelectorAll('#warnings li.warning')].map(li => li.textContent)")
+    check(len(warnings) == len(answer["warnings"])
+          and all(f"{w['joint']}.{w['dof']}" in t and f"{w['angle']:.2f}°" in t for w, t in zip(answer["warnings"], warnings)),
+          f"{name}: warnings listed {warnings}")
 
     # The timeline (the playhead moved to the start, off the marks): a TCol mark (yellow) on each correction's interval bar
     # (blue), a diamond (orange) at each inserted keyframe, red over each
@@ -297,6 +301,11 @@ def check_lists(d, name, answer):
         mid = (u["interval"][0] + u["interval"][1]) / 2
         red = block(img, x(mid), top + rows["unresolved"], 1)
         check(share(red, lambda p: p[0] > 180 and p[1] < 110 and p[2] < 110) > 0.5, f"{name}: timeline marks the unresolved {u['limb']} ↔ {u['obstacle']}")
+    for wn in answer["warnings"]:
+        mid = (wn["interval"][0] + wn["interval"][1]) / 2
+        amber = block(img, x(mid), top + rows["warnings"], 1)
+        check(share(amber, lambda p: p[0] > 150 and 90 < p[1] < 170 and p[2] < 60) > 0.5,
+              f"{name}: timeline marks the warning on {wn['joint']}.{wn['dof']}")
 
 
 def check_numbers(d, name, answer):
@@ -472,7 +481,7 @@ def known_posture_test(d, svc):
 
 
 def minimal_gltf():
-    """One triangle, translated by a two-key animation: a glTF 2.0 file with its buffer inline."""
+    """One triangle, lifted from y 1 m to 1.5 m over 1 s by a two-key animation: a glTF 2.0 file with its buffer inline."""
     import base64
     import struct
 
@@ -565,17 +574,30 @@ def token_test(d, binary, out):
         errors = console(d)
         check(not errors, "custom skeleton: no console errors" + (f": {errors}" if errors else ""))
 
-        # A request dropped on the page, then a glTF file.
-        text = (ROOT / "examples" / "unsolvable.json").read_text()
-        d.execute_script(DROP, text, "unsolvable.json")
+        # A request dropped on the page: the unsolvable scene with a third
+        # keyframe that makes the left elbow's spline overshoot its limit.
+        request = json.loads((ROOT / "examples" / "unsolvable.json").read_text())
+        k0, k1 = request["keyframes"]
+        k0["pose"]["l_elbow"] = [60, 0]
+        mid = {"time": 0.2, "pose": {"r_shoulder": [18, 10, 0], "r_elbow": [8, 0], "l_elbow": [0, 0]}}
+        request["keyframes"] = [k0, mid, k1]
+        answer = reference(svc, request, token)
+        check(len(answer["warnings"]) == 1 and len(answer["unresolved"]) == 1, "the dropped scene has a warning and an unresolved collision")
+        d.execute_script(DROP, json.dumps(request), "overshoot.json")
         st = wait_state(d)
-        reasons = d.execute_script("return [...document.querySelectorAll('#unresolved li.unresolved')].map(li => li.dataset.reason)")
-        check(st == "ready" and reasons == ["keyframe_collides"], f"a dropped request plans: unresolved {reasons}")
+        check(st == "ready", "a dropped request plans")
+        check_lists(d, "dropped request", answer)
         d.execute_script(DROP, json.dumps(minimal_gltf()), "triangle.gltf")
         st = wait_state(d)
         g = d.execute_script("const g = viapointViewer.state.gltf; return g && [g.animations.length, g.duration, document.getElementById('status').textContent]")
         check(st == "ready" and g is not None and g[0] == 1 and abs(g[1] - 1) < 1e-6,
               f"a dropped glTF opens through loadGltf: {g and g[2]!r}")
+        # Its animation runs on the viewer's clock: the triangle rises from 1 m to 1.5 m over 1 s.
+        ys = []
+        for t in (0.5, 1.0):
+            d.execute_script("const r = document.getElementById('scrub'); r.value = arguments[0]; r.dispatchEvent(new Event('input'))", t)
+            ys.append(d.execute_script("return viapointViewer.state.gltf.scene.getObjectByName('tri').position.y"))
+        check(abs(ys[0] - 1.25) < 1e-6 and abs(ys[1] - 1.5) < 1e-6, f"the glTF's animation follows the slider: y {ys}")
         errors = console(d)
         check(not errors, "drops: no console errors" + (f": {errors}" if errors else ""))
     finally:

@@ -21,7 +21,13 @@ export async function loadGltf(url, view) {
   if (current) view.world.remove(current.scene);
   const mixer = new THREE.AnimationMixer(gltf.scene);
   const clip = gltf.animations[0];
-  if (clip) mixer.clipAction(clip).play();
+  if (clip) {
+    // The viewer's clock sets the time: hold the last pose at the end, no wrap.
+    const action = mixer.clipAction(clip);
+    action.setLoop(THREE.LoopOnce, 1);
+    action.clampWhenFinished = true;
+    action.play();
+  }
   view.world.add(gltf.scene);
   current = {
     scene: gltf.scene,

@@ -191,12 +191,14 @@ async function openFile(file) {
     busy(true);
     try {
       clearError();
+      resetAnswer();
       state.gltf = await loadGltf(URL.createObjectURL(file), view);
       setStatus(`glTF ${file.name}: ${state.gltf.animations.length} animation(s), ${fmt(state.gltf.duration)} s`);
-      if (state.gltf.duration > 0) {
-        state.span = [0, state.gltf.duration];
-        setTime(0);
-      }
+      state.span = [0, state.gltf.duration > 0 ? state.gltf.duration : 1];
+      $('scrub').min = state.span[0];
+      $('scrub').max = state.span[1];
+      timeline.set({ span: state.span, keyframes: [], corrections: [], unresolved: [], warnings: [] });
+      setTime(0);
     } catch (err) {
       showError(userError(`cannot open ${file.name} as glTF: ${err.message || err}`));
     } finally {
@@ -222,9 +224,31 @@ function parseAndPlan(text, what) {
 
 // ------------------------------------------------------------------ show
 
+/** Forgets the answer shown (a glTF file is shown on its own). */
+function resetAnswer() {
+  state.generation++;
+  state.mobilityGeneration++;
+  state.answer = state.request = state.spec = state.sk = null;
+  state.correction = state.candidate = -1;
+  state.ghosts = [];
+  state.checks = {};
+  view.clear();
+  timeline.set({ span: [0, 1], keyframes: [], corrections: [], unresolved: [], warnings: [] });
+  for (const id of ['corrections', 'unresolved', 'warnings']) {
+    $(id).textContent = '';
+    $(id).append(li('none', 'none'));
+  }
+  $('candidate').textContent = '';
+  delete $('candidate').dataset.index;
+  $('mobility').textContent = '';
+  $('ghost-count').textContent = '';
+  renderChecks();
+}
+
 function show(request, answer, spec) {
   const sk = M.buildSkeleton(spec);
   const obstacles = request.obstacles || [];
+  state.gltf = null; // setScene below clears the view, a glTF scene with it
   state.request = request;
   state.answer = answer;
   state.spec = spec;
@@ -566,7 +590,7 @@ function setTime(t) {
   $('scrub').value = state.t;
   $('time').textContent = `${fmt(state.t)} s`;
   timeline.setTime(state.t);
-  if (state.gltf && !state.answer) {
+  if (state.gltf) {
     state.gltf.seek(state.t);
     return;
   }
