@@ -60,7 +60,9 @@ def check(ok, what):
 class Viapoint:
     def __init__(self, binary, *flags):
         self.proc = subprocess.Popen(
-            [binary, "serve", "--log-format", "json", "--log", "info", *flags],
+            # A debug build on a busy machine can take seconds per plan: a
+            # generous deadline keeps the answers the golden ones.
+            [binary, "serve", "--log-format", "json", "--log", "info", "--deadline-ms", "120000", *flags],
             env={**os.environ, "VIAPOINT_BIND": "127.0.0.1:0"},
             stderr=subprocess.PIPE,
             text=True,

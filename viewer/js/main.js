@@ -38,7 +38,17 @@ const state = {
   gltf: null,
 };
 
-const view = new View($('view'));
+const view = (() => {
+  try {
+    return new View($('view'));
+  } catch (err) {
+    // No WebGL (disabled, or no GPU and no software fallback): say so on the page.
+    $('error').hidden = false;
+    $('error').textContent = `This browser cannot draw the 3D view (WebGL): ${err.message}`;
+    document.body.dataset.state = 'error';
+    throw err;
+  }
+})();
 const timeline = new Timeline($('timeline'), (t) => setTime(t));
 
 // ------------------------------------------------------------------ calls
@@ -293,7 +303,9 @@ function show(request, answer, spec) {
     $('candidate').textContent = 'No correction in this answer.';
     delete $('candidate').dataset.index;
     $('mobility').textContent = '';
-    setTime(state.span[0]);
+    // Open on the first collision left, if any.
+    const u = answer.unresolved[0];
+    setTime(u ? (u.interval[0] + u.interval[1]) / 2 : state.span[0]);
   }
   renderChecks();
 }

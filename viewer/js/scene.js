@@ -245,9 +245,10 @@ export class View {
     const pool = usable.length ? usable : views;
     const dir = pool.find((v) => apart(v) >= 0.15) || pool.reduce((a, b) => (apart(b) > apart(a) ? b : a));
     const fov = THREE.MathUtils.degToRad(this.camera.fov / 2);
-    const d = r / Math.tan(Math.min(fov, Math.atan(Math.tan(fov) * this.camera.aspect)));
+    // The bounding sphere of the box fits the narrower of the two fields of view.
+    const d = r / Math.sin(Math.min(fov, Math.atan(Math.tan(fov) * this.camera.aspect)));
     this.controls.target.copy(c);
-    this.camera.position.copy(c).addScaledVector(dir, 0.9 * d);
+    this.camera.position.copy(c).addScaledVector(dir, d);
     this.camera.lookAt(c);
     this.controls.update();
     this.requestRender();
