@@ -404,6 +404,17 @@ def examples_test(d, svc, out, docs):
             shot = img.crop((int(left), int(top), int(left + w), int(top + h)))
             shot = shot.resize((shot.width * 3 // 4, shot.height * 3 // 4), Image.LANCZOS)
             shot.quantize(colors=128, dither=Image.Dither.NONE).save(docs / f"viewer-{name.split('_')[0]}.png", optimize=True)
+            if name == "cy_right":
+                # The via point close up, without the ghosts: the ellipsoid,
+                # its preferred axis and the segment to Cy.
+                d.execute_script("document.getElementById('ghosts').click()")
+                d.find_element(By.ID, "close-up").click()
+                wait_state(d)
+                shot = screenshot(d).crop((int(left), int(top), int(left + w), int(top + h)))
+                shot = shot.resize((shot.width * 3 // 4, shot.height * 3 // 4), Image.LANCZOS)
+                shot.quantize(colors=128, dither=Image.Dither.NONE).save(docs / "viewer-cy-via.png", optimize=True)
+                d.execute_script("document.getElementById('ghosts').click(); viapointViewer.reframe()")
+                wait_state(d)
         check_lists(d, name, answer)
         check_numbers(d, name, answer)
         if answer["corrections"]:

@@ -36,6 +36,7 @@ const state = {
   mobilityGeneration: 0,
   pending: 0,
   gltf: null,
+  mobilityPoint: null,
 };
 
 const view = (() => {
@@ -242,6 +243,7 @@ function resetAnswer() {
   state.correction = state.candidate = -1;
   state.ghosts = [];
   state.checks = {};
+  state.mobilityPoint = null;
   view.clear();
   timeline.set({ span: [0, 1], keyframes: [], corrections: [], unresolved: [], warnings: [] });
   for (const id of ['corrections', 'unresolved', 'warnings']) {
@@ -561,6 +563,7 @@ async function showMobility(k, i, pose) {
         console.error(`divergence of candidate #${i}: viewer ${angle}°, answer ${cand.divergence_deg}°`);
       }
     }
+    state.mobilityPoint = E;
     view.setMobility({ point: E, eigenvalues: m.eigenvalues, eigenvectors: m.eigenvectors, ellipsoid: m.ellipsoid, closest });
     $('mobility').textContent =
       `mobility at the ${c.task} point (POST /v1/mobility)\n` +
@@ -648,6 +651,9 @@ for (const r of document.querySelectorAll('input[name=motion]')) {
   });
 }
 $('ghosts').addEventListener('change', (e) => view.showGhosts(e.target.checked));
+$('close-up').addEventListener('click', () => {
+  if (state.mobilityPoint) view.closeUp(state.mobilityPoint, 0.3);
+});
 $('example').addEventListener('change', (e) => e.target.value && loadExample(e.target.value));
 $('plan').addEventListener('click', () => parseAndPlan($('request').value, 'the request'));
 $('file').addEventListener('change', (e) => e.target.files[0] && openFile(e.target.files[0]));
@@ -708,6 +714,8 @@ window.viapointViewer = {
   timelineX: (t) => timeline.x(t),
   timelineRows: () => timeline.rows,
   frames: () => view.frameCount || 0,
+  /** The camera back where a new answer puts it. */
+  reframe: () => frameCamera(state.answer, state.request.obstacles || []),
   view,
   loadGltf: (url) => loadGltf(url, view),
 };

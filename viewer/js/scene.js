@@ -254,6 +254,17 @@ export class View {
     this.requestRender();
   }
 
+  /** Keeps the view's direction and brings the camera to `radius` metres around `p`. */
+  closeUp(p, radius) {
+    const dir = this.camera.position.clone().sub(this.controls.target).normalize();
+    const fov = THREE.MathUtils.degToRad(this.camera.fov / 2);
+    const d = radius / Math.sin(Math.min(fov, Math.atan(Math.tan(fov) * this.camera.aspect)));
+    this.controls.target.copy(v3(p));
+    this.camera.position.copy(v3(p)).addScaledVector(dir, d);
+    this.controls.update();
+    this.requestRender();
+  }
+
   /**
    * The candidate ghosts: per candidate, the polyline shoulder → elbow →
    * wrist → hand point and a dot at its task point, each in its colour.
