@@ -31,6 +31,7 @@ import re
 import secrets
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -80,8 +81,6 @@ class Viapoint:
             self.stop()
             raise SystemExit("the service did not report its address")
         # Keep draining its log so it never blocks on a full pipe.
-        import threading
-
         threading.Thread(target=lambda: [None for _ in self.proc.stderr], daemon=True).start()
         self.base = f"http://{self.addr}"
 
@@ -93,7 +92,7 @@ class Viapoint:
         if token:
             req.add_header("authorization", f"Bearer {token}")
         try:
-            with urllib.request.urlopen(req, timeout=60) as r:
+            with urllib.request.urlopen(req, timeout=180) as r:
                 return r.status, r.read()
         except urllib.error.HTTPError as e:
             return e.code, e.read()
@@ -104,12 +103,15 @@ class Viapoint:
         return json.loads(raw)
 
     def stop(self):
+        """SIGTERM, as an orchestrator would; the exit code (0 after a graceful shutdown)."""
         if self.proc.poll() is None:
             self.proc.terminate()
             try:
                 self.proc.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode
 
 
 # --------------------------------------------------------------- browser
@@ -614,7 +616,7 @@ def token_test(d, binary, out):
         errors = console(d)
         check(not errors, "drops: no console errors" + (f": {errors}" if errors else ""))
     finally:
-        svc.stop()
+        check(svc.stop() == 0, "the service with a token stopped cleanly")
 
 
 def main():
@@ -633,7 +635,7 @@ def main():
         known_posture_test(d, svc)
         token_test(d, args.binary, args.out)
     finally:
-        svc.stop()
+        check(svc.stop() == 0, "the service stopped cleanly")
         d.quit()
     print(f"viewer: {time.time() - started:.1f} s; screenshots in {args.out}")
     print(f"{len(PASSED)} passed, {len(FAILED)} failed")
