@@ -21,6 +21,7 @@
 //! - [`server`] — connections (HTTP/1.1 and HTTP/2), timeouts, graceful shutdown, signals.
 //! - [`grpc`] — the gRPC services on the same port (see docs/grpc.md).
 //! - [`hooks`] — test-only fault injection (off by default).
+//! - [`viewer`] — the browser viewer's page and files at `/viewer`, embedded.
 //!
 //! [`run`] takes a bound listener and a shutdown future, so tests start the
 //! service on port 0 and stop it when they like; [`serve`] is what the
@@ -43,6 +44,7 @@ pub mod protocol;
 pub mod server;
 pub mod settings;
 pub mod shutdown;
+pub mod viewer;
 
 pub use settings::{LogFormat, Settings};
 
