@@ -146,7 +146,13 @@ impl Engine {
         let options = self.options(req.options.unwrap_or_default(), started)?;
         let keyframes = self.keyframes(&sk, &req.keyframes)?;
         let obstacles = Obstacle::from_specs(&req.obstacles, &self.limits).map_err(Problem::from)?;
-        Ok(Scene { skeleton: sk, keyframes, obstacles, options })
+        Ok(Scene {
+            skeleton: sk,
+            keyframes,
+            obstacles,
+            placement: crate::core::placement::Placement::origin(),
+            options,
+        })
     }
 
     /// Parses, validates and plans one request body.

@@ -54,6 +54,9 @@ pub struct ArmIk {
     limits: [(f64, f64); 4],
     /// The model DOFs at q*, degrees.
     q_star: [f64; 4],
+    /// The figure's down (world −Y for a figure standing upright) in the
+    /// world: the reference of swivel angles.
+    figure_down: Vector3<f64>,
 }
 
 /// A posture of the four model DOFs, degrees, in `arm.dofs` order.
@@ -106,6 +109,7 @@ impl ArmIk {
             hand_in_flexed,
             limits,
             q_star: qs,
+            figure_down: frames.figure_direction(-Vector3::y()),
         })
     }
 
@@ -197,9 +201,10 @@ impl ArmIk {
         self.q_star
     }
 
-    /// World −Y in the shoulder's base frame: the reference of swivel angles.
+    /// The figure's down in the shoulder's base frame: the reference of
+    /// swivel angles.
     fn down(&self) -> Vector3<f64> {
-        self.base.rotation.inverse() * -Vector3::y()
+        self.base.rotation.inverse() * self.figure_down
     }
 
     /// The shoulder rotation (base frame) of a posture.

@@ -17,12 +17,31 @@ pub struct Frames {
     pub joint: Vec<Isometry3<f64>>,
     /// World rotation axis of each DOF, indexed like the pose vector.
     pub dof_axis: Vec<Vector3<f64>>,
+    /// The figure's placement in the world (the root joint's parent frame,
+    /// [`crate::core::placement`]): identity for a figure that stands at
+    /// the world origin, as the built-in figure does by default.
+    pub base: Isometry3<f64>,
 }
 
 impl Frames {
     /// Frames with room for `sk`, all at identity.
     pub fn new(sk: &Skeleton) -> Self {
-        Self { joint: vec![Isometry3::identity(); sk.joints.len()], dof_axis: vec![Vector3::zeros(); sk.dof_count] }
+        Self {
+            joint: vec![Isometry3::identity(); sk.joints.len()],
+            dof_axis: vec![Vector3::zeros(); sk.dof_count],
+            base: Isometry3::identity(),
+        }
+    }
+
+    /// A direction given in the figure's own frame (its up, its left) in
+    /// world coordinates: `v` itself, bit for bit, when the figure is not
+    /// turned.
+    pub fn figure_direction(&self, v: Vector3<f64>) -> Vector3<f64> {
+        if self.base.rotation == UnitQuaternion::identity() {
+            v
+        } else {
+            self.base.rotation * v
+        }
     }
 
     /// Origin of joint `j` in world coordinates.
@@ -36,23 +55,38 @@ impl Frames {
     }
 }
 
-/// Forward kinematics of the whole skeleton at `pose` (degrees).
+/// Forward kinematics of the whole skeleton at `pose` (degrees), the figure
+/// at the world origin.
 pub fn forward(sk: &Skeleton, pose: &[f64]) -> Frames {
+    forward_placed(sk, pose, Isometry3::identity())
+}
+
+/// Forward kinematics of the whole skeleton at `pose` (degrees), the figure
+/// placed in the world by `base` (the root joint's parent frame).
+pub fn forward_placed(sk: &Skeleton, pose: &[f64], base: Isometry3<f64>) -> Frames {
     let mut f = Frames::new(sk);
-    forward_into(sk, pose, &mut f);
+    forward_placed_into(sk, pose, base, &mut f);
     f
 }
 
-/// Forward kinematics into an existing buffer (no allocation).
+/// Forward kinematics into an existing buffer (no allocation), the figure
+/// at the world origin.
 pub fn forward_into(sk: &Skeleton, pose: &[f64], out: &mut Frames) {
+    forward_placed_into(sk, pose, Isometry3::identity(), out);
+}
+
+/// [`forward_placed`] into an existing buffer (no allocation).
+pub fn forward_placed_into(sk: &Skeleton, pose: &[f64], base: Isometry3<f64>, out: &mut Frames) {
     debug_assert_eq!(pose.len(), sk.dof_count);
+    out.base = base;
     for &j in &sk.fk_order {
         update_joint(sk, pose, out, j);
     }
 }
 
 /// Recomputes only the joints of `joints` (which must be listed parents
-/// first and closed under descent), trusting every other joint's frame.
+/// first and closed under descent), trusting every other joint's frame and
+/// the placement `out.base`.
 pub fn forward_subtree(sk: &Skeleton, pose: &[f64], out: &mut Frames, joints: &[usize]) {
     for &j in joints {
         update_joint(sk, pose, out, j);
@@ -63,7 +97,7 @@ fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
     let joint = &sk.joints[j];
     let parent = match joint.parent {
         Some(p) => out.joint[p],
-        None => Isometry3::identity(),
+        None => out.base,
     };
     out.joint[j] = joint_frame(sk, pose, j, parent, Some(&mut out.dof_axis));
 }
@@ -88,6 +122,19 @@ fn joint_frame(
         iso.rotation *= UnitQuaternion::from_axis_angle(&dof.axis, pose[i].to_radians());
     }
     iso
+}
+
+/// The local rotation of joint `j` at `pose` (degrees), relative to its
+/// parent's frame: `Rot(axis₁, q₁) · Rot(axis₂, q₂) · …`, the rotation
+/// [`forward`] composes, as a unit quaternion (identity for a joint
+/// without DOFs). What an engine's bone holds as its local rotation.
+pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: usize) -> UnitQuaternion<f64> {
+    let joint = &sk.joints[j];
+    let mut r = UnitQuaternion::identity();
+    for (k, dof) in joint.dofs.iter().enumerate() {
+        r *= UnitQuaternion::from_axis_angle(&dof.axis, pose[joint.first_dof + k].to_radians());
+    }
+    r
 }
 
 /// The joints from the root down to `joint`, root first.

@@ -5,6 +5,7 @@ pub mod ik;
 pub mod kinematics;
 pub mod limits;
 pub mod mobility;
+pub mod placement;
 pub mod plan;
 pub mod scene;
 pub mod skeleton;

@@ -3,6 +3,7 @@
 //! the JSON shapes and their validation; the pipeline trusts it.
 
 use crate::core::collision::Obstacle;
+use crate::core::placement::Placement;
 use crate::core::skeleton::Skeleton;
 use std::sync::Arc;
 use std::time::Instant;
@@ -97,8 +98,11 @@ pub struct Scene {
     pub skeleton: Arc<Skeleton>,
     /// At least two keyframes, times strictly increasing, angles within limits.
     pub keyframes: Vec<Keyframe>,
-    /// Obstacles.
+    /// Obstacles, world coordinates.
     pub obstacles: Vec<Obstacle>,
+    /// Where the figure stands in the world over time: keyed at the input
+    /// keyframes, or [`Placement::origin`].
+    pub placement: Placement,
     /// Options.
     pub options: Options,
 }

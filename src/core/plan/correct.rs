@@ -3,11 +3,11 @@
 //! the via posture.
 
 use crate::core::collision::{capsules_into, Other, Pair};
-use crate::core::kinematics::forward;
+use crate::core::kinematics::forward_placed;
 use crate::core::plan::candidates::{self, Status};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::outcome::Correction;
-use crate::core::plan::path::PathCheck;
+use crate::core::plan::path::{Motion, PathCheck};
 use crate::core::plan::{Planner, SAME_TIME_FRACTION};
 use crate::core::spline::Spline;
 
@@ -20,7 +20,7 @@ impl Planner<'_> {
         let arm_index = sk.arm_of_limb(iv.pair.limb).expect("pair limbs are arm limbs");
         let arm = &sk.arms[arm_index];
         let q_star = spline.eval(t_col);
-        let frames = forward(sk, &q_star);
+        let frames = forward_placed(sk, &q_star, self.placement.at(t_col));
         let mut caps = Vec::new();
         capsules_into(sk, &frames, &mut caps);
         let task = self.task(spline, arm, iv.pair, t_col, &frames, &caps);
@@ -40,6 +40,7 @@ impl Planner<'_> {
             point: task.point,
             limb: task.extremity_limb,
             q_star: &q_star,
+            placement: frames.base,
             velocity: task.velocity,
             pairs: &arm_pairs,
             clearance: opts.clearance,
@@ -58,7 +59,7 @@ impl Planner<'_> {
             &self.samples,
             t_col,
             SAME_TIME_FRACTION * self.span,
-            &self.levers,
+            Motion { placement: self.placement, levers: &self.levers, root_levers: &self.root_levers },
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose| check.quick(pose));
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);

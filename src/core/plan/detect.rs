@@ -3,7 +3,7 @@
 //! than `clearance`, grouped into intervals of consecutive colliding samples.
 
 use crate::core::collision::{capsules_into, pair_distance, pair_distance_lower_bound, pair_separation, Capsule, Pair};
-use crate::core::kinematics::{forward_into, Frames};
+use crate::core::kinematics::{forward_placed_into, Frames};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
 
@@ -107,7 +107,7 @@ impl Planner<'_> {
                 break;
             }
             spline.eval_into(self.samples[s], &mut pose);
-            forward_into(self.sk, &pose, &mut frames);
+            forward_placed_into(self.sk, &pose, self.placement.at(self.samples[s]), &mut frames);
             capsules_into(self.sk, &frames, &mut caps);
             for i in 0..n {
                 let pair = self.pairs[i];

@@ -33,7 +33,8 @@ pub mod verify;
 pub mod warnings;
 
 use crate::core::collision::{capsules_into, pairs, Pair};
-use crate::core::kinematics::{chain, forward_into, Frames};
+use crate::core::kinematics::{chain, forward_placed_into, Frames};
+use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
 use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
@@ -82,6 +83,8 @@ struct Marker {
 pub(crate) struct Planner<'a> {
     scene: &'a Scene,
     sk: &'a Skeleton,
+    /// The figure's placement in the world over time.
+    placement: &'a Placement,
     /// Every checked pair (each arm limb against each obstacle, and the
     /// self-collision pairs when on), in a fixed order.
     pairs: Vec<Pair>,
@@ -90,6 +93,9 @@ pub(crate) struct Planner<'a> {
     /// Per limb and DOF: bound on the distance from the DOF's joint to any
     /// point of the limb (0 when the DOF does not move the limb).
     levers: Vec<Vec<f64>>,
+    /// Per limb: bound on the distance from the placement origin to any
+    /// point of the limb (how far a turning root swings it per radian).
+    root_levers: Vec<f64>,
     counters: Counters,
     markers: Vec<Marker>,
     /// Detection times: `frames` even samples, first and last keyframe included.
@@ -107,6 +113,7 @@ impl<'a> Planner<'a> {
         let pairs = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
         let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let levers = verify::lever_arms(sk, &chains);
+        let root_levers = verify::root_lever_arms(sk, &chains);
         let first = scene.keyframes[0].time;
         let last = scene.keyframes[scene.keyframes.len() - 1].time;
         let samples = detect::sample_times(first, last, scene.options.frames);
@@ -114,9 +121,11 @@ impl<'a> Planner<'a> {
         Self {
             scene,
             sk,
+            placement: &scene.placement,
             pairs,
             chains,
             levers,
+            root_levers,
             counters: Counters::default(),
             markers: Vec::new(),
             samples,
@@ -288,7 +297,7 @@ impl<'a> Planner<'a> {
         let mut frames = Frames::new(self.sk);
         let mut caps = Vec::new();
         for k in keyframes {
-            forward_into(self.sk, &k.pose, &mut frames);
+            forward_placed_into(self.sk, &k.pose, self.placement.at(k.time), &mut frames);
             capsules_into(self.sk, &frames, &mut caps);
             for i in 0..self.pairs.len() {
                 let pair = self.pairs[i];

@@ -13,7 +13,8 @@
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
-use crate::core::kinematics::{forward_into, forward_subtree, Frames};
+use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
+use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton};
 use crate::core::spline::Spline;
@@ -51,6 +52,19 @@ fn max_speed(spline: &Spline, d: usize, ta: f64, tb: f64) -> f64 {
         seg += 1;
     }
     m
+}
+
+/// What moves a limb's points besides the corrected arm's DOFs, for the
+/// speed bounds of the path's certificate.
+#[derive(Debug, Clone, Copy)]
+pub struct Motion<'a> {
+    /// The figure's placement in the world over time.
+    pub placement: &'a Placement,
+    /// Per limb and DOF: the lever-arm bound of verification.
+    pub levers: &'a [Vec<f64>],
+    /// Per limb: its reach from the placement origin (see
+    /// [`crate::core::plan::verify::root_lever_arms`]).
+    pub root_levers: &'a [f64],
 }
 
 /// What inserting a candidate would do to the path.
@@ -97,10 +111,13 @@ pub struct PathCheck<'a> {
     slot: usize,
     /// The animation before the correction (for the other DOFs' speeds).
     spline: Spline,
+    /// The placement over time.
+    placement: &'a Placement,
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
     /// Per interval between checked instants and per limb: the speed bound
-    /// (m/s) its points get from the DOFs outside the arm's model.
+    /// (m/s) its points get from the DOFs outside the arm's model and from
+    /// the placement's motion.
     other_speeds: Vec<Vec<f64>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
@@ -128,8 +145,9 @@ impl<'a> PathCheck<'a> {
         samples: &[f64],
         t_col: f64,
         same: f64,
-        levers: &'a [Vec<f64>],
+        motion: Motion<'a>,
     ) -> Self {
+        let Motion { placement, levers, root_levers } = motion;
         let pairs = pairs.to_vec();
         let knots = spline.times();
         let mut key_times: Vec<f64> = knots.to_vec();
@@ -177,6 +195,7 @@ impl<'a> PathCheck<'a> {
             key_values,
             slot,
             spline: spline.clone(),
+            placement,
             levers,
             other_speeds: Vec::new(),
             queries: 0,
@@ -190,13 +209,20 @@ impl<'a> PathCheck<'a> {
                 let dof_speed: Vec<f64> = (0..sk.dof_count)
                     .map(|d| if arm.dofs.contains(&d) { 0.0 } else { max_speed(spline, d, ta, tb).to_radians() })
                     .collect();
-                levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect()
+                let joints = levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>());
+                if placement.is_moving() {
+                    let (lin, ang) = placement.speeds(ta, tb);
+                    joints.zip(root_levers).map(|(v, r)| v + lin + ang * r).collect()
+                } else {
+                    joints.collect()
+                }
             })
             .collect();
         for i in 0..this.times.len() {
-            let q = spline.eval(this.times[i].0);
+            let t = this.times[i].0;
+            let q = spline.eval(t);
             let mut f = Frames::new(sk);
-            forward_into(sk, &q, &mut f);
+            forward_placed_into(sk, &q, placement.at(t), &mut f);
             let mut c = Vec::new();
             capsules_into(sk, &f, &mut c);
             let hits: Vec<bool> = (0..this.pairs.len())
@@ -390,7 +416,7 @@ impl<'a> PathCheck<'a> {
         for (k, &d) in arm.dofs.iter().enumerate() {
             self.work_pose[d] = arm_q[k];
         }
-        forward_into(sk, &self.work_pose, &mut self.work_frames);
+        forward_placed_into(sk, &self.work_pose, self.placement.at(t), &mut self.work_frames);
         capsules_into(sk, &self.work_frames, &mut self.work_caps);
     }
 

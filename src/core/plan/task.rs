@@ -8,7 +8,7 @@
 //! elbow; of the forearm and hand, the hand point.
 
 use crate::core::collision::{pair_distance, Capsule, Other, Pair};
-use crate::core::kinematics::{forward, Frames};
+use crate::core::kinematics::{forward_placed, Frames};
 use crate::core::mobility::{task_point, TaskPoint};
 use crate::core::plan::Planner;
 use crate::core::skeleton::Arm;
@@ -93,8 +93,10 @@ impl Planner<'_> {
         let (t0, t1) = spline.span();
         let h = VELOCITY_STEP_FRACTION * self.span;
         let (ta, tb) = ((t_col - h).max(t0), (t_col + h).min(t1));
-        let pa = task_point(sk, arm, &forward(sk, &spline.eval(ta)), point).0;
-        let pb = task_point(sk, arm, &forward(sk, &spline.eval(tb)), point).0;
+        // World velocity: the placement's motion included, as obstacles stand still in the world.
+        let at = |t: f64| forward_placed(sk, &spline.eval(t), self.placement.at(t));
+        let pa = task_point(sk, arm, &at(ta), point).0;
+        let pb = task_point(sk, arm, &at(tb), point).0;
         Task { limb, point, extremity_limb, velocity: (pb - pa) / (tb - ta) }
     }
 

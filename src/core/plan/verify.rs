@@ -70,6 +70,21 @@ pub fn lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Per limb: a bound on the distance from the figure's placement origin
+/// (the root joint's parent frame) to any point of the limb, whatever the
+/// pose: every offset down its chain plus the limb's own reach. A turning
+/// root moves the limb's points at most this far per radian.
+pub fn root_lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<f64> {
+    sk.limbs
+        .iter()
+        .zip(chains)
+        .map(|(l, chain)| {
+            let offsets: f64 = chain.iter().map(|&j| sk.joints[j].offset.norm()).sum();
+            offsets + l.start.coords.norm().max(l.end.coords.norm()) + l.radius
+        })
+        .collect()
+}
+
 /// Whether a pair `d₀` and `d₁` apart at two samples, whose points travel
 /// at most `travel` between them, stays at least `threshold` apart in
 /// between: the distance is 1-Lipschitz in the points' motion, so
@@ -194,7 +209,8 @@ pub fn advance(
 /// never move, and for the others the frame below their unmoving ancestors.
 struct ChainCache {
     fixed: Vec<Option<Capsule>>,
-    /// Per limb: chain position to start at, and the world frame there.
+    /// Per limb: chain position to start at, and the frame there relative
+    /// to the figure's placement.
     prefixes: Vec<(usize, Isometry3<f64>)>,
 }
 
@@ -214,12 +230,14 @@ impl Planner<'_> {
         // Limbs that never move (no DOF of theirs changes) keep one capsule;
         // the others start their forward kinematics below the unmoving
         // joints at the top of their chain.
-        let start_pose = spline.eval(spline.span().0);
+        let t0 = spline.span().0;
+        let start_pose = spline.eval(t0);
         let fixed: Vec<Option<Capsule>> = (0..self.sk.limbs.len())
-            .map(|l| speeds.bounds.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, l)))
+            .map(|l| speeds.bounds.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, t0, l)))
             .collect();
         let moving: Vec<bool> =
             (0..self.sk.dof_count).map(|d| (0..spline.segments()).any(|seg| spline.max_speed(seg, d) > 0.0)).collect();
+        // Relative to the figure: placed in the world at each instant.
         let frames = forward(self.sk, &start_pose);
         let prefixes: Vec<(usize, Isometry3<f64>)> = self
             .chains
@@ -253,7 +271,10 @@ impl Planner<'_> {
 
     /// Upper bounds of each limb's point speeds (m/s) on each of
     /// [`SPEED_PIECES`] equal pieces of every spline segment: Σ over the
-    /// DOFs that move it of |q̇|max × lever arm.
+    /// DOFs that move it of |q̇|max × lever arm, plus the placement's own
+    /// motion there (its linear speed, and its angular speed × the limb's
+    /// reach from the placement origin). A world point is `R(t) y(t) + p(t)`
+    /// with `y` in the figure frame, so `|ẋ| ≤ |ṗ| + |ω|·|y| + |ẏ|`.
     fn limb_speed_bounds(&self, spline: &Spline) -> SpeedBounds {
         let times = spline.times();
         let mut bounds = Vec::with_capacity(spline.segments() * SPEED_PIECES);
@@ -264,8 +285,14 @@ impl Planner<'_> {
                 for (d, v) in dof_speed.iter_mut().enumerate() {
                     *v = spline.max_speed_between(seg, d, k as f64 * h, (k + 1) as f64 * h).to_radians();
                 }
-                bounds
-                    .push(self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect());
+                let joints = self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>());
+                if self.placement.is_moving() {
+                    let ta = times[seg] + k as f64 * h;
+                    let (lin, ang) = self.placement.speeds(ta, ta + h);
+                    bounds.push(joints.zip(&self.root_levers).map(|(v, r)| v + lin + ang * r).collect());
+                } else {
+                    bounds.push(joints.collect());
+                }
             }
         }
         SpeedBounds { times: times.to_vec(), bounds }
@@ -330,8 +357,8 @@ impl Planner<'_> {
                 spline.eval_into(t, &mut pose);
                 let capsule = |l: usize| {
                     cache.fixed[l].unwrap_or_else(|| {
-                        let (from, iso) = cache.prefixes[l];
-                        this.limb_capsule_from(&pose, l, from, iso)
+                        let (from, rel) = cache.prefixes[l];
+                        this.limb_capsule_from(&pose, l, from, this.placement.place(t, &rel))
                     })
                 };
                 let a = capsule(pair.limb);
@@ -381,11 +408,11 @@ impl Planner<'_> {
         for k in 1..=VIOLATION_SCAN_STEPS {
             let t = iv.start + step * k as f64;
             spline.eval_into(t, &mut pose);
-            let a = self.limb_capsule(&pose, iv.pair.limb);
+            let a = self.limb_capsule(&pose, t, iv.pair.limb);
             self.counters.queries += 1;
             let d = match iv.pair.other {
                 Other::Obstacle(o) => self.scene.obstacles[o].separation(&a),
-                Other::Limb(b) => a.distance(&self.limb_capsule(&pose, b)),
+                Other::Limb(b) => a.distance(&self.limb_capsule(&pose, t, b)),
             };
             if d >= threshold {
                 break;
@@ -397,13 +424,14 @@ impl Planner<'_> {
         iv
     }
 
-    /// World capsule of one limb at `pose`, computing only its joint chain.
-    pub(super) fn limb_capsule(&self, pose: &[f64], limb: usize) -> Capsule {
-        self.limb_capsule_from(pose, limb, 0, Isometry3::identity())
+    /// World capsule of one limb at `pose` and time `t` (for the figure's
+    /// placement then), computing only its joint chain.
+    pub(super) fn limb_capsule(&self, pose: &[f64], t: f64, limb: usize) -> Capsule {
+        self.limb_capsule_from(pose, limb, 0, self.placement.place(t, &Isometry3::identity()))
     }
 
     /// As [`Planner::limb_capsule`], starting at chain position `from` with
-    /// `iso` the world frame reached there (a cached, unmoving prefix).
+    /// `iso` the world frame reached there (a cached, unmoving prefix, placed).
     fn limb_capsule_from(&self, pose: &[f64], limb: usize, from: usize, iso: Isometry3<f64>) -> Capsule {
         let l = &self.sk.limbs[limb];
         let iso = chain_frame(self.sk, pose, &self.chains[limb][from..], iso);

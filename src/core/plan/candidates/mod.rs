@@ -38,12 +38,12 @@ use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair, Target,
 };
 use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk, LIMIT_SLACK_DEG};
-use crate::core::kinematics::{forward, forward_subtree, Frames};
+use crate::core::kinematics::{forward_placed, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::PathVerdict;
 use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton};
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
@@ -190,6 +190,8 @@ pub struct Setup<'a> {
     pub limb: usize,
     /// Interpolated pose at TCol, degrees.
     pub q_star: &'a [f64],
+    /// The figure's placement in the world at TCol.
+    pub placement: Isometry3<f64>,
     /// World velocity of the task extremity at TCol, m/s.
     pub velocity: Vector3<f64>,
     /// Pairs that involve this arm (obstacles and, optionally, the body).
@@ -310,7 +312,7 @@ struct Generator<'s, 'c, 'p> {
 impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
     fn new(setup: &'s Setup<'s>, counters: &'c mut Counters, path: &'p mut dyn FnMut(&[f64]) -> PathVerdict) -> Self {
         let sk = setup.sk;
-        let frames = forward(sk, setup.q_star);
+        let frames = forward_placed(sk, setup.q_star, setup.placement);
         let mut base_caps = Vec::with_capacity(sk.limbs.len());
         capsules_into(sk, &frames, &mut base_caps);
         let target = setup.target(&base_caps);
@@ -320,7 +322,10 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         let c = target.core_point(&e_star);
         let (lo, hi) = target.bounds();
         let centre = Point3::from((lo.coords + hi.coords) * 0.5);
-        let normal = unit_or(setup.velocity, || fallback_normal(&(e_star - c)));
+        // Up, forwards and left are the figure's, so a figure turned in the
+        // world, in a scene turned with it, is searched in the same order.
+        let up_axis = frames.figure_direction(Vector3::y());
+        let normal = unit_or(setup.velocity, || fallback_normal(&(e_star - c), &up_axis));
         // The first direction points from the obstacle towards the extremity,
         // so the first candidates are those nearest the interpolated path.
         let toward = if (e_star - c).norm() > 1e-9 { e_star - c } else { e_star - centre };
@@ -330,7 +335,8 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         // must be searched in mirrored order. The circle turns upwards
         // first (else forwards); swivels turn by the arm's side.
         let mut u1 = normal.cross(&u0);
-        let up = if u1.y.abs() > 1e-9 { u1.y } else { u1.z };
+        let (up, forwards) = (u1.dot(&up_axis), u1.dot(&frames.figure_direction(Vector3::z())));
+        let up = if up.abs() > 1e-9 { up } else { forwards };
         if up < 0.0 {
             u1 = -u1;
         }
@@ -339,7 +345,8 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             TaskPoint::Hand => sk.limbs[setup.arm.hand_point_limb].radius,
         };
         let root = (0..sk.joints.len()).find(|&j| sk.joints[j].parent.is_none()).unwrap_or(0);
-        let side = if frames.origin(setup.arm.shoulder).x <= frames.origin(root).x { 1.0 } else { -1.0 };
+        let left = frames.figure_direction(Vector3::x());
+        let side = if (frames.origin(setup.arm.shoulder) - frames.origin(root)).dot(&left) <= 0.0 { 1.0 } else { -1.0 };
         Self {
             setup,
             counters,
@@ -586,9 +593,8 @@ fn unit_or(v: Vector3<f64>, f: impl FnOnce() -> Vector3<f64>) -> Vector3<f64> {
 }
 
 /// A circle normal when the extremity stands still: perpendicular to the
-/// approach direction, preferring the vertical.
-fn fallback_normal(approach: &Vector3<f64>) -> Vector3<f64> {
+/// approach direction, preferring the figure's vertical `up`.
+fn fallback_normal(approach: &Vector3<f64>, up: &Vector3<f64>) -> Vector3<f64> {
     let a = unit_or(*approach, Vector3::z);
-    let y = Vector3::y();
-    unit_or(y - a * a.dot(&y), || any_perpendicular(&a))
+    unit_or(up - a * a.dot(up), || any_perpendicular(&a))
 }
