@@ -335,8 +335,8 @@ fn grpc_scene() -> proto::PlanRequest {
     proto::PlanRequest {
         skeleton: None,
         keyframes: vec![
-            proto::Keyframe { time: 0.0, pose: pose([0.0, 10.0, 0.0], [20.0, 0.0]) },
-            proto::Keyframe { time: 1.0, pose: pose([70.0, 10.0, 0.0], [30.0, 0.0]) },
+            proto::Keyframe { time: 0.0, pose: pose([0.0, 10.0, 0.0], [20.0, 0.0]), root: None },
+            proto::Keyframe { time: 1.0, pose: pose([70.0, 10.0, 0.0], [30.0, 0.0]), root: None },
         ],
         obstacles: vec![proto::Obstacle {
             id: "Ball".into(),
@@ -345,6 +345,7 @@ fn grpc_scene() -> proto::PlanRequest {
             rotation: None,
         }],
         options: Some(proto::Options { max_keyframes_inserted: Some(2), ..Default::default() }),
+        convention: 0,
     }
 }
 

@@ -86,7 +86,14 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
             .as_array()
             .unwrap()
             .iter()
-            .map(|k| proto::Keyframe { time: f(&k["time"]), pose: pose_in(&k["pose"]) })
+            .map(|k| proto::Keyframe {
+                time: f(&k["time"]),
+                pose: pose_in(&k["pose"]),
+                root: k.get("root").map(|r| proto::Root {
+                    position: Some(v3(&r["position"])),
+                    rotation: r.get("rotation").map(quaternion_in),
+                }),
+            })
             .collect(),
         obstacles: r
             .get("obstacles")
@@ -97,12 +104,7 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
                 id: ob["id"].as_str().unwrap().into(),
                 shape: Some(shape_in(&ob["shape"])),
                 position: Some(v3(&ob["position"])),
-                rotation: ob.get("rotation").map(|q| proto::Quaternion {
-                    x: f(&q[0]),
-                    y: f(&q[1]),
-                    z: f(&q[2]),
-                    w: f(&q[3]),
-                }),
+                rotation: ob.get("rotation").map(quaternion_in),
             })
             .collect(),
         options: o.is_object().then(|| proto::Options {
@@ -116,8 +118,21 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
             deadline_ms: opt_u("deadline_ms"),
             include_frames: opt_b("include_frames"),
             include_candidates: opt_b("include_candidates"),
+            output_rate_hz: opt_f("output_rate_hz"),
+            clamp_to_limits: opt_b("clamp_to_limits"),
         }),
+        convention: match r.get("convention").and_then(Value::as_str) {
+            None => proto::Convention::Unspecified,
+            Some("gltf") => proto::Convention::Gltf,
+            Some("unity") => proto::Convention::Unity,
+            Some("unreal") => proto::Convention::Unreal,
+            Some(other) => panic!("convention {other}"),
+        } as i32,
     }
+}
+
+fn quaternion_in(q: &Value) -> proto::Quaternion {
+    proto::Quaternion { x: f(&q[0]), y: f(&q[1]), z: f(&q[2]), w: f(&q[3]) }
 }
 
 // ---------------------------------------------------------------------------
@@ -126,6 +141,19 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
 
 fn pose_out(p: &BTreeMap<String, proto::Angles>) -> Value {
     Value::Object(p.iter().map(|(j, a)| (j.clone(), json!(a.degrees))).collect())
+}
+
+fn quaternion(q: &proto::Quaternion) -> Value {
+    json!([q.x, q.y, q.z, q.w])
+}
+
+fn root_out(r: &proto::Root) -> Value {
+    let p = r.position.as_ref().expect("a root has a position");
+    json!({ "position": [p.x, p.y, p.z], "rotation": quaternion(r.rotation.as_ref().expect("and a rotation")) })
+}
+
+fn rotations_out(r: &BTreeMap<String, proto::Quaternion>) -> Value {
+    Value::Object(r.iter().map(|(j, q)| (j.clone(), quaternion(q))).collect())
 }
 
 fn interval(i: &Option<proto::Interval>) -> Value {
@@ -162,6 +190,12 @@ fn proto_plan_json(p: &proto::Plan) -> Value {
                 m.insert("inserted".into(), json!(k.inserted));
                 if let Some(c) = k.correction {
                     m.insert("correction".into(), json!(c));
+                }
+                if let Some(r) = &k.root {
+                    m.insert("root".into(), root_out(r));
+                }
+                if !k.rotations.is_empty() {
+                    m.insert("rotations".into(), rotations_out(&k.rotations));
                 }
                 Value::Object(m)
             })
@@ -209,15 +243,54 @@ fn proto_plan_json(p: &proto::Plan) -> Value {
         p.warnings
             .iter()
             .map(|w| {
-                json!({ "kind": name(proto::WarningKind::try_from(w.kind), "kind"), "joint": w.joint, "dof": w.dof,
-                        "interval": interval(&w.interval), "angle": w.angle })
+                let mut m = Map::new();
+                m.insert("kind".into(), name(proto::WarningKind::try_from(w.kind), "kind"));
+                m.insert("message".into(), json!(w.message));
+                for (k, v) in [("joint", &w.joint), ("dof", &w.dof), ("obstacle", &w.obstacle), ("limb", &w.limb)] {
+                    if !v.is_empty() {
+                        m.insert(k.into(), json!(v));
+                    }
+                }
+                if w.interval.is_some() {
+                    m.insert("interval".into(), interval(&w.interval));
+                }
+                for (k, v) in [("angle", w.angle), ("limit", w.limit), ("factor", w.factor), ("distance", w.distance)] {
+                    if let Some(v) = v {
+                        m.insert(k.into(), json!(v));
+                    }
+                }
+                if let Some(k) = w.keyframe {
+                    m.insert("keyframe".into(), json!(k));
+                }
+                let interpolation = proto::Interpolation::try_from(w.interpolation).unwrap();
+                if interpolation != proto::Interpolation::Unspecified {
+                    m.insert("interpolation".into(), name(Ok(interpolation), "interpolation"));
+                }
+                Value::Object(m)
             })
             .collect(),
     );
     if !p.frames.is_empty() {
         out.insert(
             "frames".into(),
-            p.frames.iter().map(|fr| json!({ "time": fr.time, "pose": pose_out(&fr.pose) })).collect(),
+            p.frames
+                .iter()
+                .map(|fr| {
+                    let mut m = Map::new();
+                    m.insert("time".into(), json!(fr.time));
+                    m.insert("pose".into(), pose_out(&fr.pose));
+                    if !fr.rotations.is_empty() {
+                        m.insert("rotations".into(), rotations_out(&fr.rotations));
+                    }
+                    if let Some(r) = &fr.root {
+                        m.insert("root".into(), root_out(r));
+                    }
+                    if fr.extra {
+                        m.insert("extra".into(), json!(true));
+                    }
+                    Value::Object(m)
+                })
+                .collect(),
         );
     }
     let s = p.stats.as_ref().expect("stats are set");

@@ -4,10 +4,12 @@
 //! same values and a new variant fails to compile on both.
 
 use crate::core::collision::{Obstacle, Other};
+use crate::core::kinematics::joint_rotation;
 use crate::core::mobility::{Ellipsoid, TaskPoint};
 use crate::core::plan::candidates::{Candidate, Status};
-use crate::core::plan::{self, Outcome, Reason, Verdict, WarningKind};
+use crate::core::plan::{self, Interpolation, Outcome, Reason, Verdict, WarningKind};
 use crate::core::skeleton::Skeleton;
+use nalgebra::{Isometry3, UnitQuaternion};
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
 
@@ -46,6 +48,62 @@ impl PoseOut {
     }
 }
 
+/// Per-joint local rotations as a JSON object `{ joint: [x, y, z, w] }` in
+/// skeleton order: each joint's rotation relative to its parent's frame
+/// (the product of its DOF rotations, docs/contract.md §2.1), as an
+/// engine's bone holds it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RotationsOut(pub Vec<(String, [f64; 4])>);
+
+impl Serialize for RotationsOut {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            m.serialize_entry(k, v)?;
+        }
+        m.end()
+    }
+}
+
+impl RotationsOut {
+    /// The rotations of the joints of `pose` (their angles in degrees),
+    /// glTF axes. Every joint of a pose is the skeleton's (the pose was
+    /// built from it); an unknown name would be skipped.
+    pub fn of(sk: &Skeleton, pose: &PoseOut) -> Self {
+        RotationsOut(
+            pose.0
+                .iter()
+                .filter_map(|(name, angles)| {
+                    let j = sk.joint_index(name)?;
+                    Some((name.clone(), quaternion(&joint_rotation(&sk.joints[j], angles))))
+                })
+                .collect(),
+        )
+    }
+}
+
+/// `[x, y, z, w]` of a unit quaternion.
+pub fn quaternion(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    [q.i, q.j, q.k, q.w]
+}
+
+/// The figure's root transform in an answer: where its own frame stands in
+/// the world (docs/contract.md §2.4), in the request's convention.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RootOut {
+    /// World position (metres, or centimetres for `unreal`).
+    pub position: [f64; 3],
+    /// Orientation quaternion `[x, y, z, w]`.
+    pub rotation: [f64; 4],
+}
+
+impl From<&Isometry3<f64>> for RootOut {
+    fn from(iso: &Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        RootOut { position: [t.x, t.y, t.z], rotation: quaternion(&iso.rotation) }
+    }
+}
+
 /// The answer of `POST /v1/plan`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Plan {
@@ -78,6 +136,13 @@ pub struct KeyframeOut {
     /// Index into `corrections` of the correction that made it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub correction: Option<usize>,
+    /// The figure's root transform here, when the request placed it: as
+    /// given for an input keyframe, interpolated for an inserted one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub root: Option<RootOut>,
+    /// Local rotations of the joints of `pose` (with `output_rate_hz`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotations: Option<RotationsOut>,
 }
 
 /// One correction: the dominant collision and the candidates weighed.
@@ -140,19 +205,55 @@ pub struct UnresolvedOut {
     pub reason: Reason,
 }
 
-/// A warning for the animator.
-#[derive(Debug, Clone, Serialize)]
+/// A warning for the animator or the integrator: a `kind`, a `message` for
+/// a person, and the fields of that kind (docs/contract.md §4):
+///
+/// | `kind` | fields |
+/// |---|---|
+/// | `limit_overshoot` | `joint`, `dof`, `interval`, `angle` (worst, degrees) |
+/// | `clamped_to_limits` | `keyframe` (index in the request), `joint`, `dof`, `angle` (given), `limit` (used instead) |
+/// | `units_suspect` | `obstacle`, `factor` (what one client unit would have to be, in the convention's unit) |
+/// | `playback_clearance` | `interpolation`, `interval`, `limb`, `obstacle`, `distance` |
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct WarningOut {
     /// What kind.
     pub kind: WarningKind,
+    /// What happened, for a person.
+    pub message: String,
     /// Joint.
-    pub joint: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint: Option<String>,
     /// DOF of the joint.
-    pub dof: String,
-    /// Keyframe interval where the spline leaves the limits, seconds.
-    pub interval: [f64; 2],
-    /// Worst angle reached, degrees.
-    pub angle: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dof: Option<String>,
+    /// Seconds: the keyframe interval of an overshoot, the frame interval
+    /// of a playback warning.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interval: Option<[f64; 2]>,
+    /// Degrees: the worst angle of an overshoot, the given angle of a clamp.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle: Option<f64>,
+    /// Index of the input keyframe concerned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub keyframe: Option<usize>,
+    /// Degrees: the limit a clamped angle was set to.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limit: Option<f64>,
+    /// Obstacle id (or a body limb's name, for playback).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obstacle: Option<String>,
+    /// The scale (client units of the convention's unit) at which the scene would make sense.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub factor: Option<f64>,
+    /// The limb concerned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub limb: Option<String>,
+    /// How the baked frames were played back.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interpolation: Option<Interpolation>,
+    /// Signed distance, in the convention's unit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distance: Option<f64>,
 }
 
 /// A sampled frame.
@@ -162,6 +263,16 @@ pub struct FrameOut {
     pub time: f64,
     /// Every joint with DOFs, degrees.
     pub pose: PoseOut,
+    /// Local rotation of every joint with DOFs (baked frames, with `output_rate_hz`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotations: Option<RotationsOut>,
+    /// The figure's root transform, when the request placed it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub root: Option<RootOut>,
+    /// A frame off the rate's grid, inserted so that playback between its
+    /// neighbours keeps the clearance (baked frames only; see docs/contract.md §7).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub extra: bool,
 }
 
 /// Work counters.
@@ -200,6 +311,8 @@ impl Plan {
                 },
                 inserted: k.inserted(),
                 correction: k.correction,
+                root: None,
+                rotations: None,
             })
             .collect();
         let corrections = o.corrections.iter().map(|c| CorrectionOut::new(sk, obstacles, c)).collect();
@@ -217,17 +330,35 @@ impl Plan {
         let warnings = o
             .warnings
             .iter()
-            .map(|w| WarningOut {
-                kind: w.kind,
-                joint: sk.joints[w.joint].name.clone(),
-                dof: sk.joints[w.joint].dofs[w.dof].name.clone(),
-                interval: w.interval,
-                angle: w.angle,
+            .map(|w| {
+                let joint = &sk.joints[w.joint];
+                let dof = &joint.dofs[w.dof];
+                WarningOut {
+                    kind: w.kind,
+                    message: format!(
+                        "the interpolated motion leaves the limits [{}, {}]° of {}.{} between the keyframes at {} s \
+                         and {} s, reaching {:.3}°",
+                        dof.min_deg, dof.max_deg, joint.name, dof.name, w.interval[0], w.interval[1], w.angle
+                    ),
+                    joint: Some(joint.name.clone()),
+                    dof: Some(dof.name.clone()),
+                    interval: Some(w.interval),
+                    angle: Some(w.angle),
+                    ..WarningOut::default()
+                }
             })
             .collect();
-        let frames = o
-            .frames
-            .map(|f| f.into_iter().map(|(time, pose)| FrameOut { time, pose: PoseOut::full(sk, &pose) }).collect());
+        let frames = o.frames.map(|f| {
+            f.into_iter()
+                .map(|(time, pose)| FrameOut {
+                    time,
+                    pose: PoseOut::full(sk, &pose),
+                    rotations: None,
+                    root: None,
+                    extra: false,
+                })
+                .collect()
+        });
         Plan {
             status: o.verdict,
             keyframes,

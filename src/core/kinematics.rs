@@ -6,7 +6,7 @@
 //! survive a round trip bit for bit); this module converts to radians, and
 //! every Jacobian it returns is per radian.
 
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{Joint, Skeleton};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// World frames of one pose: one isometry per joint and the world axis of
@@ -130,9 +130,15 @@ fn joint_frame(
 /// without DOFs). What an engine's bone holds as its local rotation.
 pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: usize) -> UnitQuaternion<f64> {
     let joint = &sk.joints[j];
+    joint_rotation(joint, &pose[joint.first_dof..joint.first_dof + joint.dofs.len()])
+}
+
+/// [`local_rotation`] of `joint` from its own angles (degrees, one per DOF
+/// in declared order).
+pub fn joint_rotation(joint: &Joint, angles: &[f64]) -> UnitQuaternion<f64> {
     let mut r = UnitQuaternion::identity();
-    for (k, dof) in joint.dofs.iter().enumerate() {
-        r *= UnitQuaternion::from_axis_angle(&dof.axis, pose[joint.first_dof + k].to_radians());
+    for (dof, a) in joint.dofs.iter().zip(angles) {
+        r *= UnitQuaternion::from_axis_angle(&dof.axis, a.to_radians());
     }
     r
 }

@@ -22,8 +22,12 @@ pub struct Limits {
     pub max_mesh_triangles: usize,
     /// Total vertices over all obstacles of a request.
     pub max_total_vertices: usize,
-    /// The `frames` option.
+    /// The `frames` option (detection samples).
     pub max_frames: usize,
+    /// Baked frames of an answer (`output_rate_hz` × the animation's span,
+    /// plus one): bounds the answer's size, about 0.7 kB of JSON a frame
+    /// for the built-in figure.
+    pub max_output_frames: usize,
     /// The `max_keyframes_inserted` option.
     pub max_inserted: usize,
     /// Scenes in one batch request.
@@ -47,6 +51,7 @@ impl Default for Limits {
             max_mesh_triangles: 20_000,
             max_total_vertices: 50_000,
             max_frames: 2_000,
+            max_output_frames: 20_000,
             max_inserted: 32,
             max_batch: 256,
             max_name_len: 64,

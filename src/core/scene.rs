@@ -45,6 +45,9 @@ pub struct Options {
     pub include_frames: bool,
     /// Return every candidate's diagnostics.
     pub include_candidates: bool,
+    /// Bake the final motion into frames at this rate (frames per second),
+    /// checked for playback (docs/contract.md §7); `None`: no baking.
+    pub output_rate_hz: Option<f64>,
 }
 
 /// Default `frames`: the paper's 20 (section 5.1).
@@ -72,6 +75,7 @@ impl Default for Options {
             deadline: None,
             include_frames: false,
             include_candidates: true,
+            output_rate_hz: None,
         }
     }
 }
@@ -87,6 +91,11 @@ pub const MAX_CLEARANCE_M: f64 = 1.0;
 /// Largest `proximity`, metres: an arm reaches under a metre from the
 /// shoulder, so a task point 2 m from the obstacle is no longer near it.
 pub const MAX_PROXIMITY_M: f64 = 2.0;
+/// Largest `output_rate_hz`, frames per second: above any display or
+/// engine tick (VR runs at 90 to 144); a larger value is a slip (a frame
+/// time in milliseconds for a rate). The number of frames has its own
+/// limit ([`crate::core::limits::Limits::max_output_frames`]).
+pub const MAX_OUTPUT_RATE_HZ: f64 = 1000.0;
 /// Largest `divergence_limit_deg`: a divergence is the angle between a
 /// direction and an axis or plane, at most 90° by construction.
 pub const MAX_DIVERGENCE_LIMIT_DEG: f64 = 90.0;

@@ -108,6 +108,9 @@ pub struct LimitSettings {
     /// The `frames` option (samples over the animation).
     #[arg(long, env = "VIAPOINT_MAX_FRAMES", default_value_t = Limits::default().max_frames, value_parser = count(2))]
     pub max_frames: usize,
+    /// Baked frames of one answer (`options.output_rate_hz` × the animation's span).
+    #[arg(long, env = "VIAPOINT_MAX_OUTPUT_FRAMES", default_value_t = Limits::default().max_output_frames, value_parser = count(2))]
+    pub max_output_frames: usize,
     /// The `max_keyframes_inserted` option.
     #[arg(long, env = "VIAPOINT_MAX_INSERTED", default_value_t = Limits::default().max_inserted, value_parser = count(0))]
     pub max_inserted: usize,
@@ -173,6 +176,7 @@ impl Settings {
             max_mesh_triangles: l.max_mesh_triangles,
             max_total_vertices: l.max_total_vertices,
             max_frames: l.max_frames,
+            max_output_frames: l.max_output_frames,
             max_inserted: l.max_inserted,
             max_batch: l.max_batch,
             max_name_len: l.max_name_len,
@@ -294,9 +298,11 @@ mod tests {
             "https://a.example,http://localhost:3000",
             "--max-frames",
             "50",
+            "--max-output-frames",
+            "2700",
         ])
         .unwrap();
         assert_eq!(s.cors_origins, ["https://a.example", "http://localhost:3000"]);
-        assert_eq!(s.limits().max_frames, 50);
+        assert_eq!((s.limits().max_frames, s.limits().max_output_frames), (50, 2700));
     }
 }

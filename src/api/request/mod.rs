@@ -17,6 +17,7 @@ mod parse;
 
 pub use parse::{from_value, parse_json};
 
+use crate::api::convention::Convention;
 use crate::core::collision::ObstacleSpec;
 use crate::core::skeleton::SkeletonSpec;
 use serde::de::value::MapAccessDeserializer;
@@ -44,6 +45,11 @@ pub struct PlanRequest {
     /// Planner options.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<OptionsSpec>,
+    /// The client's axes and units for every world-space number (obstacles,
+    /// roots, clearance, proximity, distances in the answer); `gltf` when
+    /// absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convention: Option<Convention>,
 }
 
 /// A skeleton by name or inline.
@@ -94,6 +100,22 @@ pub struct KeyframeSpec {
     pub time: f64,
     /// `{ joint: [angle per DOF] }`; missing joints are at rest.
     pub pose: BTreeMap<String, Vec<f64>>,
+    /// Where the figure stands at this keyframe; every keyframe gives one
+    /// or none does (the figure then stands at the world origin).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub root: Option<RootSpec>,
+}
+
+/// The figure's root transform in JSON form: the world pose of its own
+/// frame (the root joint's parent), in the request's convention.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, expecting = "a root object {position, rotation}")]
+pub struct RootSpec {
+    /// World position, in the convention's unit (metres, or centimetres for `unreal`).
+    pub position: [f64; 3],
+    /// Orientation quaternion `[x, y, z, w]`; identity when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<[f64; 4]>,
 }
 
 /// Planner options in JSON form (docs/contract.md §2); every field optional.
@@ -121,6 +143,10 @@ pub struct OptionsSpec {
     pub include_frames: Option<bool>,
     /// Return every candidate's diagnostics.
     pub include_candidates: Option<bool>,
+    /// Frames per second at which the answer's `frames` bake the final motion.
+    pub output_rate_hz: Option<f64>,
+    /// Clamp input angles beyond a DOF's limits (with a warning) instead of rejecting them.
+    pub clamp_to_limits: Option<bool>,
 }
 
 /// `POST /v1/mobility` body.

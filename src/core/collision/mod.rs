@@ -15,7 +15,7 @@ mod capsule;
 mod obstacle;
 
 pub use capsule::{capsules_into, Capsule};
-pub use obstacle::{Obstacle, ObstacleSpec, ShapeSpec};
+pub use obstacle::{unit_quaternion, Obstacle, ObstacleSpec, ShapeSpec};
 
 use crate::core::skeleton::Skeleton;
 use nalgebra::{Point3, Vector3};

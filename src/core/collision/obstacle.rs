@@ -103,6 +103,24 @@ impl std::fmt::Debug for Obstacle {
 /// farther ones are a client mistake (docs/contract.md §2: 1%).
 const QUATERNION_NORM_TOLERANCE: f64 = 0.01;
 
+/// A client's rotation quaternion `[x, y, z, w]`, normalised when its norm
+/// is within 1% of 1 (docs/contract.md §2.1, "Normalisation").
+///
+/// # Errors
+/// What is wrong with it, for the field's message: a non-finite component
+/// or a norm farther from 1.
+pub fn unit_quaternion([x, y, z, w]: [f64; 4]) -> Result<UnitQuaternion<f64>, String> {
+    let q = Quaternion::new(w, x, y, z);
+    let n = q.norm();
+    if !n.is_finite() {
+        Err("components must be finite numbers".into())
+    } else if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+        Err(format!("quaternion [x, y, z, w] must have unit norm (within 1%); its norm is {n}"))
+    } else {
+        Ok(UnitQuaternion::from_quaternion(q))
+    }
+}
+
 impl Obstacle {
     /// Validates every obstacle of a request; paths are relative to the
     /// obstacle array (`[i].shape.radius`).
@@ -153,22 +171,7 @@ impl Obstacle {
             }
             let rot = match s.rotation {
                 None => Some(UnitQuaternion::identity()),
-                Some([x, y, z, w]) => {
-                    let q = Quaternion::new(w, x, y, z);
-                    let n = q.norm();
-                    if !n.is_finite() {
-                        e.push(p("rotation"), "components must be finite numbers");
-                        None
-                    } else if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-                        e.push(
-                            p("rotation"),
-                            format!("quaternion [x, y, z, w] must have unit norm (within 1%); its norm is {n}"),
-                        );
-                        None
-                    } else {
-                        Some(UnitQuaternion::from_quaternion(q))
-                    }
-                }
+                Some(q) => unit_quaternion(q).map_err(|m| e.push(p("rotation"), m)).ok(),
             };
             let shape = build_shape(&mut e, &format!("obstacles[{i}].shape"), &s.shape, limits);
             if let (true, Some(rot), Some((shape, closed_mesh))) = (pos_ok, rot, shape) {

@@ -21,6 +21,7 @@
 //! - [`warnings`] — limit overshoots for the animator;
 //! - [`outcome`] — the records the plan returns.
 
+pub mod bake;
 pub mod candidates;
 pub mod correct;
 pub mod detect;
@@ -40,7 +41,9 @@ use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 use candidates::Counters;
 use detect::Interval;
-pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind};
+pub use outcome::{
+    Correction, Interpolation, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind,
+};
 use std::time::Instant;
 
 /// Two keyframes closer than this fraction of the animation's span are the

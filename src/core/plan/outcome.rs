@@ -115,12 +115,34 @@ pub enum Reason {
     Deadline,
 }
 
-/// Kinds of warning.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// Kinds of warning (docs/contract.md §4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WarningKind {
     /// The spline leaves a DOF's limits between two keyframes.
+    #[default]
     LimitOvershoot,
+    /// An input angle beyond its DOF's limits was clamped to the limit
+    /// (`clamp_to_limits`; raised by the request layer).
+    ClampedToLimits,
+    /// The scene looks like it is in another unit than the convention's
+    /// (raised by the request layer).
+    UnitsSuspect,
+    /// Baked frames played back with an interpolation come closer than
+    /// `clearance` between two frames, even with extra frames inserted.
+    PlaybackClearance,
+}
+
+/// How an engine plays baked frames between two of them (docs/contract.md §7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// Every DOF angle, and the root's position, linearly; the root's
+    /// rotation by slerp (as BVH channels or Euler curves are played).
+    Linear,
+    /// Every joint's local rotation quaternion by slerp, the root's
+    /// position linearly (glTF `LINEAR` on rotations).
+    Slerp,
 }
 
 /// A warning for the animator.

@@ -11,13 +11,13 @@
 
 use super::proto;
 use crate::api::problem::Problem;
-use crate::api::response::{CorrectionOut, Plan, PoseOut, UnresolvedOut};
-use crate::api::{self, MobilityResponse, SkeletonRef};
+use crate::api::response::{CorrectionOut, Plan, PoseOut, RootOut, RotationsOut, UnresolvedOut, WarningOut};
+use crate::api::{self, Convention, MobilityResponse, RootSpec, SkeletonRef};
 use crate::core::collision::{ObstacleSpec, ShapeSpec};
 use crate::core::error::{Errors, NOT_FINITE};
 use crate::core::mobility::{Ellipsoid, TaskPoint};
 use crate::core::plan::candidates::Status;
-use crate::core::plan::{Reason, Verdict, WarningKind};
+use crate::core::plan::{Interpolation, Reason, Verdict, WarningKind};
 use crate::core::skeleton::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 use std::collections::BTreeMap;
 
@@ -85,11 +85,33 @@ pub fn plan_request(r: proto::PlanRequest) -> Result<api::PlanRequest, Problem> 
         .map(|(i, k)| api::KeyframeSpec {
             time: num(&mut e, || format!("keyframes[{i}].time"), k.time),
             pose: pose(k.pose),
+            root: k.root.map(|r| root(&mut e, &format!("keyframes[{i}].root"), r)),
         })
         .collect();
     let obstacles = r.obstacles.into_iter().enumerate().map(|(i, o)| obstacle(&mut e, i, o)).collect();
     let options = r.options.map(|o| options(&mut e, o));
-    done(e, api::PlanRequest { skeleton, keyframes, obstacles, options })
+    let convention = match proto::Convention::try_from(r.convention) {
+        Ok(proto::Convention::Unspecified) => None,
+        Ok(proto::Convention::Gltf) => Some(Convention::Gltf),
+        Ok(proto::Convention::Unity) => Some(Convention::Unity),
+        Ok(proto::Convention::Unreal) => Some(Convention::Unreal),
+        Err(_) => {
+            e.push("convention", "must be CONVENTION_GLTF, CONVENTION_UNITY or CONVENTION_UNREAL");
+            None
+        }
+    };
+    done(e, api::PlanRequest { skeleton, keyframes, obstacles, options, convention })
+}
+
+/// A root transform, as JSON's `{position: [x, y, z], rotation: [x, y, z, w]}`.
+fn root(e: &mut Errors, path: &str, r: proto::Root) -> RootSpec {
+    let position = vec3_in(e, &format!("{path}.position"), r.position.as_ref());
+    let rotation = r.rotation.map(|q| {
+        let a = [q.x, q.y, q.z, q.w];
+        nums(e, &format!("{path}.rotation"), &a);
+        a
+    });
+    RootSpec { position, rotation }
 }
 
 /// A mobility request, as the JSON side would have parsed it.
@@ -281,6 +303,8 @@ fn options(e: &mut Errors, o: proto::Options) -> api::OptionsSpec {
         deadline_ms: o.deadline_ms,
         include_frames: o.include_frames,
         include_candidates: o.include_candidates,
+        output_rate_hz: f("output_rate_hz", o.output_rate_hz),
+        clamp_to_limits: o.clamp_to_limits,
     }
 }
 
@@ -294,6 +318,45 @@ fn vec3(a: [f64; 3]) -> proto::Vec3 {
 
 fn interval(a: [f64; 2]) -> Option<proto::Interval> {
     Some(proto::Interval { start: a[0], end: a[1] })
+}
+
+fn quaternion(q: [f64; 4]) -> proto::Quaternion {
+    proto::Quaternion { x: q[0], y: q[1], z: q[2], w: q[3] }
+}
+
+fn root_out(r: &RootOut) -> proto::Root {
+    proto::Root { position: Some(vec3(r.position)), rotation: Some(quaternion(r.rotation)) }
+}
+
+fn rotations_out(r: Option<&RotationsOut>) -> BTreeMap<String, proto::Quaternion> {
+    r.iter().flat_map(|r| r.0.iter()).map(|(j, q)| (j.clone(), quaternion(*q))).collect()
+}
+
+fn warning(w: &WarningOut) -> proto::Warning {
+    proto::Warning {
+        kind: match w.kind {
+            WarningKind::LimitOvershoot => proto::WarningKind::LimitOvershoot,
+            WarningKind::ClampedToLimits => proto::WarningKind::ClampedToLimits,
+            WarningKind::UnitsSuspect => proto::WarningKind::UnitsSuspect,
+            WarningKind::PlaybackClearance => proto::WarningKind::PlaybackClearance,
+        } as i32,
+        message: w.message.clone(),
+        joint: w.joint.clone().unwrap_or_default(),
+        dof: w.dof.clone().unwrap_or_default(),
+        interval: w.interval.and_then(interval),
+        angle: w.angle,
+        keyframe: w.keyframe.map(index),
+        limit: w.limit,
+        obstacle: w.obstacle.clone().unwrap_or_default(),
+        factor: w.factor,
+        limb: w.limb.clone().unwrap_or_default(),
+        interpolation: match w.interpolation {
+            None => proto::Interpolation::Unspecified,
+            Some(Interpolation::Linear) => proto::Interpolation::Linear,
+            Some(Interpolation::Slerp) => proto::Interpolation::Slerp,
+        } as i32,
+        distance: w.distance,
+    }
 }
 
 fn pose_out(p: &PoseOut) -> BTreeMap<String, proto::Angles> {
@@ -328,24 +391,25 @@ pub fn plan(p: &Plan) -> proto::Plan {
                 pose: pose_out(&k.pose),
                 inserted: k.inserted,
                 correction: k.correction.map(index),
+                root: k.root.as_ref().map(root_out),
+                rotations: rotations_out(k.rotations.as_ref()),
             })
             .collect(),
         corrections: p.corrections.iter().map(correction).collect(),
         unresolved: p.unresolved.iter().map(unresolved).collect(),
-        warnings: p
-            .warnings
+        warnings: p.warnings.iter().map(warning).collect(),
+        frames: p
+            .frames
             .iter()
-            .map(|w| proto::Warning {
-                kind: match w.kind {
-                    WarningKind::LimitOvershoot => proto::WarningKind::LimitOvershoot,
-                } as i32,
-                joint: w.joint.clone(),
-                dof: w.dof.clone(),
-                interval: interval(w.interval),
-                angle: w.angle,
+            .flatten()
+            .map(|f| proto::Frame {
+                time: f.time,
+                pose: pose_out(&f.pose),
+                rotations: rotations_out(f.rotations.as_ref()),
+                root: f.root.as_ref().map(root_out),
+                extra: f.extra,
             })
             .collect(),
-        frames: p.frames.iter().flatten().map(|f| proto::Frame { time: f.time, pose: pose_out(&f.pose) }).collect(),
         stats: Some(proto::Stats {
             elapsed_ms: p.stats.elapsed_ms,
             candidates_evaluated: p.stats.candidates_evaluated,
@@ -514,7 +578,7 @@ mod tests {
     #[test]
     fn missing_messages_and_non_finite_numbers_name_their_json_path() {
         let req = proto::PlanRequest {
-            keyframes: vec![proto::Keyframe { time: f64::NAN, pose: BTreeMap::new() }],
+            keyframes: vec![proto::Keyframe { time: f64::NAN, pose: BTreeMap::new(), root: None }],
             obstacles: vec![
                 proto::Obstacle { id: "a".into(), shape: None, position: v(0.0, f64::INFINITY, 0.0), rotation: None },
                 proto::Obstacle {
@@ -528,6 +592,7 @@ mod tests {
             ],
             options: Some(proto::Options { caution: Some(f64::NAN), ..Default::default() }),
             skeleton: Some(proto::SkeletonRef { skeleton: None }),
+            convention: 0,
         };
         let p = plan_request(req).unwrap_err();
         assert_eq!(p.status, 422);

@@ -1,0 +1,390 @@
+//! The client's coordinate convention (docs/contract.md §1, §2.7): the axes
+//! and unit of every world-space number of a plan request and its answer,
+//! converted here, at the edge, so the core only ever sees glTF axes and
+//! metres.
+//!
+//! | `convention` | handedness | up | forward (the figure faces) | the figure's left | unit |
+//! |---|---|---|---|---|---|
+//! | `gltf` (default) | right | +Y | +Z | +X | metre |
+//! | `unity` | left | +Y | +Z | −X | metre |
+//! | `unreal` | left | +Z | +X | −Y | centimetre |
+//!
+//! Each is a signed permutation of the glTF axes (`unity` mirrors X, as the
+//! Khronos UnityGLTF and glTFast importers do; `unreal` takes the figure's
+//! forward as +X, an actor's forward) and a scale. Converted: obstacle
+//! positions, rotations and shapes, keyframe roots, `clearance` and
+//! `proximity` on the way in; roots, frame rotations and candidate distances
+//! on the way out. Points convert as `p' = A p / s`; rotations as
+//! `R' = A R Aᵀ`, i.e. the quaternion `(det A · A v, w)`; sizes by the
+//! scale; a mesh's triangles swap two corners when `A` mirrors, so they keep
+//! facing outwards. Primitive shapes keep their meaning: a cylinder or
+//! capsule runs along its local *up* axis (Y, or Z for `unreal`), a box's
+//! half extents are along the convention's local axes.
+//!
+//! Not converted: joint angles (each is about its DOF's own axis), times,
+//! and an inline skeleton, which is the figure's own definition and is
+//! always written in glTF axes and metres (as `GET /v1/skeletons` returns
+//! it).
+
+use crate::api::request::{PlanRequest, RootSpec};
+use crate::api::response::{Plan, RootOut};
+use crate::core::collision::{ObstacleSpec, ShapeSpec};
+use crate::core::error::Errors;
+use crate::core::limits::Limits;
+use serde::{Deserialize, Serialize};
+
+/// The axes and unit of a request's world-space numbers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Convention {
+    /// Right-handed, +Y up, the figure faces +Z, metres: the core's own.
+    #[default]
+    Gltf,
+    /// Left-handed, +Y up, the figure faces +Z (its left is −X), metres.
+    Unity,
+    /// Left-handed, +Z up, the figure faces +X (its left is −Y), centimetres.
+    Unreal,
+}
+
+/// How glTF axes are read off a convention's: glTF component `i` is
+/// `SIGN[i] · client[PERM[i]]`.
+struct Axes {
+    perm: [usize; 3],
+    sign: [f64; 3],
+}
+
+impl Convention {
+    /// Every convention's JSON name, for messages.
+    pub const NAMES: [&'static str; 3] = ["gltf", "unity", "unreal"];
+
+    /// Its JSON name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Convention::Gltf => "gltf",
+            Convention::Unity => "unity",
+            Convention::Unreal => "unreal",
+        }
+    }
+
+    /// The length unit's name, for messages.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Convention::Unreal => "centimetres",
+            _ => "metres",
+        }
+    }
+
+    /// Client length units per metre.
+    pub fn units_per_metre(self) -> f64 {
+        match self {
+            Convention::Unreal => 100.0,
+            _ => 1.0,
+        }
+    }
+
+    fn axes(self) -> Axes {
+        match self {
+            Convention::Gltf => Axes { perm: [0, 1, 2], sign: [1.0, 1.0, 1.0] },
+            // glTF (x, y, z) = (−x, y, z).
+            Convention::Unity => Axes { perm: [0, 1, 2], sign: [-1.0, 1.0, 1.0] },
+            // glTF x (the figure's left) = −right = −y; up = z; forward = x.
+            Convention::Unreal => Axes { perm: [1, 2, 0], sign: [-1.0, 1.0, 1.0] },
+        }
+    }
+
+    /// Whether the axes are mirrored relative to glTF's (left-handed).
+    fn mirrors(self) -> bool {
+        self != Convention::Gltf
+    }
+
+    /// A length in client units, in metres. Division by 100 (not
+    /// multiplication by 0.01) is correctly rounded: a bound in centimetres
+    /// lands exactly on the same bound in metres.
+    pub fn length_in(self, x: f64) -> f64 {
+        match self {
+            Convention::Unreal => x / 100.0,
+            _ => x,
+        }
+    }
+
+    /// A length in metres, in client units.
+    pub fn length_out(self, x: f64) -> f64 {
+        match self {
+            Convention::Unreal => x * 100.0,
+            _ => x,
+        }
+    }
+
+    /// A client point or vector, in glTF axes and metres.
+    pub fn point_in(self, p: [f64; 3]) -> [f64; 3] {
+        let a = self.axes();
+        [0, 1, 2].map(|i| self.length_in(a.sign[i] * p[a.perm[i]]))
+    }
+
+    /// A glTF point or vector (metres), in client axes and units.
+    pub fn point_out(self, p: [f64; 3]) -> [f64; 3] {
+        let a = self.axes();
+        let mut out = [0.0; 3];
+        for i in 0..3 {
+            out[a.perm[i]] = self.length_out(a.sign[i] * p[i]);
+        }
+        out
+    }
+
+    /// Half extents along the client's local axes, along glTF's (metres).
+    fn extents_in(self, h: [f64; 3]) -> [f64; 3] {
+        let a = self.axes();
+        [0, 1, 2].map(|i| self.length_in(h[a.perm[i]]))
+    }
+
+    /// A client rotation quaternion `[x, y, z, w]`, in glTF axes: the
+    /// vector part turns like an axis of rotation (a pseudo-vector).
+    pub fn quaternion_in(self, q: [f64; 4]) -> [f64; 4] {
+        let a = self.axes();
+        let det = if self.mirrors() { -1.0 } else { 1.0 };
+        let v = [0, 1, 2].map(|i| det * a.sign[i] * q[a.perm[i]]);
+        [v[0], v[1], v[2], q[3]]
+    }
+
+    /// A glTF rotation quaternion, in client axes.
+    pub fn quaternion_out(self, q: [f64; 4]) -> [f64; 4] {
+        let a = self.axes();
+        let det = if self.mirrors() { -1.0 } else { 1.0 };
+        let mut out = [0.0, 0.0, 0.0, q[3]];
+        for i in 0..3 {
+            out[a.perm[i]] = det * a.sign[i] * q[i];
+        }
+        out
+    }
+
+    /// The numbers conversion moves from one component to another or
+    /// rescales, checked in the client's own terms (its paths, its unit):
+    /// positions, points and vertices, sizes, roots, mesh corners. After
+    /// conversion the core checks everything else with the same paths.
+    /// Nothing to do for `gltf`, which the core checks as it is.
+    pub(crate) fn check(self, req: &PlanRequest, limits: &Limits, e: &mut Errors) {
+        if self == Convention::Gltf {
+            return;
+        }
+        let max = limits.max_abs_coordinate * self.units_per_metre();
+        let unit = self.unit();
+        let coords = |e: &mut Errors, path: &str, p: &[f64]| {
+            for (c, x) in p.iter().enumerate() {
+                if !x.is_finite() || x.abs() > max {
+                    e.push(format!("{path}[{c}]"), format!("must be a finite number of {unit} within ±{max}, got {x}"));
+                }
+            }
+        };
+        let size = |e: &mut Errors, path: String, v: f64, allow_zero: bool| {
+            if !(v.is_finite() && v <= max && (v > 0.0 || (allow_zero && v == 0.0))) {
+                let need = if allow_zero { "≥ 0" } else { "> 0" };
+                e.push(path, format!("must be a finite size in {unit} {need} and ≤ {max}, got {v}"));
+            }
+        };
+        for (i, k) in req.keyframes.iter().enumerate() {
+            if let Some(r) = &k.root {
+                coords(e, &format!("keyframes[{i}].root.position"), &r.position);
+            }
+        }
+        for (i, o) in req.obstacles.iter().enumerate() {
+            coords(e, &format!("obstacles[{i}].position"), &o.position);
+            let p = format!("obstacles[{i}].shape");
+            match &o.shape {
+                ShapeSpec::Cylinder { radius, half_height } => {
+                    size(e, format!("{p}.radius"), *radius, false);
+                    size(e, format!("{p}.half_height"), *half_height, false);
+                }
+                ShapeSpec::Capsule { radius, half_height } => {
+                    size(e, format!("{p}.radius"), *radius, false);
+                    size(e, format!("{p}.half_height"), *half_height, true);
+                }
+                ShapeSpec::Sphere { radius } => size(e, format!("{p}.radius"), *radius, false),
+                ShapeSpec::Box { half_extents } => {
+                    for (c, &h) in half_extents.iter().enumerate() {
+                        size(e, format!("{p}.half_extents[{c}]"), h, false);
+                    }
+                }
+                ShapeSpec::Convex { points } => {
+                    for (k, q) in points.iter().enumerate() {
+                        coords(e, &format!("{p}.points[{k}]"), q);
+                    }
+                }
+                ShapeSpec::Mesh { vertices, indices } => {
+                    for (k, q) in vertices.iter().enumerate() {
+                        coords(e, &format!("{p}.vertices[{k}]"), q);
+                    }
+                    for (k, t) in indices.iter().enumerate() {
+                        for (c, &v) in t.iter().enumerate() {
+                            if v as usize >= vertices.len() {
+                                e.push(
+                                    format!("{p}.indices[{k}][{c}]"),
+                                    format!(
+                                        "vertex index {v} is out of range (the mesh has {} vertices)",
+                                        vertices.len()
+                                    ),
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The request's world-space numbers in glTF axes and metres (after
+    /// [`Convention::check`] found them sound). `clearance` and `proximity`
+    /// are converted by the options' own validation, which words its
+    /// messages in the client's unit.
+    pub fn request_in(self, req: &mut PlanRequest) {
+        if self == Convention::Gltf {
+            return;
+        }
+        for k in &mut req.keyframes {
+            if let Some(r) = &mut k.root {
+                *r = RootSpec {
+                    position: self.point_in(r.position),
+                    rotation: r.rotation.map(|q| self.quaternion_in(q)),
+                };
+            }
+        }
+        for o in &mut req.obstacles {
+            *o = self.obstacle_in(o);
+        }
+    }
+
+    fn obstacle_in(self, o: &ObstacleSpec) -> ObstacleSpec {
+        let l = |x: f64| self.length_in(x);
+        let shape = match &o.shape {
+            ShapeSpec::Cylinder { radius, half_height } => {
+                ShapeSpec::Cylinder { radius: l(*radius), half_height: l(*half_height) }
+            }
+            ShapeSpec::Capsule { radius, half_height } => {
+                ShapeSpec::Capsule { radius: l(*radius), half_height: l(*half_height) }
+            }
+            ShapeSpec::Sphere { radius } => ShapeSpec::Sphere { radius: l(*radius) },
+            ShapeSpec::Box { half_extents } => ShapeSpec::Box { half_extents: self.extents_in(*half_extents) },
+            ShapeSpec::Convex { points } => {
+                ShapeSpec::Convex { points: points.iter().map(|&p| self.point_in(p)).collect() }
+            }
+            ShapeSpec::Mesh { vertices, indices } => ShapeSpec::Mesh {
+                vertices: vertices.iter().map(|&p| self.point_in(p)).collect(),
+                // A mirror turns a triangle's winding over: swap two corners back.
+                indices: indices.iter().map(|&[a, b, c]| if self.mirrors() { [a, c, b] } else { [a, b, c] }).collect(),
+            },
+        };
+        ObstacleSpec {
+            id: o.id.clone(),
+            shape,
+            position: self.point_in(o.position),
+            rotation: o.rotation.map(|q| self.quaternion_in(q)),
+        }
+    }
+
+    /// A root transform of the core (glTF, metres) in client terms.
+    pub fn root_out(self, r: RootOut) -> RootOut {
+        RootOut { position: self.point_out(r.position), rotation: self.quaternion_out(r.rotation) }
+    }
+
+    /// The answer's world-space numbers in client terms: roots (except
+    /// those echoed from the request as given), the joints' rotations of
+    /// baked frames, candidate distances. Angles and times stay as they are.
+    pub fn answer_out(self, plan: &mut Plan) {
+        if self == Convention::Gltf {
+            return;
+        }
+        for f in plan.frames.iter_mut().flatten() {
+            if let Some(r) = &mut f.root {
+                *r = self.root_out(*r);
+            }
+            if let Some(rot) = &mut f.rotations {
+                for (_, q) in &mut rot.0 {
+                    *q = self.quaternion_out(*q);
+                }
+            }
+        }
+        for k in &mut plan.keyframes {
+            if let Some(rot) = &mut k.rotations {
+                for (_, q) in &mut rot.0 {
+                    *q = self.quaternion_out(*q);
+                }
+            }
+        }
+        for c in &mut plan.corrections {
+            for cand in &mut c.candidates {
+                cand.distance = self.length_out(cand.distance);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+
+    /// The client → glTF axis matrix of each convention, written out by
+    /// hand from the table in the module documentation.
+    fn matrix(c: Convention) -> Matrix3<f64> {
+        match c {
+            Convention::Gltf => Matrix3::identity(),
+            Convention::Unity => Matrix3::new(-1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+            // glTF x = −unreal y, glTF y = unreal z, glTF z = unreal x.
+            Convention::Unreal => Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0),
+        }
+    }
+
+    const ALL: [Convention; 3] = [Convention::Gltf, Convention::Unity, Convention::Unreal];
+
+    #[test]
+    fn points_convert_by_the_axis_matrix_and_the_unit() {
+        let p = [0.3, -1.25, 7.5];
+        for c in ALL {
+            let m = matrix(c);
+            let expect = m * Vector3::from(p) / c.units_per_metre();
+            let got = Vector3::from(c.point_in(p));
+            assert!((got - expect).norm() < 1e-15, "{c:?}: {got:?} vs {expect:?}");
+            let back = c.point_out(c.point_in(p));
+            assert!((Vector3::from(back) - Vector3::from(p)).norm() < 1e-13, "{c:?} round trip");
+            assert!(matrix(c).determinant() * if c == Convention::Gltf { 1.0 } else { -1.0 } > 0.0);
+        }
+        // The figure's facts in every convention: glTF +Z (forward), +Y (up),
+        // +X (its left).
+        let un = Convention::Unreal;
+        assert_eq!(un.point_out([0.0, 0.0, 1.0]), [100.0, 0.0, 0.0], "forward is +X");
+        assert_eq!(un.point_out([0.0, 1.0, 0.0]), [0.0, 0.0, 100.0], "up is +Z");
+        assert_eq!(un.point_out([1.0, 0.0, 0.0]), [0.0, -100.0, 0.0], "left is −Y");
+        assert_eq!(Convention::Unity.point_out([1.0, 0.0, 0.0]), [-1.0, 0.0, 0.0], "left is −X");
+    }
+
+    #[test]
+    fn rotations_convert_as_the_conjugated_matrix() {
+        // R' = A R Aᵀ, checked on the rotation matrices, for several rotations.
+        for c in ALL {
+            let a = matrix(c);
+            for (axis, angle) in [([1.0, 2.0, 3.0], 0.7), ([0.0, 1.0, 0.0], -2.0), ([-1.0, 0.5, 0.2], 3.0)] {
+                let q = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::from(axis)), angle);
+                let c4 = [q.i, q.j, q.k, q.w];
+                let got = c.quaternion_in(c4);
+                let got = UnitQuaternion::from_quaternion(Quaternion::new(got[3], got[0], got[1], got[2]));
+                let expect = a * q.to_rotation_matrix().matrix() * a.transpose();
+                assert!((got.to_rotation_matrix().matrix() - expect).norm() < 1e-12, "{c:?} {axis:?}");
+                assert_eq!(c.quaternion_out(c.quaternion_in(c4)), c4, "{c:?} round trip is exact");
+            }
+        }
+    }
+
+    #[test]
+    fn shapes_keep_their_meaning() {
+        // An Unreal box 40 wide (X), 20 deep (Y), 300 high (Z) cm is
+        // 0.2 m (glTF X, from Y) × 3 m (glTF Y, up) × 0.4 m (glTF Z, forward).
+        assert_eq!(Convention::Unreal.extents_in([20.0, 10.0, 150.0]), [0.1, 1.5, 0.2]);
+        let mesh = ObstacleSpec {
+            id: "m".into(),
+            shape: ShapeSpec::Mesh { vertices: vec![[0.0; 3]; 3], indices: vec![[0, 1, 2]] },
+            position: [0.0; 3],
+            rotation: None,
+        };
+        let ShapeSpec::Mesh { indices, .. } = Convention::Unity.obstacle_in(&mesh).shape else { unreachable!() };
+        assert_eq!(indices, vec![[0, 2, 1]], "a mirror swaps the winding back");
+    }
+}
