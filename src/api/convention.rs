@@ -285,17 +285,15 @@ impl Convention {
         RootOut { position: self.point_out(r.position), rotation: self.quaternion_out(r.rotation) }
     }
 
-    /// The answer's world-space numbers in client terms: roots (except
-    /// those echoed from the request as given), the joints' rotations of
-    /// baked frames, candidate distances. Angles and times stay as they are.
+    /// The answer's world-space numbers in client terms: the joints'
+    /// rotations, candidate and warning distances (roots are placed in
+    /// client terms when they are attached). Angles and times stay as they are.
     pub fn answer_out(self, plan: &mut Plan) {
         if self == Convention::Gltf {
             return;
         }
+        // Roots are placed in client terms already (see `api::place_answer`).
         for f in plan.frames.iter_mut().flatten() {
-            if let Some(r) = &mut f.root {
-                *r = self.root_out(*r);
-            }
             if let Some(rot) = &mut f.rotations {
                 for (_, q) in &mut rot.0 {
                     *q = self.quaternion_out(*q);
@@ -312,6 +310,11 @@ impl Convention {
         for c in &mut plan.corrections {
             for cand in &mut c.candidates {
                 cand.distance = self.length_out(cand.distance);
+            }
+        }
+        for w in &mut plan.warnings {
+            if let Some(d) = &mut w.distance {
+                *d = self.length_out(*d);
             }
         }
     }

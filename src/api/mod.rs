@@ -29,7 +29,7 @@ use crate::core::scene::{self, Keyframe, Options, Scene};
 use crate::core::skeleton::{self, Skeleton, SkeletonSpec};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use problem::{prefixed, Problem};
-use response::{FrameOut, Plan, RootOut, RotationsOut, WarningOut};
+use response::{Plan, RootOut, RotationsOut, WarningOut};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -546,13 +546,10 @@ fn place_answer(p: &mut Plan, scene: &Scene, given: &[Option<RootSpec>], convent
             k.rotations = Some(RotationsOut::of(sk, &k.pose));
         }
     }
+    // Baked frames carry the rotations playback was checked with.
     for f in p.frames.iter_mut().flatten() {
-        let FrameOut { time, pose, rotations, root, .. } = f;
         if placed {
-            *root = Some(root_at(*time));
-        }
-        if engine {
-            *rotations = Some(RotationsOut::of(sk, pose));
+            f.root = Some(root_at(f.time));
         }
     }
 }

@@ -327,38 +327,37 @@ impl Plan {
                 reason: u.reason,
             })
             .collect();
-        let warnings = o
-            .warnings
-            .iter()
-            .map(|w| {
-                let joint = &sk.joints[w.joint];
-                let dof = &joint.dofs[w.dof];
-                WarningOut {
-                    kind: w.kind,
-                    message: format!(
-                        "the interpolated motion leaves the limits [{}, {}]° of {}.{} between the keyframes at {} s \
-                         and {} s, reaching {:.3}°",
-                        dof.min_deg, dof.max_deg, joint.name, dof.name, w.interval[0], w.interval[1], w.angle
-                    ),
-                    joint: Some(joint.name.clone()),
-                    dof: Some(dof.name.clone()),
-                    interval: Some(w.interval),
-                    angle: Some(w.angle),
-                    ..WarningOut::default()
-                }
-            })
-            .collect();
-        let frames = o.frames.map(|f| {
-            f.into_iter()
-                .map(|(time, pose)| FrameOut {
-                    time,
-                    pose: PoseOut::full(sk, &pose),
-                    rotations: None,
-                    root: None,
-                    extra: false,
-                })
-                .collect()
-        });
+        let warnings = o.warnings.iter().map(|w| WarningOut::of(sk, obstacles, w)).collect();
+        let frames = match o.bake {
+            Some(bake) => Some(
+                bake.frames
+                    .into_iter()
+                    .map(|f| FrameOut {
+                        time: f.time,
+                        rotations: Some(RotationsOut(
+                            (0..sk.joints.len())
+                                .filter(|&j| !sk.joints[j].dofs.is_empty())
+                                .map(|j| (sk.joints[j].name.clone(), quaternion(&f.rotations[j])))
+                                .collect(),
+                        )),
+                        pose: PoseOut::full(sk, &f.pose),
+                        root: None,
+                        extra: f.extra,
+                    })
+                    .collect(),
+            ),
+            None => o.frames.map(|f| {
+                f.into_iter()
+                    .map(|(time, pose)| FrameOut {
+                        time,
+                        pose: PoseOut::full(sk, &pose),
+                        rotations: None,
+                        root: None,
+                        extra: false,
+                    })
+                    .collect()
+            }),
+        };
         Plan {
             status: o.verdict,
             keyframes,
@@ -372,6 +371,74 @@ impl Plan {
                 collision_queries: o.stats.collision_queries,
                 iterations: o.stats.iterations,
             },
+        }
+    }
+}
+
+impl WarningOut {
+    /// The wire form of a planner's warning (glTF terms; the request layer
+    /// converts its lengths to the request's convention).
+    pub fn of(sk: &Skeleton, obstacles: &[Obstacle], w: &plan::Warning) -> Self {
+        match *w {
+            plan::Warning::LimitOvershoot { joint, dof, interval, angle } => {
+                let joint = &sk.joints[joint];
+                let dof = &joint.dofs[dof];
+                WarningOut {
+                    kind: w.kind(),
+                    message: format!(
+                        "the interpolated motion leaves the limits [{}, {}]° of {}.{} between the keyframes at {} s \
+                         and {} s, reaching {:.3}°",
+                        dof.min_deg, dof.max_deg, joint.name, dof.name, interval[0], interval[1], angle
+                    ),
+                    joint: Some(joint.name.clone()),
+                    dof: Some(dof.name.clone()),
+                    interval: Some(interval),
+                    angle: Some(angle),
+                    ..WarningOut::default()
+                }
+            }
+            plan::Warning::PlaybackClearance { interpolation, interval, pair } => {
+                let how = match interpolation {
+                    Interpolation::Linear => "linear",
+                    Interpolation::Slerp => "slerp",
+                };
+                let (message, limb, obstacle, distance) = match pair {
+                    Some((pair, d)) => {
+                        let limb = sk.limbs[pair.limb].name.clone();
+                        let other = other_name(sk, obstacles, &pair.other);
+                        (
+                            format!(
+                                "played back with {how} interpolation, the frames between {:.4} s and {:.4} s are not \
+                                 certified to keep {limb} clear of {other} (down to {:.4} m found), even with extra \
+                                 frames: bake at a higher rate or play the spline",
+                                interval[0], interval[1], d
+                            ),
+                            Some(limb),
+                            Some(other),
+                            Some(d),
+                        )
+                    }
+                    None => (
+                        format!(
+                            "playback with {how} interpolation was not checked from {:.4} s on: the deadline passed",
+                            interval[0]
+                        ),
+                        None,
+                        None,
+                        None,
+                    ),
+                };
+                WarningOut {
+                    kind: w.kind(),
+                    message,
+                    interval: Some(interval),
+                    limb,
+                    obstacle,
+                    distance,
+                    interpolation: Some(interpolation),
+                    ..WarningOut::default()
+                }
+            }
         }
     }
 }

@@ -143,6 +143,31 @@ pub fn joint_rotation(joint: &Joint, angles: &[f64]) -> UnitQuaternion<f64> {
     r
 }
 
+/// Forward kinematics from each joint's local rotation (one per joint, in
+/// skeleton order; identity for a joint without DOFs) rather than from DOF
+/// angles: how an engine poses a skeleton from quaternion keys, e.g. after
+/// slerping each joint's rotation between two frames. Only the joint
+/// frames are set (`dof_axis` is left as it was).
+pub fn forward_rotations_into(
+    sk: &Skeleton,
+    rotations: &[UnitQuaternion<f64>],
+    base: Isometry3<f64>,
+    out: &mut Frames,
+) {
+    debug_assert_eq!(rotations.len(), sk.joints.len());
+    out.base = base;
+    for &j in &sk.fk_order {
+        let joint = &sk.joints[j];
+        let parent = match joint.parent {
+            Some(p) => out.joint[p],
+            None => base,
+        };
+        let mut iso = parent * Translation3::from(joint.offset);
+        iso.rotation *= rotations[j];
+        out.joint[j] = iso;
+    }
+}
+
 /// The joints from the root down to `joint`, root first.
 pub fn chain(sk: &Skeleton, joint: usize) -> Vec<usize> {
     let mut c = vec![joint];
@@ -209,6 +234,29 @@ mod tests {
                 assert!((rest.translation.vector - iso.translation.vector).norm() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn rotations_pose_the_skeleton_as_its_angles_do() {
+        let sk = builtin("adult-50th").unwrap();
+        let q: Vec<f64> = (0..sk.dof_count).map(|i| 11.0 - 2.5 * i as f64).collect();
+        let base = Isometry3::from_parts(
+            Translation3::new(1.0, -0.5, 3.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.8),
+        );
+        let by_angles = forward_placed(&sk, &q, base);
+        let rotations: Vec<_> = (0..sk.joints.len()).map(|j| local_rotation(&sk, &q, j)).collect();
+        let mut by_rotations = Frames::new(&sk);
+        forward_rotations_into(&sk, &rotations, base, &mut by_rotations);
+        for j in 0..sk.joints.len() {
+            let (a, b) = (by_angles.joint[j], by_rotations.joint[j]);
+            assert!((a.translation.vector - b.translation.vector).norm() < 1e-14, "{}", sk.joints[j].name);
+            assert!(a.rotation.angle_to(&b.rotation) < 1e-7, "{}", sk.joints[j].name);
+        }
+        // The placement is the root's parent frame: the pelvis stands 0.95 m
+        // above the base, turned with it.
+        let pelvis = by_angles.origin(sk.joint_index("pelvis").unwrap());
+        assert!((pelvis - Point3::new(1.0, 0.45, 3.0)).norm() < 1e-15, "{pelvis}");
     }
 
     #[test]

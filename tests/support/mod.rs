@@ -15,7 +15,7 @@ pub mod server;
 
 // Re-exported so suites name them `support::X`; each uses its own subset.
 #[allow(unused_imports)]
-pub use scenes::{cylinder_scene, mobility_request, scene, slow_scene};
+pub use scenes::{cylinder_scene, engine_scene, mobility_request, scene, slow_scene};
 #[allow(unused_imports)]
 pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
 

@@ -34,6 +34,26 @@ pub fn cylinder_scene() -> Value {
     })
 }
 
+/// The cylinder as a game engine sends it, with every engine field
+/// of the contract: Unreal's convention (Z up, X forward, centimetres), the
+/// figure placed and walking 5 cm aside while turning 5°, an elbow angle
+/// past its limit clamped, and the answer baked at 30 Hz.
+pub fn engine_scene() -> Value {
+    json!({
+        "convention": "unreal",
+        "keyframes": [
+            { "time": 0, "pose": { "r_shoulder": [0, 10, 0], "r_elbow": [-5, 0] },
+              "root": { "position": [0, 0, 0] } },
+            { "time": 1, "pose": { "r_shoulder": [80, 10, 0], "r_elbow": [30, 0] },
+              "root": { "position": [2, -5, 0], "rotation": [0, 0, -0.043619387365336, 0.999048221581858] } }
+        ],
+        "obstacles": [
+            { "id": "Cy", "shape": { "type": "cylinder", "radius": 4, "half_height": 20 }, "position": [45, 30, 100] }
+        ],
+        "options": { "max_keyframes_inserted": 2, "clamp_to_limits": true, "output_rate_hz": 30, "clearance": 0.5 }
+    })
+}
+
 /// A scene that keeps a worker busy for a while (about 2 s unoptimised):
 /// a ball in the path, 63 more spheres to query, 600 samples.
 pub fn slow_scene() -> Value {

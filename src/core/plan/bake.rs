@@ -1,5 +1,88 @@
 //! Baking the final motion into frames at an engine's rate, and checking
 //! that playing them back keeps the clearance (docs/contract.md §7).
+//!
+//! An engine does not evaluate our spline: it plays frames and interpolates
+//! between them, and a chord of a curved path can cut into an obstacle the
+//! curve passes. So the baked frames are checked as played, for both ways
+//! an engine plays them:
+//!
+//! - [`Interpolation::Linear`]: every DOF angle linearly (BVH channels,
+//!   Euler curves), the root's position linearly and its rotation by slerp;
+//! - [`Interpolation::Slerp`]: every joint's local rotation by slerp (glTF
+//!   `LINEAR` on rotations), the root as above.
+//!
+//! Between two frames either motion is a fixed interpolation of the two
+//! ends, so its speeds are constant and bounded exactly: a DOF turns at
+//! `|Δq|/h`, a joint at its rotation angle over `h`, the root at `|Δp|/h`
+//! and its angle over `h`; each times its lever arm bounds how fast a
+//! limb's points move, as in step 9. A pair is certified between two frames
+//! at once by the Lipschitz bound on their two distances, else by the
+//! conservative advancement of step 9 ([`advance`]) on the interpolated
+//! motion itself. Where a segment is not certified, a frame of the spline
+//! is inserted at its middle (marked `extra`) and both halves are checked
+//! again, up to [`EXTRA_DEPTH`] halvings; what is still not certified then
+//! is reported as a [`Warning::PlaybackClearance`].
+//!
+//! Pairs that already touch at a frame are the spline's own contacts
+//! (reported as unresolved), not playback's: they are not checked there.
+
+use crate::core::collision::{capsules_into, Capsule, Other, Pair};
+use crate::core::kinematics::{forward_placed_into, forward_rotations_into, local_rotation, Frames};
+use crate::core::placement::{interpolate, rotation_angle, slerp};
+use crate::core::plan::outcome::{Interpolation, Warning};
+use crate::core::plan::verify::{advance, certified_between, Advance, SpeedBounds, SPEED_PIECES};
+use crate::core::plan::Planner;
+use crate::core::spline::Spline;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+/// Halvings of a frame interval that playback checking may make, inserting
+/// a frame of the spline at each middle: at most 2⁴ − 1 = 15 extra frames
+/// between two frames of the rate. Each halving divides a chord's sag by
+/// four, so four take a 90 Hz chord's sag (tens of micrometres for an arm
+/// at speed) to far below any clearance a client asks for.
+pub const EXTRA_DEPTH: usize = 4;
+
+/// Pairs farther apart than this above `clearance` (metres) are measured by
+/// their bounding boxes only during playback checks; nearer ones exactly.
+const EXACT_BAND: f64 = 0.01;
+
+/// Both interpolations, in the order they are checked and reported.
+pub const INTERPOLATIONS: [Interpolation; 2] = [Interpolation::Linear, Interpolation::Slerp];
+
+/// One baked frame: the final motion at one instant, as an engine keys it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BakedFrame {
+    /// Seconds.
+    pub time: f64,
+    /// Full pose vector, degrees (the spline at `time`).
+    pub pose: Vec<f64>,
+    /// Every joint's local rotation at `pose`, in skeleton order (identity
+    /// for a joint without DOFs): what slerp playback interpolates.
+    pub rotations: Vec<UnitQuaternion<f64>>,
+    /// The figure's root transform at `time`.
+    pub root: Isometry3<f64>,
+    /// Off the rate's grid: inserted so that playback between its
+    /// neighbours keeps the clearance.
+    pub extra: bool,
+}
+
+/// The final motion baked at an output rate, with what playback checking found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bake {
+    /// Frames per second of the grid.
+    pub rate_hz: f64,
+    /// The frames in time order: the grid's, and any extra ones.
+    pub frames: Vec<BakedFrame>,
+    /// Where playback is not certified to keep the clearance.
+    pub warnings: Vec<Warning>,
+}
+
+/// A frame under check: the baked frame and, per interpolation, a lower
+/// bound of each pair's distance there (as that interpolation poses it).
+struct Checked {
+    frame: BakedFrame,
+    distances: [Vec<f64>; 2],
+}
 
 /// A grid time within this many frames of the last keyframe is the last
 /// keyframe: a span that is a whole number of frames but for rounding
@@ -34,6 +117,265 @@ pub fn grid_times(t0: f64, t1: f64, rate: f64) -> Vec<f64> {
         times.push(t1);
     }
     times
+}
+
+impl Planner<'_> {
+    /// The final `spline` baked at `rate` frames per second and checked for
+    /// playback (see the module documentation).
+    pub(super) fn bake(&mut self, spline: &Spline, rate: f64) -> Bake {
+        let (t0, t1) = spline.span();
+        let grid: Vec<Checked> = grid_times(t0, t1, rate).into_iter().map(|t| self.checked(spline, t, false)).collect();
+        let mut frames = Vec::with_capacity(grid.len());
+        let mut found: Vec<(Interpolation, usize, [f64; 2], f64)> = Vec::new();
+        let mut cut: Option<f64> = None;
+        for (k, pair) in grid.windows(2).enumerate() {
+            if k == 0 {
+                frames.push(pair[0].frame.clone());
+            }
+            if cut.is_none() && self.expired() {
+                cut = Some(pair[0].frame.time);
+            }
+            if cut.is_none() {
+                let mut extras = Vec::new();
+                self.refine(spline, &pair[0], &pair[1], 0, &mut extras, &mut found);
+                frames.extend(extras.into_iter().map(|c| c.frame));
+            }
+            frames.push(pair[1].frame.clone());
+        }
+        let mut warnings = merged(&self.pairs, found);
+        if let Some(t) = cut {
+            for interpolation in INTERPOLATIONS {
+                warnings.push(Warning::PlaybackClearance { interpolation, interval: [t, t1], pair: None });
+            }
+        }
+        Bake { rate_hz: rate, frames, warnings }
+    }
+
+    /// The spline's frame at `t` with each pair's distance under each
+    /// interpolation's way of posing it.
+    fn checked(&mut self, spline: &Spline, t: f64, extra: bool) -> Checked {
+        let sk = self.sk;
+        let pose = spline.eval(t);
+        let rotations: Vec<UnitQuaternion<f64>> = (0..sk.joints.len()).map(|j| local_rotation(sk, &pose, j)).collect();
+        let root = self.placement.at(t);
+        let mut frames = Frames::new(sk);
+        let mut caps = Vec::new();
+        let mut distances = [Vec::new(), Vec::new()];
+        for (i, interpolation) in INTERPOLATIONS.into_iter().enumerate() {
+            match interpolation {
+                Interpolation::Linear => forward_placed_into(sk, &pose, root, &mut frames),
+                Interpolation::Slerp => forward_rotations_into(sk, &rotations, root, &mut frames),
+            }
+            capsules_into(sk, &frames, &mut caps);
+            distances[i] = (0..self.pairs.len())
+                .map(|p| {
+                    let pair = self.pairs[p];
+                    self.distance(&pair, &caps, false)
+                })
+                .collect();
+        }
+        Checked { frame: BakedFrame { time: t, pose, rotations, root, extra }, distances }
+    }
+
+    /// Checks playback between `a` and `b`; where it is not certified,
+    /// inserts the spline's frame at the middle into `extras` (in time
+    /// order) and checks both halves, down to [`EXTRA_DEPTH`]; what is
+    /// still not certified goes to `found` as (interpolation, pair index,
+    /// interval, smallest distance).
+    fn refine(
+        &mut self,
+        spline: &Spline,
+        a: &Checked,
+        b: &Checked,
+        depth: usize,
+        extras: &mut Vec<Checked>,
+        found: &mut Vec<(Interpolation, usize, [f64; 2], f64)>,
+    ) {
+        let bad = self.uncertified(a, b);
+        if bad.is_empty() {
+            return;
+        }
+        if depth == EXTRA_DEPTH {
+            found.extend(bad.into_iter().map(|(i, p, d)| (i, p, [a.frame.time, b.frame.time], d)));
+            return;
+        }
+        let m = self.checked(spline, 0.5 * (a.frame.time + b.frame.time), true);
+        self.refine(spline, a, &m, depth + 1, extras, found);
+        let mut right = Vec::new();
+        self.refine(spline, &m, b, depth + 1, &mut right, found);
+        extras.push(m);
+        extras.extend(right);
+    }
+
+    /// The (interpolation, pair index, smallest distance found) that
+    /// playback between `a` and `b` does not certify.
+    fn uncertified(&mut self, a: &Checked, b: &Checked) -> Vec<(Interpolation, usize, f64)> {
+        let clearance = self.scene.options.clearance;
+        let h = b.frame.time - a.frame.time;
+        let mut out = Vec::new();
+        for (i, interpolation) in INTERPOLATIONS.into_iter().enumerate() {
+            let limb_speeds = self.playback_speeds(interpolation, &a.frame, &b.frame, h);
+            for p in 0..self.pairs.len() {
+                let (da, db) = (a.distances[i][p], b.distances[i][p]);
+                if da < clearance || db < clearance {
+                    continue; // the spline's own contact there, not playback's
+                }
+                let pair = self.pairs[p];
+                let speed = limb_speeds[pair.limb] + other_limb(&pair).map_or(0.0, |l| limb_speeds[l]);
+                if certified_between(da, db, speed * h, clearance) {
+                    continue;
+                }
+                if let Some(d) = self.advance_playback(interpolation, a, b, pair, speed, clearance) {
+                    out.push((interpolation, p, d));
+                }
+            }
+        }
+        out
+    }
+
+    /// Per limb, a bound on its points' speed (m/s) while `interpolation`
+    /// plays from `a` to `b` over `h` seconds.
+    fn playback_speeds(&self, interpolation: Interpolation, a: &BakedFrame, b: &BakedFrame, h: f64) -> Vec<f64> {
+        let sk = self.sk;
+        let root_linear = (b.root.translation.vector - a.root.translation.vector).norm() / h;
+        let root_angular = rotation_angle(&a.root.rotation, &b.root.rotation) / h;
+        // Per DOF: its angular speed, or its joint's (every DOF of a joint
+        // shares the joint's lever arm).
+        let mut dof_speed = vec![0.0; sk.dof_count];
+        for joint in &sk.joints {
+            for k in 0..joint.dofs.len() {
+                let d = joint.first_dof + k;
+                dof_speed[d] = match interpolation {
+                    Interpolation::Linear => (b.pose[d] - a.pose[d]).abs().to_radians() / h,
+                    Interpolation::Slerp if k == 0 => {
+                        let j = sk.dof_owner(d).0;
+                        rotation_angle(&a.rotations[j], &b.rotations[j]) / h
+                    }
+                    Interpolation::Slerp => 0.0,
+                };
+            }
+        }
+        self.levers
+            .iter()
+            .zip(&self.root_levers)
+            .map(|(lev, r)| {
+                root_linear + root_angular * r + lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>()
+            })
+            .collect()
+    }
+
+    /// Conservative advancement of one pair over the interpolated motion
+    /// from `a` to `b`, at `speed` (m/s, constant): `None` when certified,
+    /// else the smallest distance seen where it failed.
+    fn advance_playback(
+        &mut self,
+        interpolation: Interpolation,
+        a: &Checked,
+        b: &Checked,
+        pair: Pair,
+        speed: f64,
+        clearance: f64,
+    ) -> Option<f64> {
+        let (ta, tb) = (a.frame.time, b.frame.time);
+        let bounds = SpeedBounds { times: vec![ta, tb], bounds: vec![vec![speed]; SPEED_PIECES] };
+        let mut queries = 0u64;
+        let result = {
+            let this = &*self;
+            let capsule = |l: usize, s: f64| this.playback_capsule(interpolation, &a.frame, &b.frame, l, s);
+            let mut distance = |_: usize, t: f64| {
+                let s = (t - ta) / (tb - ta);
+                let c = capsule(pair.limb, s);
+                let (lb, exact): (f64, Box<dyn Fn() -> f64>) = match pair.other {
+                    Other::Obstacle(o) => {
+                        let obs = &this.scene.obstacles[o];
+                        (obs.distance_lower_bound(&c), Box::new(move || obs.separation(&c)))
+                    }
+                    Other::Limb(l) => {
+                        let other = capsule(l, s);
+                        (c.distance_lower_bound(&other), Box::new(move || c.distance(&other)))
+                    }
+                };
+                Some(if lb > clearance + EXACT_BAND {
+                    lb
+                } else {
+                    queries += 1;
+                    exact()
+                })
+            };
+            advance(&bounds, &|_| speed, (ta, tb), clearance, &mut distance, &mut |_, _| false, 0.0)
+        };
+        self.counters.queries += queries;
+        match result {
+            Advance::Clear => None,
+            Advance::Violation { d, .. } => Some(d),
+            Advance::Refused { .. } | Advance::Unfinished { .. } => Some(clearance),
+        }
+    }
+
+    /// The world capsule of `limb` at fraction `s` of the way from frame `a`
+    /// to frame `b`, as `interpolation` plays it.
+    fn playback_capsule(
+        &self,
+        interpolation: Interpolation,
+        a: &BakedFrame,
+        b: &BakedFrame,
+        limb: usize,
+        s: f64,
+    ) -> Capsule {
+        let sk = self.sk;
+        let root = interpolate(&a.root, &b.root, s);
+        let chain = &self.chains[limb];
+        let iso = chain.iter().fold(root, |iso, &j| {
+            let joint = &sk.joints[j];
+            let rotation = match interpolation {
+                Interpolation::Linear => {
+                    let angles: Vec<f64> = (0..joint.dofs.len())
+                        .map(|k| {
+                            let d = joint.first_dof + k;
+                            a.pose[d] + (b.pose[d] - a.pose[d]) * s
+                        })
+                        .collect();
+                    crate::core::kinematics::joint_rotation(joint, &angles)
+                }
+                Interpolation::Slerp => slerp(&a.rotations[j], &b.rotations[j], s),
+            };
+            let mut next = iso * Translation3::from(joint.offset);
+            next.rotation *= rotation;
+            next
+        });
+        Capsule::of(&sk.limbs[limb], &iso)
+    }
+}
+
+/// The other limb of a self-collision pair.
+fn other_limb(pair: &Pair) -> Option<usize> {
+    match pair.other {
+        Other::Limb(l) => Some(l),
+        Other::Obstacle(_) => None,
+    }
+}
+
+/// Playback findings as warnings: one per interpolation and pair for each
+/// run of adjacent intervals, with the smallest distance found in it.
+fn merged(pairs: &[Pair], mut found: Vec<(Interpolation, usize, [f64; 2], f64)>) -> Vec<Warning> {
+    found.sort_by(|x, y| (x.0 as u8, x.1).cmp(&(y.0 as u8, y.1)).then(x.2[0].total_cmp(&y.2[0])));
+    let mut out: Vec<(Interpolation, usize, [f64; 2], f64)> = Vec::new();
+    for f in found {
+        match out.last_mut() {
+            Some(last) if last.0 == f.0 && last.1 == f.1 && last.2[1] >= f.2[0] => {
+                last.2[1] = last.2[1].max(f.2[1]);
+                last.3 = last.3.min(f.3);
+            }
+            _ => out.push(f),
+        }
+    }
+    out.into_iter()
+        .map(|(interpolation, p, interval, d)| Warning::PlaybackClearance {
+            interpolation,
+            interval,
+            pair: Some((pairs[p], d)),
+        })
+        .collect()
 }
 
 #[cfg(test)]

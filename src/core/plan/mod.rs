@@ -266,8 +266,11 @@ impl<'a> Planner<'a> {
             });
         }
         let verdict = if unresolved.is_empty() { Verdict::CollisionFree } else { Verdict::Unresolved };
-        let warnings = warnings::limit_overshoots(self.sk, &spline);
-        let frames = opts.include_frames.then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
+        let mut warnings = warnings::limit_overshoots(self.sk, &spline);
+        let bake = opts.output_rate_hz.map(|rate| self.bake(&spline, rate));
+        warnings.extend(bake.iter().flat_map(|b| b.warnings.iter().cloned()));
+        let frames = (opts.include_frames && bake.is_none())
+            .then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
         Outcome {
             verdict,
             keyframes: keys,
@@ -275,6 +278,7 @@ impl<'a> Planner<'a> {
             unresolved,
             warnings,
             frames,
+            bake,
             stats: Stats {
                 candidates_evaluated: self.counters.candidates,
                 collision_queries: self.counters.queries,

@@ -3,7 +3,7 @@
 //! wire shapes (names, JSON) are built from these in `crate::api::response`;
 //! the core never spells a status as a string.
 
-use crate::core::collision::Other;
+use crate::core::collision::{Other, Pair};
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use serde::Serialize;
@@ -33,6 +33,8 @@ pub struct Outcome {
     pub warnings: Vec<Warning>,
     /// The final animation sampled at the detection times (with `include_frames`).
     pub frames: Option<Vec<(f64, Vec<f64>)>>,
+    /// The final animation baked at `output_rate_hz`, checked for playback.
+    pub bake: Option<crate::core::plan::bake::Bake>,
     /// Work counters.
     pub stats: Stats,
 }
@@ -145,19 +147,41 @@ pub enum Interpolation {
     Slerp,
 }
 
-/// A warning for the animator.
-#[derive(Debug, Clone)]
-pub struct Warning {
-    /// What it is about.
-    pub kind: WarningKind,
-    /// Joint index.
-    pub joint: usize,
-    /// DOF index within the joint.
-    pub dof: usize,
-    /// Keyframe interval concerned, seconds.
-    pub interval: [f64; 2],
-    /// Worst angle reached, degrees.
-    pub angle: f64,
+/// A warning the planner raises (the request layer adds its own kinds).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Warning {
+    /// The spline leaves a DOF's limits between two keyframes.
+    LimitOvershoot {
+        /// Joint index.
+        joint: usize,
+        /// DOF index within the joint.
+        dof: usize,
+        /// Keyframe interval concerned, seconds.
+        interval: [f64; 2],
+        /// Worst angle reached, degrees.
+        angle: f64,
+    },
+    /// Baked frames played back with `interpolation` are not certified to
+    /// keep `clearance` over `interval` (docs/contract.md §7).
+    PlaybackClearance {
+        /// How the frames are played.
+        interpolation: Interpolation,
+        /// Between these two frames, seconds.
+        interval: [f64; 2],
+        /// The pair, and the smallest distance found (metres); `None` when
+        /// the deadline stopped the check first.
+        pair: Option<(Pair, f64)>,
+    },
+}
+
+impl Warning {
+    /// Its kind.
+    pub fn kind(&self) -> WarningKind {
+        match self {
+            Warning::LimitOvershoot { .. } => WarningKind::LimitOvershoot,
+            Warning::PlaybackClearance { .. } => WarningKind::PlaybackClearance,
+        }
+    }
 }
 
 /// Work counters.

@@ -42,7 +42,7 @@ const DEADLINE_CHECK_STEPS: usize = 1024;
 
 /// Pieces per spline segment for the speed bounds of verification: finer
 /// pieces give tighter bounds where the motion is slow, hence longer steps.
-const SPEED_PIECES: usize = 8;
+pub const SPEED_PIECES: usize = 8;
 
 /// A travel budget below this (metres: a micrometre) means the pair sits on
 /// the threshold: counted as a violation rather than crept past.

@@ -3,7 +3,7 @@
 //! The animator must know, even when no collision is involved: each DOF and
 //! keyframe interval where it happens is reported with its worst angle.
 
-use crate::core::plan::outcome::{Warning, WarningKind};
+use crate::core::plan::outcome::Warning;
 use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 
@@ -38,8 +38,7 @@ pub fn limit_overshoots(sk: &Skeleton, spline: &Spline) -> Vec<Warning> {
                     }
                 }
                 if let Some(angle) = worst {
-                    out.push(Warning {
-                        kind: WarningKind::LimitOvershoot,
+                    out.push(Warning::LimitOvershoot {
                         joint: j,
                         dof: k,
                         interval: [times[seg], times[seg + 1]],
@@ -78,10 +77,13 @@ mod tests {
         let w = limit_overshoots(&sk, &spline);
         assert!(!w.is_empty());
         for x in &w {
-            let dof = &sk.joints[x.joint].dofs[x.dof];
-            assert!(x.angle > dof.max_deg + OVERSHOOT_EPS_DEG || x.angle < dof.min_deg - OVERSHOOT_EPS_DEG);
-            assert_eq!(x.kind, WarningKind::LimitOvershoot);
+            let Warning::LimitOvershoot { joint, dof, angle, .. } = *x else { panic!("{x:?}") };
+            let dof = &sk.joints[joint].dofs[dof];
+            assert!(angle > dof.max_deg + OVERSHOOT_EPS_DEG || angle < dof.min_deg - OVERSHOOT_EPS_DEG);
         }
-        assert!(w.iter().any(|x| x.joint == sk.dof_owner(d).0), "the elbow is among them: {w:?}");
+        assert!(
+            w.iter().any(|x| matches!(x, Warning::LimitOvershoot { joint, .. } if *joint == sk.dof_owner(d).0)),
+            "the elbow is among them: {w:?}"
+        );
     }
 }

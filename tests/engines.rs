@@ -1,0 +1,646 @@
+//! Into and out of game engines (docs/contract.md §2.4, §2.7, §7), against a
+//! real server on port 0:
+//!
+//! - one scene sent in the `gltf`, `unity` and `unreal` conventions is one
+//!   plan, its answer in each client's own terms;
+//! - a rigid motion of the whole scene (figure and obstacles together)
+//!   changes no joint angle;
+//! - a figure whose root walks an arm into a ball is corrected, and the
+//!   answer is clear in world time by an independent check;
+//! - baked frames played back linearly and by slerp keep the clearance, by
+//!   an independent forward kinematics and interpolation, where the keys
+//!   alone played linearly do not; sparse frames get extra ones;
+//! - 30 s at 90 Hz is baked; centimetres sent as metres are warned about.
+//!
+//! The checks here compute forward kinematics, interpolation and the
+//! conventions' axes themselves, from the skeleton's JSON, so they do not
+//! repeat the service's code.
+
+mod support;
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+use parry3d_f64::query;
+use parry3d_f64::shape::{Ball, Cylinder, Segment};
+use serde_json::{json, Value};
+use support::{engine_scene, example_value, TestServer};
+use viapoint::core::skeleton::builtin_spec;
+
+// ---------------------------------------------------------------------------
+// An independent figure: forward kinematics from the skeleton's JSON
+// ---------------------------------------------------------------------------
+
+struct Joint {
+    name: String,
+    parent: Option<usize>,
+    offset: Vector3<f64>,
+    axes: Vec<Unit<Vector3<f64>>>,
+}
+
+struct Limb {
+    joint: usize,
+    start: Point3<f64>,
+    end: Point3<f64>,
+    radius: f64,
+}
+
+/// The built-in figure, read from its JSON; `arm` are the arm limbs (the
+/// ones checked against obstacles).
+struct Figure {
+    joints: Vec<Joint>,
+    limbs: Vec<Limb>,
+    arm: Vec<usize>,
+}
+
+impl Figure {
+    fn builtin() -> Self {
+        let spec = serde_json::to_value(builtin_spec("adult-50th").unwrap()).unwrap();
+        let names: Vec<String> =
+            spec["joints"].as_array().unwrap().iter().map(|j| j["name"].as_str().unwrap().into()).collect();
+        let v3 = |v: &Value| Vector3::new(f(&v[0]), f(&v[1]), f(&v[2]));
+        let joints = spec["joints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| Joint {
+                name: j["name"].as_str().unwrap().into(),
+                parent: j["parent"].as_str().map(|p| names.iter().position(|n| n == p).unwrap()),
+                offset: v3(&j["offset"]),
+                axes: j["dofs"].as_array().into_iter().flatten().map(|d| Unit::new_normalize(v3(&d["axis"]))).collect(),
+            })
+            .collect();
+        let limb_names: Vec<&str> =
+            spec["limbs"].as_array().unwrap().iter().map(|l| l["name"].as_str().unwrap()).collect();
+        let limbs = spec["limbs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| Limb {
+                joint: names.iter().position(|n| n == l["joint"].as_str().unwrap()).unwrap(),
+                start: Point3::from(v3(&l["start"])),
+                end: Point3::from(v3(&l["end"])),
+                radius: f(&l["radius"]),
+            })
+            .collect();
+        let arm = spec["arms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|a| ["upper", "lower", "hand"].map(|k| a[k].as_str().unwrap().to_string()))
+            .map(|n| limb_names.iter().position(|l| *l == n).unwrap())
+            .collect();
+        Figure { joints, limbs, arm }
+    }
+
+    /// Local rotations from a pose object `{joint: [degrees]}` (joints
+    /// missing are at rest): each DOF's rotation in declared order.
+    fn rotations_of(&self, pose: &Value) -> Vec<UnitQuaternion<f64>> {
+        self.joints
+            .iter()
+            .map(|j| match pose.get(&j.name) {
+                None => UnitQuaternion::identity(),
+                Some(a) => j.axes.iter().zip(a.as_array().unwrap()).fold(UnitQuaternion::identity(), |r, (ax, q)| {
+                    r * UnitQuaternion::from_axis_angle(ax, f(q).to_radians())
+                }),
+            })
+            .collect()
+    }
+
+    /// World frame of every joint: `parent · Translate(offset) · R`, the
+    /// root's parent being `root`.
+    fn world(&self, root: &Isometry3<f64>, local: &[UnitQuaternion<f64>]) -> Vec<Isometry3<f64>> {
+        let mut out: Vec<Isometry3<f64>> = Vec::with_capacity(self.joints.len());
+        for (j, joint) in self.joints.iter().enumerate() {
+            // Parents come first in the built-in figure's JSON.
+            let parent = joint.parent.map_or(*root, |p| out[p]);
+            out.push(parent * Translation3::from(joint.offset) * local[j]);
+        }
+        out
+    }
+
+    /// The smallest signed gap between an arm limb and an obstacle (in
+    /// glTF metres, as the JSON gives it) at these joint frames.
+    fn gap(&self, frames: &[Isometry3<f64>], obstacles: &[Value]) -> f64 {
+        let mut best = f64::INFINITY;
+        for &l in &self.arm {
+            let limb = &self.limbs[l];
+            let seg = Segment::new(frames[limb.joint] * limb.start, frames[limb.joint] * limb.end);
+            for o in obstacles {
+                let iso = Isometry3::from_parts(
+                    Translation3::from(Vector3::new(f(&o["position"][0]), f(&o["position"][1]), f(&o["position"][2]))),
+                    o.get("rotation").map_or(UnitQuaternion::identity(), quaternion),
+                );
+                let s = &o["shape"];
+                let d = match s["type"].as_str().unwrap() {
+                    "cylinder" => query::distance(
+                        &iso,
+                        &Cylinder::new(f(&s["half_height"]), f(&s["radius"])),
+                        &Isometry3::identity(),
+                        &seg,
+                    ),
+                    "sphere" => query::distance(&iso, &Ball::new(f(&s["radius"])), &Isometry3::identity(), &seg),
+                    other => panic!("shape {other}"),
+                }
+                .unwrap();
+                best = best.min(d - limb.radius);
+            }
+        }
+        best
+    }
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("a number: {v}"))
+}
+
+fn quaternion(q: &Value) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(f(&q[3]), f(&q[0]), f(&q[1]), f(&q[2])))
+}
+
+fn root(r: &Value) -> Isometry3<f64> {
+    let p = &r["position"];
+    Isometry3::from_parts(
+        Translation3::new(f(&p[0]), f(&p[1]), f(&p[2])),
+        r.get("rotation").map_or(UnitQuaternion::identity(), quaternion),
+    )
+}
+
+/// Position linear, rotation by nalgebra's own slerp.
+fn lerp_root(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
+    let p = a.translation.vector.lerp(&b.translation.vector, s);
+    Isometry3::from_parts(Translation3::from(p), a.rotation.try_slerp(&b.rotation, s, 1e-12).unwrap_or(a.rotation))
+}
+
+/// Unoptimised builds on a busy machine plan slowly: no deadline should cut
+/// these plans short, or they would answer `unresolved` for the wrong reason.
+const SLOW_OK: &[&str] = &["--deadline-ms", "600000"];
+
+async fn plan(s: &TestServer, req: &Value) -> Value {
+    let res = s.post_json("/v1/plan", req).await;
+    let status = res.status();
+    let body: Value = res.json().await.unwrap();
+    assert_eq!(status, 200, "{body}");
+    body
+}
+
+// ---------------------------------------------------------------------------
+// The conventions, written out independently: glTF → client
+// ---------------------------------------------------------------------------
+
+#[derive(Clone, Copy, Debug)]
+enum Conv {
+    Unity,
+    Unreal,
+}
+
+impl Conv {
+    fn name(self) -> &'static str {
+        match self {
+            Conv::Unity => "unity",
+            Conv::Unreal => "unreal",
+        }
+    }
+
+    /// Unity mirrors X; Unreal is X forward (glTF Z), Y right (−glTF X), Z up (glTF Y), in cm.
+    fn point(self, p: [f64; 3]) -> [f64; 3] {
+        match self {
+            Conv::Unity => [-p[0], p[1], p[2]],
+            Conv::Unreal => [100.0 * p[2], -100.0 * p[0], 100.0 * p[1]],
+        }
+    }
+
+    fn point_back(self, p: [f64; 3]) -> [f64; 3] {
+        match self {
+            Conv::Unity => [-p[0], p[1], p[2]],
+            Conv::Unreal => [-p[1] / 100.0, p[2] / 100.0, p[0] / 100.0],
+        }
+    }
+
+    /// R' = A R Aᵀ: the vector part turns as a pseudo-vector (det A = −1).
+    fn quat(self, q: [f64; 4]) -> [f64; 4] {
+        match self {
+            Conv::Unity => [q[0], -q[1], -q[2], q[3]],
+            Conv::Unreal => [-q[2], q[0], -q[1], q[3]],
+        }
+    }
+
+    fn quat_back(self, q: [f64; 4]) -> [f64; 4] {
+        match self {
+            Conv::Unity => [q[0], -q[1], -q[2], q[3]],
+            Conv::Unreal => [q[1], -q[2], -q[0], q[3]],
+        }
+    }
+
+    fn length(self, x: f64) -> f64 {
+        match self {
+            Conv::Unity => x,
+            Conv::Unreal => 100.0 * x,
+        }
+    }
+
+    fn request(self, gltf: &Value) -> Value {
+        let mut r = gltf.clone();
+        r["convention"] = json!(self.name());
+        for k in r["keyframes"].as_array_mut().unwrap() {
+            if let Some(root) = k.get_mut("root") {
+                root["position"] = json!(self.point(arr3(&root["position"])));
+                if let Some(q) = root.get("rotation").cloned() {
+                    root["rotation"] = json!(self.quat(arr4(&q)));
+                }
+            }
+        }
+        for o in r["obstacles"].as_array_mut().unwrap() {
+            o["position"] = json!(self.point(arr3(&o["position"])));
+            if let Some(q) = o.get("rotation").cloned() {
+                o["rotation"] = json!(self.quat(arr4(&q)));
+            }
+            let s = o["shape"].as_object_mut().unwrap();
+            for k in ["radius", "half_height"] {
+                if let Some(v) = s.get_mut(k) {
+                    *v = json!(self.length(f(v)));
+                }
+            }
+        }
+        if let Some(o) = r.get_mut("options") {
+            for k in ["clearance", "proximity"] {
+                if let Some(v) = o.get_mut(k) {
+                    *v = json!(self.length(f(v)));
+                }
+            }
+        }
+        r
+    }
+}
+
+fn arr3(v: &Value) -> [f64; 3] {
+    [f(&v[0]), f(&v[1]), f(&v[2])]
+}
+
+fn arr4(v: &Value) -> [f64; 4] {
+    [f(&v[0]), f(&v[1]), f(&v[2]), f(&v[3])]
+}
+
+fn close(a: f64, b: f64, tol: f64, what: &str) {
+    assert!((a - b).abs() <= tol * (1.0 + a.abs().max(b.abs())), "{what}: {a} vs {b}");
+}
+
+/// Every joint angle of two poses agrees to `tol` degrees.
+fn same_pose(a: &Value, b: &Value, tol: f64, what: &str) {
+    let (a, b) = (a.as_object().unwrap(), b.as_object().unwrap());
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "{what}");
+    for (j, x) in a {
+        for (k, (p, q)) in x.as_array().unwrap().iter().zip(b[j].as_array().unwrap()).enumerate() {
+            close(f(p), f(q), tol, &format!("{what} {j}[{k}]"));
+        }
+    }
+}
+
+/// A glTF scene moved as a whole by `iso`: the figure placed by it (at
+/// every keyframe) and every obstacle carried along.
+fn moved(scene: &Value, iso: &Isometry3<f64>) -> Value {
+    let mut r = scene.clone();
+    let q = |u: &UnitQuaternion<f64>| json!([u.i, u.j, u.k, u.w]);
+    for k in r["keyframes"].as_array_mut().unwrap() {
+        let t = iso.translation.vector;
+        k["root"] = json!({ "position": [t.x, t.y, t.z], "rotation": q(&iso.rotation) });
+    }
+    for o in r["obstacles"].as_array_mut().unwrap() {
+        let p = iso * Point3::from(arr3(&o["position"]));
+        o["position"] = json!([p.x, p.y, p.z]);
+        let rot = iso.rotation * o.get("rotation").map_or(UnitQuaternion::identity(), quaternion);
+        o["rotation"] = q(&rot);
+    }
+    r
+}
+
+// ---------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_scene_in_three_conventions_is_one_plan() {
+    let s = TestServer::start(SLOW_OK).await;
+    let placed = Isometry3::from_parts(
+        Translation3::new(2.0, 0.0, -3.0),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 30f64.to_radians()),
+    );
+    for name in ["cy_right"] {
+        let mut gltf = moved(&example_value(name), &placed);
+        gltf["options"] = json!({ "output_rate_hz": 30, "clearance": 0.006 });
+        let reference = plan(&s, &gltf).await;
+        assert_eq!(reference["status"], "collision_free", "{name}");
+        for conv in [Conv::Unity, Conv::Unreal] {
+            let what = format!("{name} in {}", conv.name());
+            let got = plan(&s, &conv.request(&gltf)).await;
+            assert_eq!(got["status"], reference["status"], "{what}");
+            assert!(got["warnings"].as_array().unwrap().is_empty(), "{what}: {}", got["warnings"]);
+            let (ka, kb) = (reference["keyframes"].as_array().unwrap(), got["keyframes"].as_array().unwrap());
+            assert_eq!(ka.len(), kb.len(), "{what}: keyframes");
+            for (a, b) in ka.iter().zip(kb) {
+                close(f(&a["time"]), f(&b["time"]), 1e-12, &what);
+                assert_eq!(a["inserted"], b["inserted"], "{what}");
+                same_pose(&a["pose"], &b["pose"], 1e-9, &what);
+                // Roots and rotations come back in the client's terms.
+                let (ra, rb) = (&a["root"], &b["root"]);
+                let back = conv.point_back(arr3(&rb["position"]));
+                for c in 0..3 {
+                    close(f(&ra["position"][c]), back[c], 1e-12, &format!("{what} root"));
+                }
+                let qa = quaternion(&ra["rotation"]);
+                let qb = quaternion(&json!(conv.quat_back(arr4(&rb["rotation"]))));
+                assert!(qa.angle_to(&qb) < 1e-7, "{what}: root rotation");
+            }
+            let (ca, cb) = (reference["corrections"].as_array().unwrap(), got["corrections"].as_array().unwrap());
+            assert_eq!(ca.len(), cb.len(), "{what}: corrections");
+            for (a, b) in ca.iter().zip(cb) {
+                assert_eq!((&a["limb"], &a["obstacle"], &a["selected"]), (&b["limb"], &b["obstacle"], &b["selected"]));
+                for (x, y) in a["candidates"].as_array().unwrap().iter().zip(b["candidates"].as_array().unwrap()) {
+                    close(conv.length(f(&x["distance"])), f(&y["distance"]), 1e-9, &format!("{what} distance"));
+                }
+            }
+            let (fa, fb) = (reference["frames"].as_array().unwrap(), got["frames"].as_array().unwrap());
+            assert_eq!(fa.len(), fb.len(), "{what}: frames");
+            for (a, b) in fa.iter().zip(fb) {
+                same_pose(&a["pose"], &b["pose"], 1e-9, &what);
+                for (j, q) in a["rotations"].as_object().unwrap() {
+                    let back = quaternion(&json!(conv.quat_back(arr4(&b["rotations"][j]))));
+                    assert!(quaternion(q).angle_to(&back) < 1e-7, "{what}: {j} at {}", a["time"]);
+                }
+            }
+        }
+    }
+    s.shutdown().await;
+}
+
+#[test]
+fn a_rigid_motion_of_the_whole_scene_changes_no_angle() {
+    let engine = viapoint::api::Engine::default();
+    let answer =
+        |req: &Value| serde_json::to_value(engine.plan_bytes(&serde_json::to_vec(req).unwrap()).unwrap()).unwrap();
+    let base = example_value("cy_right");
+    let reference = answer(&base);
+    for (axis, angle, t) in
+        [(Vector3::y(), 0.8, [3.0, 0.0, -7.0]), (Vector3::new(1.0, 2.0, 0.5), 1.1, [3.0, -1.5, 7.25])]
+    {
+        let iso = Isometry3::from_parts(
+            Translation3::from(Vector3::from(t)),
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), angle),
+        );
+        let got = answer(&moved(&base, &iso));
+        assert_eq!(got["status"], "collision_free");
+        let (ka, kb) = (reference["keyframes"].as_array().unwrap(), got["keyframes"].as_array().unwrap());
+        assert_eq!(ka.len(), kb.len());
+        for (a, b) in ka.iter().zip(kb) {
+            close(f(&a["time"]), f(&b["time"]), 1e-12, "time");
+            same_pose(&a["pose"], &b["pose"], 1e-6, &format!("turned {angle} rad about {axis:?}"));
+        }
+        // The inserted keyframe stands where the figure was put.
+        let inserted = kb.iter().find(|k| k["inserted"] == true).unwrap();
+        let r = root(&inserted["root"]);
+        assert!((r.translation.vector - iso.translation.vector).norm() < 1e-12);
+        assert!(r.rotation.angle_to(&iso.rotation) < 1e-7);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_walking_root_is_a_collision_and_its_correction_holds_in_world_time() {
+    let s = TestServer::start(SLOW_OK).await;
+    // The arm held still, forward; the figure walks 0.7 m to its right and
+    // turns 15°: only its root carries the hand into the ball.
+    let pose = json!({ "r_shoulder": [50, 10, 0], "r_elbow": [60, 0] });
+    let req = json!({
+        "keyframes": [
+            { "time": 0, "pose": pose, "root": { "position": [0.4, 0, 0] } },
+            { "time": 1.2, "pose": pose, "root": { "position": [-0.3, 0, 0], "rotation": [0, 0.1305261922200516, 0, 0.9914448613738104] } }
+        ],
+        "obstacles": [{ "id": "ball", "shape": { "type": "sphere", "radius": 0.05 }, "position": [0.0, 1.2, 0.5] }],
+        "options": { "include_candidates": false }
+    });
+    let answer = plan(&s, &req).await;
+    assert_eq!(answer["status"], "collision_free", "{answer}");
+    let keys = answer["keyframes"].as_array().unwrap();
+    assert!(keys.len() > 2, "a via point was needed: {answer}");
+    let fig = Figure::builtin();
+    let obstacles = req["obstacles"].as_array().unwrap().clone();
+    // The motion as the contract defines it, computed here: the joints'
+    // clamped spline through the answer's keyframes (viapoint's own Spline,
+    // pinned by its tests), the root linear and slerped between the input
+    // keyframes (nalgebra's slerp), forward kinematics from the JSON.
+    let sk = viapoint::core::skeleton::builtin("adult-50th").unwrap();
+    let full = |p: &Value| -> Vec<f64> {
+        let mut q = vec![0.0; sk.dof_count];
+        for (name, a) in p.as_object().unwrap() {
+            let j = &sk.joints[sk.joint_index(name).unwrap()];
+            for (k, x) in a.as_array().unwrap().iter().enumerate() {
+                q[j.first_dof + k] = f(x);
+            }
+        }
+        q
+    };
+    let gap_over = |keys: &[Value]| {
+        let times: Vec<f64> = keys.iter().map(|k| f(&k["time"])).collect();
+        let poses: Vec<Vec<f64>> = keys.iter().map(|k| full(&k["pose"])).collect();
+        let refs: Vec<&[f64]> = poses.iter().map(|p| p.as_slice()).collect();
+        let spline = viapoint::core::spline::Spline::interpolate(&times, &refs);
+        let (r0, r1) = (root(&req["keyframes"][0]["root"]), root(&req["keyframes"][1]["root"]));
+        let mut best = f64::INFINITY;
+        for i in 0..=2400 {
+            let t = 1.2 * i as f64 / 2400.0;
+            let q = spline.eval(t);
+            let mut pose = serde_json::Map::new();
+            for j in &sk.joints {
+                pose.insert(j.name.clone(), json!(q[j.first_dof..j.first_dof + j.dofs.len()]));
+            }
+            let frames = fig.world(&lerp_root(&r0, &r1, t / 1.2), &fig.rotations_of(&Value::Object(pose)));
+            best = best.min(fig.gap(&frames, &obstacles));
+        }
+        best
+    };
+    let input: Vec<Value> = req["keyframes"].as_array().unwrap().clone();
+    assert!(gap_over(&input) < 0.0, "the uncorrected walk goes through the ball");
+    let corrected = gap_over(keys);
+    assert!(corrected >= 0.005 - 1e-9, "the corrected walk keeps the clearance: {corrected}");
+    // Inserted keyframes stand on the root's straight path.
+    for k in keys.iter().filter(|k| k["inserted"] == true) {
+        let s = f(&k["time"]) / 1.2;
+        let expect = lerp_root(&root(&req["keyframes"][0]["root"]), &root(&req["keyframes"][1]["root"]), s);
+        let got = root(&k["root"]);
+        assert!((got.translation.vector - expect.translation.vector).norm() < 1e-12);
+        assert!(got.rotation.angle_to(&expect.rotation) < 1e-7);
+    }
+    s.shutdown().await;
+}
+
+/// The smallest gap (glTF metres) over `steps` points of every interval
+/// between consecutive `frames`, played back linearly (angles) or by slerp
+/// (the answer's own rotations), the root linearly and slerped.
+fn playback_gap(fig: &Figure, frames: &[Value], obstacles: &[Value], slerp: bool, steps: usize) -> f64 {
+    let mut best = f64::INFINITY;
+    for w in frames.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let root_of = |fr: &Value| fr.get("root").map_or(Isometry3::identity(), root);
+        let (ra, rb) = (root_of(a), root_of(b));
+        for i in 0..=steps {
+            let s = i as f64 / steps as f64;
+            let local: Vec<UnitQuaternion<f64>> = if slerp {
+                fig.joints
+                    .iter()
+                    .map(|j| match (a["rotations"].get(&j.name), b["rotations"].get(&j.name)) {
+                        (Some(qa), Some(qb)) => {
+                            quaternion(qa).try_slerp(&quaternion(qb), s, 1e-12).unwrap_or(quaternion(qa))
+                        }
+                        _ => UnitQuaternion::identity(),
+                    })
+                    .collect()
+            } else {
+                let mut pose = serde_json::Map::new();
+                for (j, x) in a["pose"].as_object().unwrap() {
+                    let y = b["pose"][j].as_array().unwrap();
+                    let v: Vec<f64> =
+                        x.as_array().unwrap().iter().zip(y).map(|(p, q)| f(p) + (f(q) - f(p)) * s).collect();
+                    pose.insert(j.clone(), json!(v));
+                }
+                fig.rotations_of(&Value::Object(pose))
+            };
+            best = best.min(fig.gap(&fig.world(&lerp_root(&ra, &rb, s), &local), obstacles));
+        }
+    }
+    best
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn baked_frames_keep_the_clearance_as_engines_play_them() {
+    let s = TestServer::start(SLOW_OK).await;
+    let fig = Figure::builtin();
+    let mut req = example_value("cy_right");
+    let obstacles = req["obstacles"].as_array().unwrap().clone();
+    // The complaint: the three keys of the answer, played linearly
+    // as an engine plays keys, put the hand inside the cylinder.
+    let keys_only = plan(&s, &req).await;
+    let mut keys: Vec<Value> = keys_only["keyframes"].as_array().unwrap().clone();
+    for k in &mut keys {
+        // Input keyframes echo only the joints they gave; the others are at rest.
+        let mut full = serde_json::Map::new();
+        for j in &fig.joints {
+            full.insert(j.name.clone(), k["pose"].get(&j.name).cloned().unwrap_or(json!(vec![0.0; j.axes.len()])));
+        }
+        k["pose"] = Value::Object(full);
+    }
+    let keys_gap = playback_gap(&fig, &keys, &obstacles, false, 200);
+    assert!(keys_gap < 0.0, "the keys alone, played linearly, cut into Cy: {keys_gap}");
+
+    for rate in [30.0, 90.0, 4.0] {
+        req["options"] = json!({ "output_rate_hz": rate, "include_candidates": false });
+        let answer = plan(&s, &req).await;
+        assert_eq!(answer["status"], "collision_free");
+        let frames = answer["frames"].as_array().unwrap();
+        let extra = frames.iter().filter(|fr| fr.get("extra") == Some(&json!(true))).count();
+        let grid = (rate as usize) + 1;
+        assert_eq!(frames.len(), grid + extra, "{rate} Hz");
+        assert!(answer["warnings"].as_array().unwrap().is_empty(), "{rate} Hz: {}", answer["warnings"]);
+        for (k, fr) in frames.iter().filter(|fr| fr.get("extra").is_none()).enumerate() {
+            close(f(&fr["time"]), k as f64 / rate, 1e-12, "the grid");
+        }
+        for slerp in [false, true] {
+            let gap = playback_gap(&fig, frames, &obstacles, slerp, 40);
+            assert!(gap >= 0.005 - 1e-9, "{rate} Hz, slerp {slerp}: {gap}");
+        }
+        if rate == 4.0 {
+            // Four frames a second cannot follow the swing round Cy: extra frames do.
+            assert!(extra > 0, "4 Hz needs extra frames");
+            let grid_only: Vec<Value> = frames.iter().filter(|fr| fr.get("extra").is_none()).cloned().collect();
+            let without = playback_gap(&fig, &grid_only, &obstacles, false, 40);
+            assert!(without < 0.005, "without them the chords cut closer: {without}");
+        }
+    }
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn thirty_seconds_at_ninety_hertz_are_baked() {
+    let s = TestServer::start(SLOW_OK).await;
+    let req = json!({
+        "keyframes": [
+            { "time": 0, "pose": { "r_shoulder": [0, 10, 0] } },
+            { "time": 30, "pose": { "r_shoulder": [60, 10, 0] } }
+        ],
+        "options": { "output_rate_hz": 90 }
+    });
+    let answer = plan(&s, &req).await;
+    let frames = answer["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 2701);
+    assert_eq!(f(&frames[2700]["time"]), 30.0);
+    // A frame's rotation is its angles': flexion about −X by 0°…60°.
+    let mid = &frames[1350];
+    let flex = f(&mid["pose"]["r_shoulder"][0]);
+    assert!((flex - 30.0).abs() < 1e-9, "smoothstep midway: {flex}");
+    let expect = UnitQuaternion::from_axis_angle(&-Vector3::x_axis(), flex.to_radians())
+        * UnitQuaternion::from_axis_angle(&-Vector3::z_axis(), 10f64.to_radians());
+    assert!(quaternion(&mid["rotations"]["r_shoulder"]).angle_to(&expect) < 1e-7);
+    // Past the output limit: a 422 that names it.
+    let s2 = TestServer::start(&["--max-output-frames", "2000", "--deadline-ms", "600000"]).await;
+    let res = s2.post_json("/v1/plan", &req).await;
+    assert_eq!(res.status(), 422);
+    let p: Value = res.json().await.unwrap();
+    assert_eq!(p["errors"][0]["path"], "options.output_rate_hz");
+    s2.shutdown().await;
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scene_in_the_wrong_unit_is_warned_about() {
+    let s = TestServer::start(SLOW_OK).await;
+    let base = example_value("cy_right");
+    let suspect = |p: &Value| p["warnings"].as_array().unwrap().iter().find(|w| w["kind"] == "units_suspect").cloned();
+    // Centimetres sent as metres (the default convention) used to come back
+    // collision_free in silence.
+    let mut cm = base.clone();
+    for o in cm["obstacles"].as_array_mut().unwrap() {
+        o["position"] = json!(arr3(&o["position"]).map(|x| 100.0 * x));
+        o["shape"]["radius"] = json!(100.0 * f(&o["shape"]["radius"]));
+        o["shape"]["half_height"] = json!(100.0 * f(&o["shape"]["half_height"]));
+    }
+    let w = suspect(&plan(&s, &cm).await).expect("centimetres under gltf are suspect");
+    assert_eq!((&w["obstacle"], f(&w["factor"])), (&json!("Cy"), 0.01));
+    assert!(w["message"].as_str().unwrap().contains("\"convention\": \"unreal\""), "{w}");
+    // The same numbers declared as Unreal's centimetres: no warning, and the
+    // plan the metres give.
+    let mut unreal = Conv::Unreal.request(&base);
+    let reference = plan(&s, &base).await;
+    let got = plan(&s, &unreal).await;
+    assert!(suspect(&got).is_none(), "{}", got["warnings"]);
+    assert_eq!(got["keyframes"].as_array().unwrap().len(), reference["keyframes"].as_array().unwrap().len());
+    // Metres declared as Unreal's centimetres: every obstacle under 5 cm.
+    unreal["obstacles"] = base["obstacles"].clone();
+    let w = suspect(&plan(&s, &unreal).await).expect("metres under unreal are suspect");
+    assert_eq!(f(&w["factor"]), 100.0);
+    // A scene in metres within reach: silent.
+    assert!(suspect(&reference).is_none());
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_engine_scene_answers_in_unreal_terms() {
+    let s = TestServer::start(SLOW_OK).await;
+    let answer = plan(&s, &engine_scene()).await;
+    assert_eq!(answer["status"], "collision_free", "{answer}");
+    let w = &answer["warnings"][0];
+    assert_eq!(
+        (&w["kind"], &w["keyframe"], &w["angle"], &w["limit"]),
+        (&json!("clamped_to_limits"), &json!(0), &json!(-5.0), &json!(0.0))
+    );
+    assert_eq!(answer["keyframes"][0]["pose"]["r_elbow"], json!([0.0, 0.0]), "echoed clamped");
+    // Frames carry Unreal roots (centimetres, Z up): the last is the last keyframe's.
+    let frames = answer["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 31);
+    let last = &frames[30]["root"];
+    assert_eq!(arr3(&last["position"]), [2.0, -5.0, 0.0]);
+    let q = quaternion(&last["rotation"]);
+    assert!(q.angle_to(&UnitQuaternion::from_axis_angle(&-Vector3::z_axis(), 5f64.to_radians())) < 1e-7);
+    // Halfway, linearly: (1, −2.5, 0) cm.
+    let mid = &frames[15];
+    let p = arr3(&mid["root"]["position"]);
+    for (a, b) in p.iter().zip([1.0, -2.5, 0.0]) {
+        close(*a, b, 1e-12, "halfway root");
+    }
+    s.shutdown().await;
+}
