@@ -122,6 +122,27 @@ paths:
                     max_keyframes_inserted: 4
                     include_candidates: false
                     deadline_ms: 2000
+              engine:
+                summary: As a game engine sends it — Unreal axes and centimetres, the figure walking and turning, an angle clamped, frames baked at 30 Hz
+                value:
+                  convention: unreal
+                  keyframes:
+                    - time: 0
+                      pose: { r_shoulder: [0, 10, 0], r_elbow: [-5, 0] }
+                      root: { position: [0, 0, 0] }
+                    - time: 1
+                      pose: { r_shoulder: [80, 10, 0], r_elbow: [30, 0] }
+                      root: { position: [2, -5, 0], rotation: [0, 0, -0.043619387365336, 0.999048221581858] }
+                  obstacles:
+                    - id: Cy
+                      shape: { type: cylinder, radius: 4, half_height: 20 }
+                      position: [45, 30, 100]
+                  options:
+                    max_keyframes_inserted: 2
+                    clamp_to_limits: true
+                    output_rate_hz: 30
+                    clearance: 0.5
+                    include_candidates: false
       responses:
         '200':
           description: The plan (also when `status` is `unresolved`).
@@ -698,6 +719,7 @@ components:
         unresolved: []
         warnings:
           - kind: limit_overshoot
+            message: "the interpolated motion leaves the limits [-60, 180]° of r_shoulder.flexion between the keyframes at 0.5263157894736842 s and 1 s, reaching -62.520°"
             joint: r_shoulder
             dof: flexion
             interval: [0.5263157894736842, 1.0]
@@ -739,13 +761,13 @@ components:
   schemas:
     # ----------------------------------------------------------------- basics
     Vec3:
-      description: A point or vector, metres unless said otherwise.
+      description: A point or vector, metres (centimetres under the `unreal` convention) unless said otherwise.
       type: array
       items: { type: number }
       minItems: 3
       maxItems: 3
     Quaternion:
-      description: A rotation as a unit quaternion `[x, y, z, w]`, dimensionless; normalised on input when its norm is within 1% of 1, otherwise rejected.
+      description: A rotation as a unit quaternion `[x, y, z, w]`, dimensionless, in the request's convention; normalised on input when its norm is within 1% of 1, otherwise rejected.
       type: array
       items: { type: number }
       minItems: 4
@@ -781,6 +803,18 @@ components:
       additionalProperties: false
       required: [keyframes]
       properties:
+        convention:
+          description: |
+            The axes and length unit of every world-space number of the
+            request and its answer (obstacles, roots, `clearance`,
+            `proximity`, distances, rotations): `gltf` — right-handed, +Y
+            up, the figure faces +Z, metres; `unity` — left-handed, +Y up,
+            the figure faces +Z (its left is −X), metres; `unreal` —
+            left-handed, +Z up, the figure faces +X (its left is −Y),
+            centimetres. Joint angles and an inline skeleton are not
+            converted (a skeleton is always glTF axes and metres).
+          enum: [gltf, unity, unreal]
+          default: gltf
         skeleton:
           description: A built-in skeleton's name (see `GET /v1/skeletons`) or a full skeleton; `adult-50th` when absent.
           oneOf:
@@ -810,6 +844,42 @@ components:
           type: number
         pose:
           $ref: '#/components/schemas/Pose'
+        root:
+          $ref: '#/components/schemas/Root'
+    Root:
+      description: |
+        The figure's root transform: where its own frame (the root joint's
+        parent frame) stands in the world and how it is turned, in the
+        request's convention. Every keyframe has one or none has (the
+        figure then stands at the world origin); between keyframes the
+        position moves linearly and the rotation by slerp.
+      type: object
+      additionalProperties: false
+      required: [position]
+      properties:
+        position:
+          description: World position, metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
+        rotation:
+          description: Orientation, a unit quaternion; identity when absent.
+          $ref: '#/components/schemas/Quaternion'
+    RootOut:
+      description: The figure's root transform in an answer, in the request's convention.
+      type: object
+      additionalProperties: false
+      required: [position, rotation]
+      properties:
+        position:
+          description: World position, metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
+        rotation:
+          description: Orientation, a unit quaternion.
+          $ref: '#/components/schemas/Quaternion'
+    Rotations:
+      description: Local rotation of each joint relative to its parent (the product of its DOF rotations), a unit quaternion `[x, y, z, w]` per joint, in the request's convention.
+      type: object
+      additionalProperties:
+        $ref: '#/components/schemas/Quaternion'
     Obstacle:
       type: object
       additionalProperties: false
@@ -821,16 +891,16 @@ components:
         shape:
           $ref: '#/components/schemas/Shape'
         position:
-          description: The shape's local origin in the world frame, metres.
+          description: The shape's local origin in the world frame, metres (centimetres under `unreal`).
           $ref: '#/components/schemas/Vec3'
         rotation:
           description: Orientation of the local frame, a unit quaternion; identity when absent.
           $ref: '#/components/schemas/Quaternion'
     Shape:
-      description: Obstacle geometry in its local frame; every size in metres. Collision geometry is parry3d's.
+      description: Obstacle geometry in its local frame, in the request's convention; every size in metres (centimetres under `unreal`). A cylinder's or capsule's axis is the local up axis (Y; Z under `unreal`). Collision geometry is parry3d's.
       oneOf:
         - title: cylinder
-          description: Solid cylinder along local Y, total height 2·half_height.
+          description: Solid cylinder along local up (Y; Z under `unreal`), total height 2·half_height.
           type: object
           additionalProperties: false
           required: [type, radius, half_height]
@@ -855,7 +925,7 @@ components:
               description: Half extents along local X, Y, Z, metres.
               $ref: '#/components/schemas/Vec3'
         - title: capsule
-          description: Capsule along local Y; `half_height` is that of the inner segment (as in parry).
+          description: Capsule along local up (Y; Z under `unreal`); `half_height` is that of the inner segment (as in parry).
           type: object
           additionalProperties: false
           required: [type, radius, half_height]
@@ -907,15 +977,13 @@ components:
           minimum: 2
           default: 20
         clearance:
-          description: Metres a limb must stay away from an obstacle (0 to 1).
+          description: Metres a limb must stay away from an obstacle (0 to 1; centimetres, 0 to 100, under `unreal`).
           type: number
           minimum: 0
-          maximum: 1
           default: 0.005
         proximity:
-          description: Metres; a candidate's task extremity must pass within this distance of the obstacle (above `clearance`, at most 2).
+          description: Metres (centimetres under `unreal`); a candidate's task extremity must pass within this distance of the obstacle (above `clearance`, at most 2 m).
           type: number
-          maximum: 2
           default: 0.1
         divergence_limit_deg:
           description: Degrees (0 to 90); accept the first valid candidate at or under it. Absent = the most stable candidate, as in the paper.
@@ -949,6 +1017,22 @@ components:
           description: Include every candidate weighed in each correction.
           type: boolean
           default: true
+        output_rate_hz:
+          description: |
+            Frames per second (above 0, at most 1000) at which the answer's
+            `frames` bake the final motion, each with every joint's local
+            rotation, checked to keep `clearance` when played back with
+            linear interpolation of the angles or slerp of the rotations
+            (extra frames are inserted where needed; docs/contract.md §7).
+            At most `--max-output-frames` frames (20000 by default),
+            separate from `frames`. Absent — no baking.
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1000
+        clamp_to_limits:
+          description: Clamp input angles beyond a DOF's limits to the limit, each with a `clamped_to_limits` warning, instead of rejecting the request (422).
+          type: boolean
+          default: false
     BatchRequest:
       type: object
       additionalProperties: false
@@ -1111,7 +1195,7 @@ components:
           type: array
           items: { $ref: '#/components/schemas/Warning' }
         frames:
-          description: Sampled frames of the final animation; only with `include_frames`.
+          description: The final motion baked at `output_rate_hz` (with rotations, and any extra frames); without it, the detection samples when `include_frames` is set; absent otherwise.
           type: array
           items: { $ref: '#/components/schemas/Frame' }
         stats:
@@ -1125,6 +1209,12 @@ components:
         pose: { $ref: '#/components/schemas/Pose' }
         inserted: { type: boolean, description: Whether the planner inserted it (a via point). }
         correction: { type: integer, minimum: 0, description: 'Index into `corrections` of the correction that made it (inserted keyframes only).' }
+        root:
+          description: The figure's root transform when the request placed it — as given for an input keyframe, interpolated for an inserted one.
+          $ref: '#/components/schemas/RootOut'
+        rotations:
+          description: Local rotation of each joint of `pose` (with `output_rate_hz`).
+          $ref: '#/components/schemas/Rotations'
     Correction:
       description: One correction — the dominant collision and the candidates weighed for it.
       type: object
@@ -1173,7 +1263,7 @@ components:
               items: { type: number }
               minItems: 3
               maxItems: 3
-        distance: { type: number, description: 'Signed distance of the task limb to the obstacle, metres (negative = penetration).' }
+        distance: { type: number, description: 'Signed distance of the task limb to the obstacle, metres (centimetres under `unreal`; negative = penetration).' }
     Unresolved:
       type: object
       additionalProperties: false
@@ -1193,15 +1283,58 @@ components:
             `deadline`: the compute deadline passed.
           enum: [no_valid_candidate, keyframe_collides, not_correctable, limit_reached, deadline]
     Warning:
-      type: object
-      additionalProperties: false
-      required: [kind, joint, dof, interval, angle]
-      properties:
-        kind: { const: limit_overshoot }
-        joint: { type: string }
-        dof: { type: string }
-        interval: { $ref: '#/components/schemas/Interval' }
-        angle: { type: number, description: 'Worst angle reached, degrees.' }
+      description: Something an animator or integrator must know; `message` says it for a person, the other fields per `kind`.
+      oneOf:
+        - title: limit_overshoot
+          description: The interpolated motion leaves a DOF's limits between two keyframes.
+          type: object
+          additionalProperties: false
+          required: [kind, message, joint, dof, interval, angle]
+          properties:
+            kind: { const: limit_overshoot }
+            message: { type: string }
+            joint: { type: string }
+            dof: { type: string }
+            interval: { $ref: '#/components/schemas/Interval' }
+            angle: { type: number, description: 'Worst angle reached, degrees.' }
+        - title: clamped_to_limits
+          description: An input angle beyond its DOF's limits was clamped (`clamp_to_limits`).
+          type: object
+          additionalProperties: false
+          required: [kind, message, keyframe, joint, dof, angle, limit]
+          properties:
+            kind: { const: clamped_to_limits }
+            message: { type: string }
+            keyframe: { type: integer, minimum: 0, description: Index of the input keyframe. }
+            joint: { type: string }
+            dof: { type: string }
+            angle: { type: number, description: 'The angle given, degrees.' }
+            limit: { type: number, description: 'The limit used instead, degrees.' }
+        - title: units_suspect
+          description: No obstacle is within the arms' reach but one would be in the other unit, or (under `unreal`) every obstacle is under 5 cm across.
+          type: object
+          additionalProperties: false
+          required: [kind, message, obstacle, factor]
+          properties:
+            kind: { const: units_suspect }
+            message: { type: string }
+            obstacle: { type: string }
+            factor: { type: number, description: 'Dimensionless ratio: what one of the request''s length units would have to be, in the convention''s unit (0.01 under a metres convention, 100 under `unreal`).' }
+        - title: playback_clearance
+          description: Baked frames played back with `interpolation` are not certified to keep `clearance` between two frames, even with extra frames (or, without `limb`, the deadline stopped the check).
+          type: object
+          additionalProperties: false
+          required: [kind, message, interpolation, interval]
+          properties:
+            kind: { const: playback_clearance }
+            message: { type: string }
+            interpolation: { enum: [linear, slerp] }
+            interval: { $ref: '#/components/schemas/Interval' }
+            limb: { type: string }
+            obstacle: { type: string, description: Obstacle id or body limb. }
+            distance: { type: number, description: 'Smallest signed distance found, metres (centimetres under `unreal`).' }
+      discriminator:
+        propertyName: kind
     Frame:
       type: object
       additionalProperties: false
@@ -1209,6 +1342,15 @@ components:
       properties:
         time: { type: number, description: Seconds. }
         pose: { $ref: '#/components/schemas/Pose' }
+        rotations:
+          description: Local rotation of every joint with DOFs (baked frames).
+          $ref: '#/components/schemas/Rotations'
+        root:
+          description: The figure's root transform, when the request placed it.
+          $ref: '#/components/schemas/RootOut'
+        extra:
+          description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames.
+          const: true
     Stats:
       type: object
       additionalProperties: false

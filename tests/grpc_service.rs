@@ -10,8 +10,8 @@ use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Duration;
 use support::{
-    example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan, until_busy,
-    zero_elapsed_value, TestServer,
+    engine_scene, example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan,
+    until_busy, zero_elapsed_value, TestServer,
 };
 use tonic::transport::Channel;
 use tonic::{Code, Request};
@@ -353,6 +353,28 @@ async fn every_example_plans_over_grpc_as_over_json() {
     for (i, r) in batch.results.iter().enumerate() {
         let Some(proto::batch_result::Result::Plan(p)) = &r.result else { panic!("item {i}: {r:?}") };
         assert_eq!(normalised(&proto_plan_json(p)), normalised(&http["results"][i]["plan"]), "batch item {i}");
+    }
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn engine_fields_plan_over_grpc_as_over_json() {
+    // Unreal's convention, roots, a clamped angle and frames baked at 30 Hz
+    // (and at 4 Hz, with extra frames): every new field both ways. No
+    // deadline, so that a slow machine cannot make the two answers differ.
+    let s = TestServer::start(&["--deadline-ms", "600000"]).await;
+    let mut grpc = client(&s).await;
+    let mut sparse = engine_scene();
+    sparse["options"]["output_rate_hz"] = json!(4);
+    sparse["options"]["include_candidates"] = json!(false);
+    for req in [engine_scene(), sparse] {
+        let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+        assert_eq!(http["status"], "collision_free", "{http}");
+        assert!(http["keyframes"][0]["root"].is_object() && http["frames"][0]["rotations"].is_object());
+        let extra = http["frames"].as_array().unwrap().iter().any(|f| f["extra"] == true);
+        assert_eq!(extra, req["options"]["output_rate_hz"] == 4, "4 Hz needs an extra frame, 30 Hz none");
+        let plan = grpc.plan(plan_request(&req)).await.unwrap().into_inner();
+        assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "{}", req["options"]);
     }
     s.shutdown().await;
 }

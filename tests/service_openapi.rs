@@ -7,8 +7,8 @@ mod support;
 
 use serde_json::{json, Value};
 use support::{
-    all_example_names, example_value, expect_problem, mobility_request, raw_exchange, scene, slow_scene, until_busy,
-    TestServer,
+    all_example_names, engine_scene, example_value, expect_problem, mobility_request, raw_exchange, scene, slow_scene,
+    until_busy, TestServer,
 };
 use viapoint::service::app::ROUTES;
 use viapoint::service::handlers::OPENAPI_YAML;
@@ -207,6 +207,14 @@ async fn real_responses_validate_against_the_schemas() {
     let mut full = scene(11);
     full["options"]["include_frames"] = json!(true);
     assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &full)).await, 200);
+    // Every engine field: roots, rotations, baked frames, new warning kinds.
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &engine_scene())).await, 200);
+    let mut sparse = engine_scene();
+    sparse["options"]["output_rate_hz"] = json!(4);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &sparse)).await, 200);
+    let mut centimetres = scene(17);
+    centimetres["obstacles"][0]["position"] = json!([-30.0, 105.0, 45.0]);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &centimetres)).await, 200);
     let batch = json!({ "requests": [scene(12), { "keyframes": [] }, scene(13)] });
     assert_eq!(exchange(&spec, "/v1/plan/batch", s.json_request("/v1/plan/batch", &batch)).await, 200);
     assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &mobility_request())).await, 200);
