@@ -850,9 +850,10 @@ components:
       description: |
         The figure's root transform: where its own frame (the root joint's
         parent frame) stands in the world and how it is turned, in the
-        request's convention. Every keyframe has one or none has (the
-        figure then stands at the world origin); between keyframes the
-        position moves linearly and the rotation by slerp.
+        request's convention. In a request, every keyframe has one or none
+        has (the figure then stands at the world origin); between keyframes
+        the position moves linearly and the rotation by slerp. In an answer
+        both fields are always present.
       type: object
       additionalProperties: false
       required: [position]
@@ -862,18 +863,6 @@ components:
           $ref: '#/components/schemas/Vec3'
         rotation:
           description: Orientation, a unit quaternion; identity when absent.
-          $ref: '#/components/schemas/Quaternion'
-    RootOut:
-      description: The figure's root transform in an answer, in the request's convention.
-      type: object
-      additionalProperties: false
-      required: [position, rotation]
-      properties:
-        position:
-          description: World position, metres (centimetres under `unreal`).
-          $ref: '#/components/schemas/Vec3'
-        rotation:
-          description: Orientation, a unit quaternion.
           $ref: '#/components/schemas/Quaternion'
     Rotations:
       description: Local rotation of each joint relative to its parent (the product of its DOF rotations), a unit quaternion `[x, y, z, w]` per joint, in the request's convention.
@@ -1211,7 +1200,7 @@ components:
         correction: { type: integer, minimum: 0, description: 'Index into `corrections` of the correction that made it (inserted keyframes only).' }
         root:
           description: The figure's root transform when the request placed it — as given for an input keyframe, interpolated for an inserted one.
-          $ref: '#/components/schemas/RootOut'
+          $ref: '#/components/schemas/Root'
         rotations:
           description: Local rotation of each joint of `pose` (with `output_rate_hz`).
           $ref: '#/components/schemas/Rotations'
@@ -1347,7 +1336,7 @@ components:
           $ref: '#/components/schemas/Rotations'
         root:
           description: The figure's root transform, when the request placed it.
-          $ref: '#/components/schemas/RootOut'
+          $ref: '#/components/schemas/Root'
         extra:
           description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames.
           const: true

@@ -14,7 +14,8 @@ use viapoint::service::grpc::proto::FILE_DESCRIPTOR_SET;
 
 /// Schemas that are arrays or maps in JSON and messages (or map values) in
 /// protobuf, or HTTP-only answers with a gRPC twin of another shape.
-const NOT_MESSAGES: &[&str] = &["Vec3", "Quaternion", "Interval", "Matrix", "Pose", "Shape", "Health", "Ready"];
+const NOT_MESSAGES: &[&str] =
+    &["Vec3", "Quaternion", "Interval", "Matrix", "Pose", "Rotations", "Shape", "Health", "Ready"];
 
 struct Proto {
     messages: BTreeMap<String, DescriptorProto>,
@@ -43,6 +44,17 @@ fn openapi() -> Value {
 
 fn properties(schema: &Value) -> BTreeSet<String> {
     schema["properties"].as_object().map(|o| o.keys().cloned().collect()).unwrap_or_default()
+}
+
+/// The object schemas a schema stands for: itself, or each variant of a
+/// `oneOf` of objects (a message whose fields are set per kind, as
+/// `Warning`); `None` for anything else.
+fn object_variants(schema: &Value) -> Option<Vec<&Value>> {
+    if schema["type"] == "object" {
+        return Some(vec![schema]);
+    }
+    let variants: Vec<&Value> = schema["oneOf"].as_array()?.iter().collect();
+    variants.iter().all(|v| v["type"] == "object").then_some(variants)
 }
 
 fn fields(m: &DescriptorProto) -> BTreeSet<String> {
@@ -84,12 +96,11 @@ fn every_object_schema_is_a_message_with_the_same_fields() {
         if NOT_MESSAGES.contains(&name.as_str()) {
             continue;
         }
-        assert_eq!(
-            schema["type"], "object",
-            "{name}: not an object schema; add it to NOT_MESSAGES if it is not a message"
-        );
+        let variants = object_variants(schema)
+            .unwrap_or_else(|| panic!("{name}: not an object schema; add it to NOT_MESSAGES if it is not a message"));
         let m = pb.messages.get(name).unwrap_or_else(|| panic!("no protobuf message {name}"));
-        assert_eq!(fields(m), properties(schema), "fields of {name}");
+        let all: BTreeSet<String> = variants.iter().flat_map(|v| properties(v)).collect();
+        assert_eq!(fields(m), all, "fields of {name}");
         checked += 1;
     }
     assert!(checked >= 20, "{checked} schemas checked");
@@ -132,9 +143,20 @@ fn every_enum_has_the_same_values() {
     let mut checked = 0;
     for (name, schema) in schemas {
         let Some(m) = pb.messages.get(name) else { continue };
-        for (prop, p) in schema["properties"].as_object().into_iter().flatten() {
-            let Some(values) = openapi_enum(p) else { continue };
-            let field = m.field.iter().find(|f| f.name() == prop).unwrap();
+        if NOT_MESSAGES.contains(&name.as_str()) {
+            continue; // `Shape`: its variants are checked on their own above
+        }
+        // A property's values over every variant (a `kind` is one const per variant).
+        let mut props: BTreeMap<&String, BTreeSet<String>> = BTreeMap::new();
+        for v in object_variants(schema).into_iter().flatten() {
+            for (prop, p) in v["properties"].as_object().into_iter().flatten() {
+                if let Some(values) = openapi_enum(p) {
+                    props.entry(prop).or_default().extend(values);
+                }
+            }
+        }
+        for (prop, values) in props {
+            let field = m.field.iter().find(|f| f.name() == prop).unwrap_or_else(|| panic!("{name}.{prop}: no field"));
             let enum_name = match field.r#type() {
                 Type::Enum => field.type_name().rsplit('.').next().unwrap().to_string(),
                 // Limb.inertia: a message whose `model` is the enum.
@@ -149,8 +171,9 @@ fn every_enum_has_the_same_values() {
             checked += 1;
         }
     }
-    // status, task, candidate status, ellipsoid ×2, reason, kind, point, inertia model.
-    assert!(checked >= 9, "{checked} enums checked");
+    // status, task, candidate status, ellipsoid ×2, reason, kind, interpolation,
+    // point, inertia model, convention.
+    assert!(checked >= 11, "{checked} enums checked");
 }
 
 #[test]
