@@ -379,6 +379,98 @@ async fn engine_fields_plan_over_grpc_as_over_json() {
     s.shutdown().await;
 }
 
+/// A gRPC-Web request body: one frame — flag 0, the length (4 bytes, big
+/// endian), the message.
+fn grpc_web_body(msg: &impl prost::Message) -> Vec<u8> {
+    let bytes = msg.encode_to_vec();
+    let mut body = vec![0u8];
+    body.extend_from_slice(&(bytes.len() as u32).to_be_bytes());
+    body.extend_from_slice(&bytes);
+    body
+}
+
+/// A gRPC-Web answer body split into its messages and its trailers (the
+/// frame flagged 0x80, `name: value` lines).
+fn grpc_web_frames(mut body: &[u8]) -> (Vec<Vec<u8>>, BTreeMap<String, String>) {
+    let (mut messages, mut trailers) = (Vec::new(), BTreeMap::new());
+    while body.len() >= 5 {
+        let len = u32::from_be_bytes([body[1], body[2], body[3], body[4]]) as usize;
+        let payload = &body[5..5 + len];
+        if body[0] & 0x80 != 0 {
+            for line in String::from_utf8_lossy(payload).split("\r\n").filter(|l| !l.is_empty()) {
+                let (k, v) = line.split_once(':').expect("a trailer line");
+                trailers.insert(k.trim().to_ascii_lowercase(), v.trim().to_string());
+            }
+        } else {
+            messages.push(payload.to_vec());
+        }
+        body = &body[5 + len..];
+    }
+    assert!(body.is_empty(), "no bytes after the last frame");
+    (messages, trailers)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grpc_web_over_http1_is_answered_on_the_same_port() {
+    use prost::Message;
+    let s = TestServer::start(&["--cors-origin", "https://editor.example", "--deadline-ms", "600000"]).await;
+    let call = |method: &str, body: Vec<u8>| {
+        s.client
+            .post(s.url(&format!("/viapoint.v1.Planner/{method}")))
+            .header("content-type", "application/grpc-web+proto")
+            .header("x-grpc-web", "1")
+            .header("origin", "https://editor.example")
+            .body(body)
+    };
+    // A plan over gRPC-Web is the JSON plan (reqwest speaks HTTP/1.1 here).
+    let req = example_value("cy_right");
+    let res = call("Plan", grpc_web_body(&plan_request(&req))).send().await.unwrap();
+    assert_eq!(res.version(), reqwest::Version::HTTP_11);
+    assert_eq!(res.status(), 200);
+    assert!(res.headers()["content-type"].to_str().unwrap().starts_with("application/grpc-web"));
+    assert_eq!(res.headers()["access-control-allow-origin"], "https://editor.example", "CORS for browsers");
+    let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+    assert_eq!(trailers.get("grpc-status").map(String::as_str), Some("0"), "{trailers:?}");
+    let plan = proto::Plan::decode(messages[0].as_slice()).unwrap();
+    let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "gRPC-Web and JSON plans differ");
+    // A bad request: INVALID_ARGUMENT (3) with the JSON path, in the trailers.
+    let mut bad = plan_request(&req);
+    bad.keyframes[0].pose.insert("r_knuckle".into(), proto::Angles { degrees: vec![1.0] });
+    // An error without messages is "trailers-only": its status travels in
+    // the headers (which CORS exposes to the page), not in a body frame.
+    let res = call("Plan", grpc_web_body(&bad)).send().await.unwrap();
+    let header = |k: &str| res.headers().get(k).map(|v| v.to_str().unwrap().to_string());
+    let (status, message) = (header("grpc-status"), header("grpc-message"));
+    let exposed = header("access-control-expose-headers").unwrap_or_default();
+    let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+    assert!(messages.is_empty());
+    let status = status.or_else(|| trailers.get("grpc-status").cloned());
+    let message = message.or_else(|| trailers.get("grpc-message").cloned()).unwrap_or_default();
+    assert_eq!(status.as_deref(), Some("3"), "INVALID_ARGUMENT");
+    assert!(
+        message.contains("keyframes%5B0%5D.pose.r_knuckle") || message.contains("keyframes[0].pose.r_knuckle"),
+        "{message}"
+    );
+    assert!(exposed.contains("grpc-status") && exposed.contains("grpc-message"), "{exposed}");
+    // A browser's preflight names gRPC-Web's headers.
+    let pre = s
+        .client
+        .request(reqwest::Method::OPTIONS, s.url("/viapoint.v1.Planner/Plan"))
+        .header("origin", "https://editor.example")
+        .header("access-control-request-method", "POST")
+        .header("access-control-request-headers", "content-type,x-grpc-web,x-user-agent,grpc-timeout")
+        .send()
+        .await
+        .unwrap();
+    assert!(pre.status().is_success(), "{}", pre.status());
+    let allowed = pre.headers()["access-control-allow-headers"].to_str().unwrap().to_ascii_lowercase();
+    for h in ["x-grpc-web", "x-user-agent", "grpc-timeout", "content-type"] {
+        assert!(allowed.contains(h), "{h} in {allowed}");
+    }
+    s.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn mobility_and_skeletons_match_json() {
     let s = TestServer::start(&[]).await;

@@ -17,7 +17,7 @@ use crate::service::observe::{observe, X_REQUEST_ID};
 use crate::service::pool::Pool;
 use crate::service::settings::Settings;
 use axum::extract::DefaultBodyLimit;
-use axum::http::{header, HeaderValue, Method};
+use axum::http::{header, HeaderName, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
 use axum::Router;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -165,10 +165,12 @@ fn endpoint(route: &Route) -> MethodRouter<AppState> {
     }
 }
 
-/// CORS for browser clients (VR editors): the configured origins may call
-/// every route with JSON bodies, the bearer token and a request id, and
-/// read the request id and `Retry-After` of the answer.
-fn cors(origins: &[String]) -> Option<CorsLayer> {
+/// CORS for browser clients (VR editors, WebGL): the configured origins
+/// may call every route with JSON bodies, the bearer token and a request
+/// id, and read the request id and `Retry-After` of the answer; and call
+/// the gRPC-Web methods with gRPC-Web's own headers, reading the status a
+/// trailers-only answer carries in its headers. `None` without origins.
+pub fn cors(origins: &[String]) -> Option<CorsLayer> {
     if origins.is_empty() {
         return None;
     }
@@ -184,8 +186,21 @@ fn cors(origins: &[String]) -> Option<CorsLayer> {
         CorsLayer::new()
             .allow_origin(allow)
             .allow_methods([Method::GET, Method::POST])
-            .allow_headers([header::CONTENT_TYPE, header::AUTHORIZATION, X_REQUEST_ID.clone()])
-            .expose_headers([X_REQUEST_ID.clone(), header::RETRY_AFTER])
+            .allow_headers([
+                header::CONTENT_TYPE,
+                header::AUTHORIZATION,
+                X_REQUEST_ID.clone(),
+                HeaderName::from_static("x-grpc-web"),
+                HeaderName::from_static("x-user-agent"),
+                HeaderName::from_static("grpc-timeout"),
+            ])
+            .expose_headers([
+                X_REQUEST_ID.clone(),
+                header::RETRY_AFTER,
+                HeaderName::from_static("grpc-status"),
+                HeaderName::from_static("grpc-message"),
+                HeaderName::from_static("grpc-status-details-bin"),
+            ])
             .max_age(Duration::from_secs(600)),
     )
 }

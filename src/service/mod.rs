@@ -116,7 +116,12 @@ pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Futur
     let limits =
         server::ConnectionLimits { header_timeout: settings.header_timeout(), idle_timeout: settings.idle_timeout() };
     let mut grpc = grpc::Grpc::new(&state, &settings).await;
-    let routers = server::Routers { http: router, grpc: Some(grpc.router()) };
+    // Browsers call gRPC-Web across origins too: the same CORS answers.
+    let grpc_router = match app::cors(&settings.cors_origins) {
+        Some(cors) => grpc.router().layer(cors),
+        None => grpc.router(),
+    };
+    let routers = server::Routers { http: router, grpc: Some(grpc_router) };
     let drain = state.clone();
     let shutdown = async move {
         shutdown.await;

@@ -1,11 +1,14 @@
 //! The gRPC side of the service: the `viapoint.v1.Planner` service of
 //! `proto/viapoint/v1/*.proto`, gRPC health checking and server
-//! reflection, on the HTTP port.
+//! reflection, on the HTTP port — over gRPC, and over gRPC-Web for
+//! browsers and WebGL clients (tonic-web translates a gRPC-Web call, over
+//! HTTP/1.1 or HTTP/2, into a gRPC call in place: no proxy).
 //!
 //! The connection loop ([`crate::service::server`]) speaks HTTP/1.1 and
 //! HTTP/2 (h2c, prior knowledge) on one listener and hands every request
-//! whose `content-type` is `application/grpc…` to [`Grpc::router`], every
-//! other one to the JSON router. Both sides share one [`AppState`]: the
+//! whose `content-type` is `application/grpc…` (gRPC-Web's
+//! `application/grpc-web…` included) to [`Grpc::router`], every other one
+//! to the JSON router. Both sides share one [`AppState`]: the
 //! engine, the worker pool and its admission queue, the limits, the
 //! deadline, the token, the metrics.
 //!
@@ -40,13 +43,21 @@ pub mod proto {
 /// The Planner's full service name.
 pub const PLANNER_SERVICE: &str = "viapoint.v1.Planner";
 
-/// Whether a request is a gRPC call (`application/grpc`, `application/grpc+proto`, …).
+/// Whether a request is a gRPC call (`application/grpc`,
+/// `application/grpc+proto`, …) or a gRPC-Web one (`application/grpc-web`,
+/// `application/grpc-web+proto`, `application/grpc-web-text`, …).
 pub fn is_grpc(headers: &HeaderMap) -> bool {
     headers.get(header::CONTENT_TYPE).is_some_and(|v| {
         let v = v.as_bytes();
-        v.len() >= 16
-            && v[..16].eq_ignore_ascii_case(b"application/grpc")
-            && matches!(v.get(16), None | Some(b'+' | b';'))
+        if v.len() < 16 || !v[..16].eq_ignore_ascii_case(b"application/grpc") {
+            return false;
+        }
+        let rest = &v[16..];
+        let variant = ["-web-text", "-web"]
+            .iter()
+            .find(|w| rest.len() >= w.len() && rest[..w.len()].eq_ignore_ascii_case(w.as_bytes()))
+            .map_or(rest, |w| &rest[w.len()..]);
+        matches!(variant.first(), None | Some(b'+' | b';'))
     })
 }
 
@@ -80,7 +91,9 @@ impl Grpc {
             .add_service(health_service)
             .add_service(v1)
             .add_service(v1alpha)
-            .into_axum_router();
+            .into_axum_router()
+            // gRPC-Web calls become gRPC calls; gRPC ones pass through.
+            .layer(tonic_web::GrpcWebLayer::new());
         Self { router, health, stop }
     }
 
@@ -117,10 +130,21 @@ mod tests {
             m.insert(header::CONTENT_TYPE, HeaderValue::from_static(v));
             m
         };
-        for yes in ["application/grpc", "application/grpc+proto", "Application/GRPC", "application/grpc;x=1"] {
+        for yes in [
+            "application/grpc",
+            "application/grpc+proto",
+            "Application/GRPC",
+            "application/grpc;x=1",
+            "application/grpc-web",
+            "application/grpc-web+proto",
+            "application/grpc-web-text",
+            "application/grpc-web-text+proto",
+            "application/GRPC-WEB;charset=utf-8",
+        ] {
             assert!(is_grpc(&h(yes)), "{yes}");
         }
-        for no in ["application/json", "application/grpc-web", "application/grpcx", "text/plain"] {
+        for no in ["application/json", "application/grpcx", "application/grpc-webx", "application/grpc-", "text/plain"]
+        {
             assert!(!is_grpc(&h(no)), "{no}");
         }
         assert!(!is_grpc(&HeaderMap::new()));
