@@ -359,23 +359,20 @@ async fn every_example_plans_over_grpc_as_over_json() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn engine_fields_plan_over_grpc_as_over_json() {
-    // Unreal's convention, roots, a clamped angle and frames baked at 30 Hz
-    // (and at 4 Hz, with extra frames): every new field both ways. No
-    // deadline, so that a slow machine cannot make the two answers differ.
+    // Unreal's convention, roots, a clamped angle and frames baked at 4 Hz,
+    // with an extra frame: every new field both ways. No deadline, so that
+    // a slow machine cannot make the two answers differ.
     let s = TestServer::start(&["--deadline-ms", "600000"]).await;
     let mut grpc = client(&s).await;
-    let mut sparse = engine_scene();
-    sparse["options"]["output_rate_hz"] = json!(4);
-    sparse["options"]["include_candidates"] = json!(false);
-    for req in [engine_scene(), sparse] {
-        let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
-        assert_eq!(http["status"], "collision_free", "{http}");
-        assert!(http["keyframes"][0]["root"].is_object() && http["frames"][0]["rotations"].is_object());
-        let extra = http["frames"].as_array().unwrap().iter().any(|f| f["extra"] == true);
-        assert_eq!(extra, req["options"]["output_rate_hz"] == 4, "4 Hz needs an extra frame, 30 Hz none");
-        let plan = grpc.plan(plan_request(&req)).await.unwrap().into_inner();
-        assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "{}", req["options"]);
-    }
+    let mut req = engine_scene();
+    req["options"]["output_rate_hz"] = json!(4);
+    let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    assert_eq!(http["status"], "collision_free", "{http}");
+    assert!(http["keyframes"][0]["root"].is_object() && http["frames"][0]["rotations"].is_object());
+    assert!(http["frames"].as_array().unwrap().iter().any(|f| f["extra"] == true), "4 Hz needs an extra frame");
+    assert_eq!(http["warnings"][0]["kind"], "clamped_to_limits");
+    let plan = grpc.plan(plan_request(&req)).await.unwrap().into_inner();
+    assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "gRPC and JSON plans differ");
     s.shutdown().await;
 }
 

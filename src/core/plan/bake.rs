@@ -214,14 +214,16 @@ impl Planner<'_> {
         let h = b.frame.time - a.frame.time;
         let mut out = Vec::new();
         for (i, interpolation) in INTERPOLATIONS.into_iter().enumerate() {
-            let limb_speeds = self.playback_speeds(interpolation, &a.frame, &b.frame, h);
+            let (limb_speeds, root_speeds) = self.playback_speeds(interpolation, &a.frame, &b.frame, h);
             for p in 0..self.pairs.len() {
                 let (da, db) = (a.distances[i][p], b.distances[i][p]);
                 if da < clearance || db < clearance {
                     continue; // the spline's own contact there, not playback's
                 }
                 let pair = self.pairs[p];
-                let speed = limb_speeds[pair.limb] + other_limb(&pair).map_or(0.0, |l| limb_speeds[l]);
+                // The root moves limbs towards obstacles, not towards each other.
+                let speed =
+                    limb_speeds[pair.limb] + other_limb(&pair).map_or(root_speeds[pair.limb], |l| limb_speeds[l]);
                 if certified_between(da, db, speed * h, clearance) {
                     continue;
                 }
@@ -233,9 +235,16 @@ impl Planner<'_> {
         out
     }
 
-    /// Per limb, a bound on its points' speed (m/s) while `interpolation`
-    /// plays from `a` to `b` over `h` seconds.
-    fn playback_speeds(&self, interpolation: Interpolation, a: &BakedFrame, b: &BakedFrame, h: f64) -> Vec<f64> {
+    /// Per limb, bounds on its points' speed (m/s) while `interpolation`
+    /// plays from `a` to `b` over `h` seconds: from the joints (relative to
+    /// the root), and from the root's own motion.
+    fn playback_speeds(
+        &self,
+        interpolation: Interpolation,
+        a: &BakedFrame,
+        b: &BakedFrame,
+        h: f64,
+    ) -> (Vec<f64>, Vec<f64>) {
         let sk = self.sk;
         let root_linear = (b.root.translation.vector - a.root.translation.vector).norm() / h;
         let root_angular = rotation_angle(&a.root.rotation, &b.root.rotation) / h;
@@ -255,13 +264,9 @@ impl Planner<'_> {
                 };
             }
         }
-        self.levers
-            .iter()
-            .zip(&self.root_levers)
-            .map(|(lev, r)| {
-                root_linear + root_angular * r + lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>()
-            })
-            .collect()
+        let joints = self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect();
+        let root = self.root_levers.iter().map(|r| root_linear + root_angular * r).collect();
+        (joints, root)
     }
 
     /// Conservative advancement of one pair over the interpolated motion
@@ -277,7 +282,7 @@ impl Planner<'_> {
         clearance: f64,
     ) -> Option<f64> {
         let (ta, tb) = (a.frame.time, b.frame.time);
-        let bounds = SpeedBounds { times: vec![ta, tb], bounds: vec![vec![speed]; SPEED_PIECES] };
+        let bounds = SpeedBounds { times: vec![ta, tb], bounds: vec![vec![speed]; SPEED_PIECES], world: None };
         let mut queries = 0u64;
         let result = {
             let this = &*self;

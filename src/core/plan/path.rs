@@ -116,9 +116,11 @@ pub struct PathCheck<'a> {
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
     /// Per interval between checked instants and per limb: the speed bound
-    /// (m/s) its points get from the DOFs outside the arm's model and from
-    /// the placement's motion.
+    /// (m/s) its points get from the DOFs outside the arm's model.
     other_speeds: Vec<Vec<f64>>,
+    /// The same from the placement's motion (zero when it stands still):
+    /// it moves limbs towards obstacles, never towards each other.
+    root_speeds: Vec<Vec<f64>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// Scratch.
@@ -198,6 +200,7 @@ impl<'a> PathCheck<'a> {
             placement,
             levers,
             other_speeds: Vec::new(),
+            root_speeds: Vec::new(),
             queries: 0,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
@@ -209,13 +212,15 @@ impl<'a> PathCheck<'a> {
                 let dof_speed: Vec<f64> = (0..sk.dof_count)
                     .map(|d| if arm.dofs.contains(&d) { 0.0 } else { max_speed(spline, d, ta, tb).to_radians() })
                     .collect();
-                let joints = levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>());
-                if placement.is_moving() {
-                    let (lin, ang) = placement.speeds(ta, tb);
-                    joints.zip(root_levers).map(|(v, r)| v + lin + ang * r).collect()
-                } else {
-                    joints.collect()
-                }
+                levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect()
+            })
+            .collect();
+        let moving = placement.is_moving();
+        this.root_speeds = (0..this.times.len().saturating_sub(1))
+            .map(|i| {
+                let (lin, ang) =
+                    if moving { placement.speeds(this.times[i].0, this.times[i + 1].0) } else { (0.0, 0.0) };
+                root_levers.iter().map(|r| lin + ang * r).collect()
             })
             .collect();
         for i in 0..this.times.len() {
@@ -341,7 +346,11 @@ impl<'a> PathCheck<'a> {
             for (i, w) in bounds.windows(2).enumerate() {
                 let (Some(da), Some(db)) = (w[0][p], w[1][p]) else { continue };
                 let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
-                let speed = speeds[i][pair.limb] + if let Other::Limb(b) = pair.other { speeds[i][b] } else { 0.0 };
+                let speed = speeds[i][pair.limb]
+                    + match pair.other {
+                        Other::Limb(b) => speeds[i][b],
+                        Other::Obstacle(_) => self.root_speeds[i][pair.limb],
+                    };
                 if let Some((t, d)) = self.certify(&trial, pair, speed, (ta, da), (tb, db), CERTIFY_DEPTH) {
                     let reason = if d < self.clearance {
                         self.hit_reason(pair, d, t)

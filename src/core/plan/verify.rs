@@ -99,8 +99,14 @@ pub fn certified_between(d0: f64, d1: f64, travel: f64, threshold: f64) -> bool 
 pub struct SpeedBounds {
     /// The spline's knot times.
     pub times: Vec<f64>,
-    /// `[segment · SPEED_PIECES + piece][limb]`, m/s.
+    /// `[segment · SPEED_PIECES + piece][limb]`, m/s, relative to the
+    /// figure's placement: what the joints move. Two limbs of the body move
+    /// relative to each other by this alone, however the root moves.
     pub bounds: Vec<Vec<f64>>,
+    /// The same relative to the world, when the placement moves (the
+    /// root's own speed added); `None` when it stands still, and `bounds`
+    /// is the world speed too.
+    pub world: Option<Vec<Vec<f64>>>,
 }
 
 impl SpeedBounds {
@@ -123,12 +129,22 @@ impl SpeedBounds {
         let mut piece = self.piece_at(ta);
         while t < tb && piece < self.bounds.len() {
             let end = self.piece_end(piece).min(tb);
-            let v = self.bounds[piece][limb] + other.map_or(0.0, |b| self.bounds[piece][b]);
+            let v = self.pair_speed(piece, limb, other);
             total += v * (end - t);
             t = end;
             piece += 1;
         }
         total
+    }
+
+    /// Bound on the speed (m/s) at which `limb` and `other` (a body limb)
+    /// approach each other on `piece`, or, without `other`, at which `limb`
+    /// moves in the world (towards any obstacle).
+    pub fn pair_speed(&self, piece: usize, limb: usize, other: Option<usize>) -> f64 {
+        match other {
+            Some(b) => self.bounds[piece][limb] + self.bounds[piece][b],
+            None => self.world.as_ref().map_or(self.bounds[piece][limb], |w| w[piece][limb]),
+        }
     }
 
     /// End time of a piece.
@@ -233,7 +249,10 @@ impl Planner<'_> {
         let t0 = spline.span().0;
         let start_pose = spline.eval(t0);
         let fixed: Vec<Option<Capsule>> = (0..self.sk.limbs.len())
-            .map(|l| speeds.bounds.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, t0, l)))
+            .map(|l| {
+                let world = speeds.world.as_ref().unwrap_or(&speeds.bounds);
+                world.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, t0, l))
+            })
             .collect();
         let moving: Vec<bool> =
             (0..self.sk.dof_count).map(|d| (0..spline.segments()).any(|seg| spline.max_speed(seg, d) > 0.0)).collect();
@@ -271,13 +290,16 @@ impl Planner<'_> {
 
     /// Upper bounds of each limb's point speeds (m/s) on each of
     /// [`SPEED_PIECES`] equal pieces of every spline segment: Σ over the
-    /// DOFs that move it of |q̇|max × lever arm, plus the placement's own
-    /// motion there (its linear speed, and its angular speed × the limb's
-    /// reach from the placement origin). A world point is `R(t) y(t) + p(t)`
-    /// with `y` in the figure frame, so `|ẋ| ≤ |ṗ| + |ω|·|y| + |ẏ|`.
+    /// DOFs that move it of |q̇|max × lever arm; in the world, when the
+    /// placement moves, plus its own motion there (its linear speed, and its
+    /// angular speed × the limb's reach from the placement origin). A world
+    /// point is `R(t) y(t) + p(t)` with `y` in the figure frame, so
+    /// `|ẋ| ≤ |ṗ| + |ω|·|y| + |ẏ|`.
     fn limb_speed_bounds(&self, spline: &Spline) -> SpeedBounds {
         let times = spline.times();
+        let moving = self.placement.is_moving();
         let mut bounds = Vec::with_capacity(spline.segments() * SPEED_PIECES);
+        let mut world = Vec::with_capacity(if moving { bounds.capacity() } else { 0 });
         let mut dof_speed = vec![0.0; self.sk.dof_count];
         for seg in 0..spline.segments() {
             let h = (times[seg + 1] - times[seg]) / SPEED_PIECES as f64;
@@ -285,17 +307,17 @@ impl Planner<'_> {
                 for (d, v) in dof_speed.iter_mut().enumerate() {
                     *v = spline.max_speed_between(seg, d, k as f64 * h, (k + 1) as f64 * h).to_radians();
                 }
-                let joints = self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum::<f64>());
-                if self.placement.is_moving() {
+                let joints: Vec<f64> =
+                    self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect();
+                if moving {
                     let ta = times[seg] + k as f64 * h;
                     let (lin, ang) = self.placement.speeds(ta, ta + h);
-                    bounds.push(joints.zip(&self.root_levers).map(|(v, r)| v + lin + ang * r).collect());
-                } else {
-                    bounds.push(joints.collect());
+                    world.push(joints.iter().zip(&self.root_levers).map(|(v, r)| v + lin + ang * r).collect());
                 }
+                bounds.push(joints);
             }
         }
-        SpeedBounds { times: times.to_vec(), bounds }
+        SpeedBounds { times: times.to_vec(), bounds, world: moving.then_some(world) }
     }
 
     /// Certifies one pair between every two consecutive samples, at once
@@ -343,8 +365,7 @@ impl Planner<'_> {
             Other::Limb(b) => Some(b),
             Other::Obstacle(_) => None,
         };
-        let speed =
-            |piece: usize| speeds.bounds[piece][pair.limb] + other_limb.map_or(0.0, |b| speeds.bounds[piece][b]);
+        let speed = |piece: usize| speeds.pair_speed(piece, pair.limb, other_limb);
         let dt_sample = self.span / (self.samples.len().max(2) - 1) as f64;
         let mut pose = vec![0.0; self.sk.dof_count];
         let found = {
@@ -450,7 +471,7 @@ mod tests {
 
     /// One segment [0, 1] with every piece's bound `v` for limb 0.
     fn uniform(v: f64) -> SpeedBounds {
-        SpeedBounds { times: vec![0.0, 1.0], bounds: vec![vec![v]; SPEED_PIECES] }
+        SpeedBounds { times: vec![0.0, 1.0], bounds: vec![vec![v]; SPEED_PIECES], world: None }
     }
 
     fn run(b: &SpeedBounds, d: impl Fn(f64) -> f64, threshold: f64) -> (Advance, usize) {
