@@ -12,3 +12,34 @@ impl Rng {
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// Two random poses of the built-in figure a second apart (every DOF
+/// within its limits), the figure walking 0.95 m and turning 0.9 rad about
+/// a tilted axis meanwhile; no obstacle, default options.
+pub fn walking_scene(seed: u64) -> crate::core::scene::Scene {
+    use crate::core::placement::Placement;
+    use crate::core::scene::{Keyframe, Options, Scene};
+    use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+    let sk = crate::core::skeleton::builtin("adult-50th").expect("built in");
+    let mut rng = Rng(seed);
+    let mut pose = || -> Vec<f64> {
+        let mut q = vec![0.0; sk.dof_count];
+        for j in &sk.joints {
+            for (k, d) in j.dofs.iter().enumerate() {
+                q[j.first_dof + k] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
+            }
+        }
+        q
+    };
+    let keyframes =
+        vec![Keyframe { time: 0.0, pose: pose(), given: vec![] }, Keyframe { time: 1.0, pose: pose(), given: vec![] }];
+    let turn = |a: f64| UnitQuaternion::from_axis_angle(&Unit::new_normalize(Vector3::new(0.3, 1.0, 0.2)), a);
+    let placement = Placement::keyed(
+        vec![0.0, 1.0],
+        vec![
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.0), turn(0.0)),
+            Isometry3::from_parts(Translation3::new(0.8, 0.1, -0.5), turn(0.9)),
+        ],
+    );
+    Scene { skeleton: std::sync::Arc::new(sk), keyframes, obstacles: vec![], placement, options: Options::default() }
+}

@@ -386,6 +386,96 @@ fn merged(pairs: &[Pair], mut found: Vec<(Interpolation, usize, [f64; 2], f64)>)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::testing::walking_scene as scene;
+
+    #[test]
+    fn playback_speed_bounds_hold_over_the_interpolated_motion() {
+        // The bound of each limb's speed between two frames, against the
+        // speed of its capsule's ends by finite differences of the very
+        // motion played, for both interpolations.
+        for seed in [7, 1234, 99_991] {
+            let scene = scene(seed);
+            let mut planner = Planner::new(&scene);
+            let times = [0.0, 1.0];
+            let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+            let spline = Spline::interpolate(&times, &poses);
+            let (a, b) = (planner.checked(&spline, 0.2, false), planner.checked(&spline, 0.45, false));
+            let h = b.frame.time - a.frame.time;
+            for interpolation in INTERPOLATIONS {
+                let (joints, root) = planner.playback_speeds(interpolation, &a.frame, &b.frame, h);
+                let steps = 400;
+                for l in 0..scene.skeleton.limbs.len() {
+                    let mut fastest: f64 = 0.0;
+                    for k in 0..steps {
+                        let (s0, s1) = (k as f64 / steps as f64, (k + 1) as f64 / steps as f64);
+                        let c0 = planner.playback_capsule(interpolation, &a.frame, &b.frame, l, s0);
+                        let c1 = planner.playback_capsule(interpolation, &a.frame, &b.frame, l, s1);
+                        let dt = h / steps as f64;
+                        fastest = fastest.max((c1.a - c0.a).norm() / dt).max((c1.b - c0.b).norm() / dt);
+                    }
+                    let bound = joints[l] + root[l];
+                    assert!(fastest <= bound * (1.0 + 1e-9), "{interpolation:?} limb {l}: {fastest} > {bound}");
+                    // Not a vacuous bound: within a few times the true speed.
+                    assert!(bound < 20.0 * fastest.max(1e-3), "{interpolation:?} limb {l}: {bound} vs {fastest}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_ends_of_playback_are_the_frames() {
+        let scene = scene(5);
+        let mut planner = Planner::new(&scene);
+        let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+        let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+        let (a, b) = (planner.checked(&spline, 0.3, false), planner.checked(&spline, 0.6, false));
+        let mut frames = Frames::new(&scene.skeleton);
+        for (s, f) in [(0.0, &a.frame), (1.0, &b.frame)] {
+            forward_placed_into(&scene.skeleton, &f.pose, f.root, &mut frames);
+            for interpolation in INTERPOLATIONS {
+                for l in 0..scene.skeleton.limbs.len() {
+                    let c = planner.playback_capsule(interpolation, &a.frame, &b.frame, l, s);
+                    let limb = &scene.skeleton.limbs[l];
+                    let expect = Capsule::of(limb, &frames.joint[limb.joint]);
+                    assert!(
+                        (c.a - expect.a).norm() < 1e-12 && (c.b - expect.b).norm() < 1e-12,
+                        "{interpolation:?} {l}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn findings_merge_per_interpolation_and_pair_over_adjacent_intervals() {
+        let pairs = [Pair { limb: 3, other: Other::Obstacle(0) }, Pair { limb: 4, other: Other::Obstacle(0) }];
+        let found = vec![
+            (Interpolation::Slerp, 0, [0.2, 0.3], 0.004),
+            (Interpolation::Linear, 0, [0.3, 0.4], 0.003),
+            (Interpolation::Linear, 0, [0.2, 0.3], 0.0045),
+            (Interpolation::Linear, 1, [0.5, 0.6], 0.001),
+            (Interpolation::Linear, 0, [0.7, 0.8], 0.002),
+        ];
+        let w = merged(&pairs, found);
+        let got: Vec<_> = w
+            .iter()
+            .map(|w| match w {
+                Warning::PlaybackClearance { interpolation, interval, pair: Some((p, d)) } => {
+                    (*interpolation, p.limb, *interval, *d)
+                }
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (Interpolation::Linear, 3, [0.2, 0.4], 0.003),
+                (Interpolation::Linear, 3, [0.7, 0.8], 0.002),
+                (Interpolation::Linear, 4, [0.5, 0.6], 0.001),
+                (Interpolation::Slerp, 3, [0.2, 0.3], 0.004),
+            ]
+        );
+    }
 
     #[test]
     fn the_grid_is_the_rate_from_the_first_keyframe_and_ends_on_the_last() {

@@ -492,6 +492,46 @@ mod tests {
     }
 
     #[test]
+    fn world_speed_bounds_hold_for_a_walking_turning_figure() {
+        // Each limb's speed in the world, by finite differences of its
+        // capsule's ends along the spline and the placement, against the
+        // bound of its piece; and two limbs' relative speed against theirs.
+        for seed in [3, 777] {
+            let scene = crate::core::testing::walking_scene(seed);
+            let planner = Planner::new(&scene);
+            let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+            let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+            let speeds = planner.limb_speed_bounds(&spline);
+            assert!(speeds.world.is_some(), "the placement moves");
+            let steps = 2000;
+            let dt = 1.0 / steps as f64;
+            let limbs = scene.skeleton.limbs.len();
+            let (mut prev, mut q) = (Vec::new(), vec![0.0; scene.skeleton.dof_count]);
+            for k in 0..=steps {
+                let t = k as f64 * dt;
+                spline.eval_into(t, &mut q);
+                let caps: Vec<Capsule> = (0..limbs).map(|l| planner.limb_capsule(&q, t, l)).collect();
+                if k > 0 {
+                    let piece = speeds.piece_at(t - 0.5 * dt);
+                    for l in 0..limbs {
+                        let (a, b): (&Capsule, &Capsule) = (&prev[l], &caps[l]);
+                        let v = (b.a - a.a).norm().max((b.b - a.b).norm()) / dt;
+                        assert!(v <= speeds.pair_speed(piece, l, None) * (1.0 + 1e-6) + 1e-9, "limb {l} at {t}");
+                    }
+                    // Two limbs' ends approach each other no faster than
+                    // their joint speeds allow: the root turns and carries
+                    // both, which changes no distance between them.
+                    let (x, y) = (3, limbs - 1);
+                    let gap = |c: &[Capsule]| (c[x].a - c[y].a).norm();
+                    let v = (gap(&caps) - gap(&prev)).abs() / dt;
+                    assert!(v <= speeds.pair_speed(piece, x, Some(y)) * (1.0 + 1e-6) + 1e-9, "pair at {t}");
+                }
+                prev = caps;
+            }
+        }
+    }
+
+    #[test]
     fn the_sample_certificate_is_the_lipschitz_bound() {
         // 0.5 and 0.5 apart, travel 0.5: in between at least 0.25.
         assert!(certified_between(0.5, 0.5, 0.5, 0.25));
