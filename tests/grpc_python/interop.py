@@ -124,10 +124,19 @@ def plan_as_json(p):
             "reason": enum_name("UNRESOLVED_REASON_", u["reason"]),
         })
     for w in d["warnings"]:
-        out["warnings"].append({
-            "kind": enum_name("WARNING_KIND_", w["kind"]), "joint": w["joint"], "dof": w["dof"],
-            "interval": [w["interval"]["start"], w["interval"]["end"]], "angle": w["angle"],
-        })
+        # Each kind sets its own fields; the others are empty or absent.
+        warning = {"kind": enum_name("WARNING_KIND_", w["kind"]), "message": w["message"]}
+        for name in ("joint", "dof", "obstacle", "limb"):
+            if w.get(name):
+                warning[name] = w[name]
+        if "interval" in w:
+            warning["interval"] = [w["interval"]["start"], w["interval"]["end"]]
+        for name in ("angle", "keyframe", "limit", "factor", "distance"):
+            if name in w:
+                warning[name] = w[name]
+        if w.get("interpolation", "INTERPOLATION_UNSPECIFIED") != "INTERPOLATION_UNSPECIFIED":
+            warning["interpolation"] = enum_name("INTERPOLATION_", w["interpolation"])
+        out["warnings"].append(warning)
     out["stats"]["elapsed_ms"] = 0.0
     return out
 
