@@ -10,8 +10,8 @@ use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Duration;
 use support::{
-    example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan, until_busy,
-    zero_elapsed_value, TestServer,
+    engine_scene, example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan,
+    until_busy, zero_elapsed_value, TestServer,
 };
 use tonic::transport::Channel;
 use tonic::{Code, Request};
@@ -86,7 +86,14 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
             .as_array()
             .unwrap()
             .iter()
-            .map(|k| proto::Keyframe { time: f(&k["time"]), pose: pose_in(&k["pose"]) })
+            .map(|k| proto::Keyframe {
+                time: f(&k["time"]),
+                pose: pose_in(&k["pose"]),
+                root: k.get("root").map(|r| proto::Root {
+                    position: Some(v3(&r["position"])),
+                    rotation: r.get("rotation").map(quaternion_in),
+                }),
+            })
             .collect(),
         obstacles: r
             .get("obstacles")
@@ -97,12 +104,7 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
                 id: ob["id"].as_str().unwrap().into(),
                 shape: Some(shape_in(&ob["shape"])),
                 position: Some(v3(&ob["position"])),
-                rotation: ob.get("rotation").map(|q| proto::Quaternion {
-                    x: f(&q[0]),
-                    y: f(&q[1]),
-                    z: f(&q[2]),
-                    w: f(&q[3]),
-                }),
+                rotation: ob.get("rotation").map(quaternion_in),
             })
             .collect(),
         options: o.is_object().then(|| proto::Options {
@@ -116,8 +118,21 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
             deadline_ms: opt_u("deadline_ms"),
             include_frames: opt_b("include_frames"),
             include_candidates: opt_b("include_candidates"),
+            output_rate_hz: opt_f("output_rate_hz"),
+            clamp_to_limits: opt_b("clamp_to_limits"),
         }),
+        convention: match r.get("convention").and_then(Value::as_str) {
+            None => proto::Convention::Unspecified,
+            Some("gltf") => proto::Convention::Gltf,
+            Some("unity") => proto::Convention::Unity,
+            Some("unreal") => proto::Convention::Unreal,
+            Some(other) => panic!("convention {other}"),
+        } as i32,
     }
+}
+
+fn quaternion_in(q: &Value) -> proto::Quaternion {
+    proto::Quaternion { x: f(&q[0]), y: f(&q[1]), z: f(&q[2]), w: f(&q[3]) }
 }
 
 // ---------------------------------------------------------------------------
@@ -126,6 +141,19 @@ fn plan_request(r: &Value) -> proto::PlanRequest {
 
 fn pose_out(p: &BTreeMap<String, proto::Angles>) -> Value {
     Value::Object(p.iter().map(|(j, a)| (j.clone(), json!(a.degrees))).collect())
+}
+
+fn quaternion(q: &proto::Quaternion) -> Value {
+    json!([q.x, q.y, q.z, q.w])
+}
+
+fn root_out(r: &proto::Root) -> Value {
+    let p = r.position.as_ref().expect("a root has a position");
+    json!({ "position": [p.x, p.y, p.z], "rotation": quaternion(r.rotation.as_ref().expect("and a rotation")) })
+}
+
+fn rotations_out(r: &BTreeMap<String, proto::Quaternion>) -> Value {
+    Value::Object(r.iter().map(|(j, q)| (j.clone(), quaternion(q))).collect())
 }
 
 fn interval(i: &Option<proto::Interval>) -> Value {
@@ -162,6 +190,12 @@ fn proto_plan_json(p: &proto::Plan) -> Value {
                 m.insert("inserted".into(), json!(k.inserted));
                 if let Some(c) = k.correction {
                     m.insert("correction".into(), json!(c));
+                }
+                if let Some(r) = &k.root {
+                    m.insert("root".into(), root_out(r));
+                }
+                if !k.rotations.is_empty() {
+                    m.insert("rotations".into(), rotations_out(&k.rotations));
                 }
                 Value::Object(m)
             })
@@ -209,15 +243,54 @@ fn proto_plan_json(p: &proto::Plan) -> Value {
         p.warnings
             .iter()
             .map(|w| {
-                json!({ "kind": name(proto::WarningKind::try_from(w.kind), "kind"), "joint": w.joint, "dof": w.dof,
-                        "interval": interval(&w.interval), "angle": w.angle })
+                let mut m = Map::new();
+                m.insert("kind".into(), name(proto::WarningKind::try_from(w.kind), "kind"));
+                m.insert("message".into(), json!(w.message));
+                for (k, v) in [("joint", &w.joint), ("dof", &w.dof), ("obstacle", &w.obstacle), ("limb", &w.limb)] {
+                    if !v.is_empty() {
+                        m.insert(k.into(), json!(v));
+                    }
+                }
+                if w.interval.is_some() {
+                    m.insert("interval".into(), interval(&w.interval));
+                }
+                for (k, v) in [("angle", w.angle), ("limit", w.limit), ("factor", w.factor), ("distance", w.distance)] {
+                    if let Some(v) = v {
+                        m.insert(k.into(), json!(v));
+                    }
+                }
+                if let Some(k) = w.keyframe {
+                    m.insert("keyframe".into(), json!(k));
+                }
+                let interpolation = proto::Interpolation::try_from(w.interpolation).unwrap();
+                if interpolation != proto::Interpolation::Unspecified {
+                    m.insert("interpolation".into(), name(Ok(interpolation), "interpolation"));
+                }
+                Value::Object(m)
             })
             .collect(),
     );
     if !p.frames.is_empty() {
         out.insert(
             "frames".into(),
-            p.frames.iter().map(|fr| json!({ "time": fr.time, "pose": pose_out(&fr.pose) })).collect(),
+            p.frames
+                .iter()
+                .map(|fr| {
+                    let mut m = Map::new();
+                    m.insert("time".into(), json!(fr.time));
+                    m.insert("pose".into(), pose_out(&fr.pose));
+                    if !fr.rotations.is_empty() {
+                        m.insert("rotations".into(), rotations_out(&fr.rotations));
+                    }
+                    if let Some(r) = &fr.root {
+                        m.insert("root".into(), root_out(r));
+                    }
+                    if fr.extra {
+                        m.insert("extra".into(), json!(true));
+                    }
+                    Value::Object(m)
+                })
+                .collect(),
         );
     }
     let s = p.stats.as_ref().expect("stats are set");
@@ -280,6 +353,117 @@ async fn every_example_plans_over_grpc_as_over_json() {
     for (i, r) in batch.results.iter().enumerate() {
         let Some(proto::batch_result::Result::Plan(p)) = &r.result else { panic!("item {i}: {r:?}") };
         assert_eq!(normalised(&proto_plan_json(p)), normalised(&http["results"][i]["plan"]), "batch item {i}");
+    }
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn engine_fields_plan_over_grpc_as_over_json() {
+    // Unreal's convention, roots, a clamped angle and frames baked at 4 Hz,
+    // with an extra frame: every new field both ways. No deadline, so that
+    // a slow machine cannot make the two answers differ.
+    let s = TestServer::start(&["--deadline-ms", "600000"]).await;
+    let mut grpc = client(&s).await;
+    let mut req = engine_scene();
+    req["options"]["output_rate_hz"] = json!(4);
+    let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    assert_eq!(http["status"], "collision_free", "{http}");
+    assert!(http["keyframes"][0]["root"].is_object() && http["frames"][0]["rotations"].is_object());
+    assert!(http["frames"].as_array().unwrap().iter().any(|f| f["extra"] == true), "4 Hz needs an extra frame");
+    assert_eq!(http["warnings"][0]["kind"], "clamped_to_limits");
+    let plan = grpc.plan(plan_request(&req)).await.unwrap().into_inner();
+    assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "gRPC and JSON plans differ");
+    s.shutdown().await;
+}
+
+/// A gRPC-Web request body: one frame — flag 0, the length (4 bytes, big
+/// endian), the message.
+fn grpc_web_body(msg: &impl prost::Message) -> Vec<u8> {
+    let bytes = msg.encode_to_vec();
+    let mut body = vec![0u8];
+    body.extend_from_slice(&(bytes.len() as u32).to_be_bytes());
+    body.extend_from_slice(&bytes);
+    body
+}
+
+/// A gRPC-Web answer body split into its messages and its trailers (the
+/// frame flagged 0x80, `name: value` lines).
+fn grpc_web_frames(mut body: &[u8]) -> (Vec<Vec<u8>>, BTreeMap<String, String>) {
+    let (mut messages, mut trailers) = (Vec::new(), BTreeMap::new());
+    while body.len() >= 5 {
+        let len = u32::from_be_bytes([body[1], body[2], body[3], body[4]]) as usize;
+        let payload = &body[5..5 + len];
+        if body[0] & 0x80 != 0 {
+            for line in String::from_utf8_lossy(payload).split("\r\n").filter(|l| !l.is_empty()) {
+                let (k, v) = line.split_once(':').expect("a trailer line");
+                trailers.insert(k.trim().to_ascii_lowercase(), v.trim().to_string());
+            }
+        } else {
+            messages.push(payload.to_vec());
+        }
+        body = &body[5 + len..];
+    }
+    assert!(body.is_empty(), "no bytes after the last frame");
+    (messages, trailers)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn grpc_web_over_http1_is_answered_on_the_same_port() {
+    use prost::Message;
+    let s = TestServer::start(&["--cors-origin", "https://editor.example", "--deadline-ms", "600000"]).await;
+    let call = |method: &str, body: Vec<u8>| {
+        s.client
+            .post(s.url(&format!("/viapoint.v1.Planner/{method}")))
+            .header("content-type", "application/grpc-web+proto")
+            .header("x-grpc-web", "1")
+            .header("origin", "https://editor.example")
+            .body(body)
+    };
+    // A plan over gRPC-Web is the JSON plan (reqwest speaks HTTP/1.1 here).
+    let req = example_value("cy_right");
+    let res = call("Plan", grpc_web_body(&plan_request(&req))).send().await.unwrap();
+    assert_eq!(res.version(), reqwest::Version::HTTP_11);
+    assert_eq!(res.status(), 200);
+    assert!(res.headers()["content-type"].to_str().unwrap().starts_with("application/grpc-web"));
+    assert_eq!(res.headers()["access-control-allow-origin"], "https://editor.example", "CORS for browsers");
+    let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+    assert_eq!(trailers.get("grpc-status").map(String::as_str), Some("0"), "{trailers:?}");
+    let plan = proto::Plan::decode(messages[0].as_slice()).unwrap();
+    let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "gRPC-Web and JSON plans differ");
+    // A bad request: INVALID_ARGUMENT (3) with the JSON path, in the trailers.
+    let mut bad = plan_request(&req);
+    bad.keyframes[0].pose.insert("r_knuckle".into(), proto::Angles { degrees: vec![1.0] });
+    // An error without messages is "trailers-only": its status travels in
+    // the headers (which CORS exposes to the page), not in a body frame.
+    let res = call("Plan", grpc_web_body(&bad)).send().await.unwrap();
+    let header = |k: &str| res.headers().get(k).map(|v| v.to_str().unwrap().to_string());
+    let (status, message) = (header("grpc-status"), header("grpc-message"));
+    let exposed = header("access-control-expose-headers").unwrap_or_default();
+    let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+    assert!(messages.is_empty());
+    let status = status.or_else(|| trailers.get("grpc-status").cloned());
+    let message = message.or_else(|| trailers.get("grpc-message").cloned()).unwrap_or_default();
+    assert_eq!(status.as_deref(), Some("3"), "INVALID_ARGUMENT");
+    assert!(
+        message.contains("keyframes%5B0%5D.pose.r_knuckle") || message.contains("keyframes[0].pose.r_knuckle"),
+        "{message}"
+    );
+    assert!(exposed.contains("grpc-status") && exposed.contains("grpc-message"), "{exposed}");
+    // A browser's preflight names gRPC-Web's headers.
+    let pre = s
+        .client
+        .request(reqwest::Method::OPTIONS, s.url("/viapoint.v1.Planner/Plan"))
+        .header("origin", "https://editor.example")
+        .header("access-control-request-method", "POST")
+        .header("access-control-request-headers", "content-type,x-grpc-web,x-user-agent,grpc-timeout")
+        .send()
+        .await
+        .unwrap();
+    assert!(pre.status().is_success(), "{}", pre.status());
+    let allowed = pre.headers()["access-control-allow-headers"].to_str().unwrap().to_ascii_lowercase();
+    for h in ["x-grpc-web", "x-user-agent", "grpc-timeout", "content-type"] {
+        assert!(allowed.contains(h), "{h} in {allowed}");
     }
     s.shutdown().await;
 }

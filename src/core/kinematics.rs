@@ -6,7 +6,7 @@
 //! survive a round trip bit for bit); this module converts to radians, and
 //! every Jacobian it returns is per radian.
 
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{Joint, Skeleton};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// World frames of one pose: one isometry per joint and the world axis of
@@ -17,12 +17,31 @@ pub struct Frames {
     pub joint: Vec<Isometry3<f64>>,
     /// World rotation axis of each DOF, indexed like the pose vector.
     pub dof_axis: Vec<Vector3<f64>>,
+    /// The figure's placement in the world (the root joint's parent frame,
+    /// [`crate::core::placement`]): identity for a figure that stands at
+    /// the world origin, as the built-in figure does by default.
+    pub base: Isometry3<f64>,
 }
 
 impl Frames {
     /// Frames with room for `sk`, all at identity.
     pub fn new(sk: &Skeleton) -> Self {
-        Self { joint: vec![Isometry3::identity(); sk.joints.len()], dof_axis: vec![Vector3::zeros(); sk.dof_count] }
+        Self {
+            joint: vec![Isometry3::identity(); sk.joints.len()],
+            dof_axis: vec![Vector3::zeros(); sk.dof_count],
+            base: Isometry3::identity(),
+        }
+    }
+
+    /// A direction given in the figure's own frame (its up, its left) in
+    /// world coordinates: `v` itself, bit for bit, when the figure is not
+    /// turned.
+    pub fn figure_direction(&self, v: Vector3<f64>) -> Vector3<f64> {
+        if self.base.rotation == UnitQuaternion::identity() {
+            v
+        } else {
+            self.base.rotation * v
+        }
     }
 
     /// Origin of joint `j` in world coordinates.
@@ -36,23 +55,38 @@ impl Frames {
     }
 }
 
-/// Forward kinematics of the whole skeleton at `pose` (degrees).
+/// Forward kinematics of the whole skeleton at `pose` (degrees), the figure
+/// at the world origin.
 pub fn forward(sk: &Skeleton, pose: &[f64]) -> Frames {
+    forward_placed(sk, pose, Isometry3::identity())
+}
+
+/// Forward kinematics of the whole skeleton at `pose` (degrees), the figure
+/// placed in the world by `base` (the root joint's parent frame).
+pub fn forward_placed(sk: &Skeleton, pose: &[f64], base: Isometry3<f64>) -> Frames {
     let mut f = Frames::new(sk);
-    forward_into(sk, pose, &mut f);
+    forward_placed_into(sk, pose, base, &mut f);
     f
 }
 
-/// Forward kinematics into an existing buffer (no allocation).
+/// Forward kinematics into an existing buffer (no allocation), the figure
+/// at the world origin.
 pub fn forward_into(sk: &Skeleton, pose: &[f64], out: &mut Frames) {
+    forward_placed_into(sk, pose, Isometry3::identity(), out);
+}
+
+/// [`forward_placed`] into an existing buffer (no allocation).
+pub fn forward_placed_into(sk: &Skeleton, pose: &[f64], base: Isometry3<f64>, out: &mut Frames) {
     debug_assert_eq!(pose.len(), sk.dof_count);
+    out.base = base;
     for &j in &sk.fk_order {
         update_joint(sk, pose, out, j);
     }
 }
 
 /// Recomputes only the joints of `joints` (which must be listed parents
-/// first and closed under descent), trusting every other joint's frame.
+/// first and closed under descent), trusting every other joint's frame and
+/// the placement `out.base`.
 pub fn forward_subtree(sk: &Skeleton, pose: &[f64], out: &mut Frames, joints: &[usize]) {
     for &j in joints {
         update_joint(sk, pose, out, j);
@@ -63,7 +97,7 @@ fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
     let joint = &sk.joints[j];
     let parent = match joint.parent {
         Some(p) => out.joint[p],
-        None => Isometry3::identity(),
+        None => out.base,
     };
     out.joint[j] = joint_frame(sk, pose, j, parent, Some(&mut out.dof_axis));
 }
@@ -88,6 +122,50 @@ fn joint_frame(
         iso.rotation *= UnitQuaternion::from_axis_angle(&dof.axis, pose[i].to_radians());
     }
     iso
+}
+
+/// The local rotation of joint `j` at `pose` (degrees), relative to its
+/// parent's frame: `Rot(axis₁, q₁) · Rot(axis₂, q₂) · …`, the rotation
+/// [`forward`] composes, as a unit quaternion (identity for a joint
+/// without DOFs). What an engine's bone holds as its local rotation.
+pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: usize) -> UnitQuaternion<f64> {
+    let joint = &sk.joints[j];
+    joint_rotation(joint, &pose[joint.first_dof..joint.first_dof + joint.dofs.len()])
+}
+
+/// [`local_rotation`] of `joint` from its own angles (degrees, one per DOF
+/// in declared order).
+pub fn joint_rotation(joint: &Joint, angles: &[f64]) -> UnitQuaternion<f64> {
+    let mut r = UnitQuaternion::identity();
+    for (dof, a) in joint.dofs.iter().zip(angles) {
+        r *= UnitQuaternion::from_axis_angle(&dof.axis, a.to_radians());
+    }
+    r
+}
+
+/// Forward kinematics from each joint's local rotation (one per joint, in
+/// skeleton order; identity for a joint without DOFs) rather than from DOF
+/// angles: how an engine poses a skeleton from quaternion keys, e.g. after
+/// slerping each joint's rotation between two frames. Only the joint
+/// frames are set (`dof_axis` is left as it was).
+pub fn forward_rotations_into(
+    sk: &Skeleton,
+    rotations: &[UnitQuaternion<f64>],
+    base: Isometry3<f64>,
+    out: &mut Frames,
+) {
+    debug_assert_eq!(rotations.len(), sk.joints.len());
+    out.base = base;
+    for &j in &sk.fk_order {
+        let joint = &sk.joints[j];
+        let parent = match joint.parent {
+            Some(p) => out.joint[p],
+            None => base,
+        };
+        let mut iso = parent * Translation3::from(joint.offset);
+        iso.rotation *= rotations[j];
+        out.joint[j] = iso;
+    }
 }
 
 /// The joints from the root down to `joint`, root first.
@@ -156,6 +234,29 @@ mod tests {
                 assert!((rest.translation.vector - iso.translation.vector).norm() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn rotations_pose_the_skeleton_as_its_angles_do() {
+        let sk = builtin("adult-50th").unwrap();
+        let q: Vec<f64> = (0..sk.dof_count).map(|i| 11.0 - 2.5 * i as f64).collect();
+        let base = Isometry3::from_parts(
+            Translation3::new(1.0, -0.5, 3.0),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.8),
+        );
+        let by_angles = forward_placed(&sk, &q, base);
+        let rotations: Vec<_> = (0..sk.joints.len()).map(|j| local_rotation(&sk, &q, j)).collect();
+        let mut by_rotations = Frames::new(&sk);
+        forward_rotations_into(&sk, &rotations, base, &mut by_rotations);
+        for j in 0..sk.joints.len() {
+            let (a, b) = (by_angles.joint[j], by_rotations.joint[j]);
+            assert!((a.translation.vector - b.translation.vector).norm() < 1e-14, "{}", sk.joints[j].name);
+            assert!(a.rotation.angle_to(&b.rotation) < 1e-7, "{}", sk.joints[j].name);
+        }
+        // The placement is the root's parent frame: the pelvis stands 0.95 m
+        // above the base, turned with it.
+        let pelvis = by_angles.origin(sk.joint_index("pelvis").unwrap());
+        assert!((pelvis - Point3::new(1.0, 0.45, 3.0)).norm() < 1e-15, "{pelvis}");
     }
 
     #[test]

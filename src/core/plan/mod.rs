@@ -21,6 +21,7 @@
 //! - [`warnings`] — limit overshoots for the animator;
 //! - [`outcome`] — the records the plan returns.
 
+pub mod bake;
 pub mod candidates;
 pub mod correct;
 pub mod detect;
@@ -33,13 +34,16 @@ pub mod verify;
 pub mod warnings;
 
 use crate::core::collision::{capsules_into, pairs, Pair};
-use crate::core::kinematics::{chain, forward_into, Frames};
+use crate::core::kinematics::{chain, forward_placed_into, Frames};
+use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
 use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 use candidates::Counters;
 use detect::Interval;
-pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind};
+pub use outcome::{
+    Correction, Interpolation, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind,
+};
 use std::time::Instant;
 
 /// Two keyframes closer than this fraction of the animation's span are the
@@ -82,6 +86,8 @@ struct Marker {
 pub(crate) struct Planner<'a> {
     scene: &'a Scene,
     sk: &'a Skeleton,
+    /// The figure's placement in the world over time.
+    placement: &'a Placement,
     /// Every checked pair (each arm limb against each obstacle, and the
     /// self-collision pairs when on), in a fixed order.
     pairs: Vec<Pair>,
@@ -90,6 +96,9 @@ pub(crate) struct Planner<'a> {
     /// Per limb and DOF: bound on the distance from the DOF's joint to any
     /// point of the limb (0 when the DOF does not move the limb).
     levers: Vec<Vec<f64>>,
+    /// Per limb: bound on the distance from the placement origin to any
+    /// point of the limb (how far a turning root swings it per radian).
+    root_levers: Vec<f64>,
     counters: Counters,
     markers: Vec<Marker>,
     /// Detection times: `frames` even samples, first and last keyframe included.
@@ -107,6 +116,7 @@ impl<'a> Planner<'a> {
         let pairs = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
         let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let levers = verify::lever_arms(sk, &chains);
+        let root_levers = verify::root_lever_arms(sk, &chains);
         let first = scene.keyframes[0].time;
         let last = scene.keyframes[scene.keyframes.len() - 1].time;
         let samples = detect::sample_times(first, last, scene.options.frames);
@@ -114,9 +124,11 @@ impl<'a> Planner<'a> {
         Self {
             scene,
             sk,
+            placement: &scene.placement,
             pairs,
             chains,
             levers,
+            root_levers,
             counters: Counters::default(),
             markers: Vec::new(),
             samples,
@@ -254,8 +266,11 @@ impl<'a> Planner<'a> {
             });
         }
         let verdict = if unresolved.is_empty() { Verdict::CollisionFree } else { Verdict::Unresolved };
-        let warnings = warnings::limit_overshoots(self.sk, &spline);
-        let frames = opts.include_frames.then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
+        let mut warnings = warnings::limit_overshoots(self.sk, &spline);
+        let bake = opts.output_rate_hz.map(|rate| self.bake(&spline, rate));
+        warnings.extend(bake.iter().flat_map(|b| b.warnings.iter().cloned()));
+        let frames = (opts.include_frames && bake.is_none())
+            .then(|| self.samples.iter().map(|&t| (t, spline.eval(t))).collect());
         Outcome {
             verdict,
             keyframes: keys,
@@ -263,6 +278,7 @@ impl<'a> Planner<'a> {
             unresolved,
             warnings,
             frames,
+            bake,
             stats: Stats {
                 candidates_evaluated: self.counters.candidates,
                 collision_queries: self.counters.queries,
@@ -288,7 +304,7 @@ impl<'a> Planner<'a> {
         let mut frames = Frames::new(self.sk);
         let mut caps = Vec::new();
         for k in keyframes {
-            forward_into(self.sk, &k.pose, &mut frames);
+            forward_placed_into(self.sk, &k.pose, self.placement.at(k.time), &mut frames);
             capsules_into(self.sk, &frames, &mut caps);
             for i in 0..self.pairs.len() {
                 let pair = self.pairs[i];

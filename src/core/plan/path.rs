@@ -13,7 +13,8 @@
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
-use crate::core::kinematics::{forward_into, forward_subtree, Frames};
+use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
+use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton};
 use crate::core::spline::Spline;
@@ -51,6 +52,19 @@ fn max_speed(spline: &Spline, d: usize, ta: f64, tb: f64) -> f64 {
         seg += 1;
     }
     m
+}
+
+/// What moves a limb's points besides the corrected arm's DOFs, for the
+/// speed bounds of the path's certificate.
+#[derive(Debug, Clone, Copy)]
+pub struct Motion<'a> {
+    /// The figure's placement in the world over time.
+    pub placement: &'a Placement,
+    /// Per limb and DOF: the lever-arm bound of verification.
+    pub levers: &'a [Vec<f64>],
+    /// Per limb: its reach from the placement origin (see
+    /// [`crate::core::plan::verify::root_lever_arms`]).
+    pub root_levers: &'a [f64],
 }
 
 /// What inserting a candidate would do to the path.
@@ -97,11 +111,16 @@ pub struct PathCheck<'a> {
     slot: usize,
     /// The animation before the correction (for the other DOFs' speeds).
     spline: Spline,
+    /// The placement over time.
+    placement: &'a Placement,
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
     /// Per interval between checked instants and per limb: the speed bound
     /// (m/s) its points get from the DOFs outside the arm's model.
     other_speeds: Vec<Vec<f64>>,
+    /// The same from the placement's motion (zero when it stands still):
+    /// it moves limbs towards obstacles, never towards each other.
+    root_speeds: Vec<Vec<f64>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// Scratch.
@@ -128,8 +147,9 @@ impl<'a> PathCheck<'a> {
         samples: &[f64],
         t_col: f64,
         same: f64,
-        levers: &'a [Vec<f64>],
+        motion: Motion<'a>,
     ) -> Self {
+        let Motion { placement, levers, root_levers } = motion;
         let pairs = pairs.to_vec();
         let knots = spline.times();
         let mut key_times: Vec<f64> = knots.to_vec();
@@ -177,8 +197,10 @@ impl<'a> PathCheck<'a> {
             key_values,
             slot,
             spline: spline.clone(),
+            placement,
             levers,
             other_speeds: Vec::new(),
+            root_speeds: Vec::new(),
             queries: 0,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
@@ -193,10 +215,19 @@ impl<'a> PathCheck<'a> {
                 levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect()
             })
             .collect();
+        let moving = placement.is_moving();
+        this.root_speeds = (0..this.times.len().saturating_sub(1))
+            .map(|i| {
+                let (lin, ang) =
+                    if moving { placement.speeds(this.times[i].0, this.times[i + 1].0) } else { (0.0, 0.0) };
+                root_levers.iter().map(|r| lin + ang * r).collect()
+            })
+            .collect();
         for i in 0..this.times.len() {
-            let q = spline.eval(this.times[i].0);
+            let t = this.times[i].0;
+            let q = spline.eval(t);
             let mut f = Frames::new(sk);
-            forward_into(sk, &q, &mut f);
+            forward_placed_into(sk, &q, placement.at(t), &mut f);
             let mut c = Vec::new();
             capsules_into(sk, &f, &mut c);
             let hits: Vec<bool> = (0..this.pairs.len())
@@ -315,7 +346,11 @@ impl<'a> PathCheck<'a> {
             for (i, w) in bounds.windows(2).enumerate() {
                 let (Some(da), Some(db)) = (w[0][p], w[1][p]) else { continue };
                 let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
-                let speed = speeds[i][pair.limb] + if let Other::Limb(b) = pair.other { speeds[i][b] } else { 0.0 };
+                let speed = speeds[i][pair.limb]
+                    + match pair.other {
+                        Other::Limb(b) => speeds[i][b],
+                        Other::Obstacle(_) => self.root_speeds[i][pair.limb],
+                    };
                 if let Some((t, d)) = self.certify(&trial, pair, speed, (ta, da), (tb, db), CERTIFY_DEPTH) {
                     let reason = if d < self.clearance {
                         self.hit_reason(pair, d, t)
@@ -390,7 +425,7 @@ impl<'a> PathCheck<'a> {
         for (k, &d) in arm.dofs.iter().enumerate() {
             self.work_pose[d] = arm_q[k];
         }
-        forward_into(sk, &self.work_pose, &mut self.work_frames);
+        forward_placed_into(sk, &self.work_pose, self.placement.at(t), &mut self.work_frames);
         capsules_into(sk, &self.work_frames, &mut self.work_caps);
     }
 

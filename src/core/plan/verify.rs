@@ -42,7 +42,7 @@ const DEADLINE_CHECK_STEPS: usize = 1024;
 
 /// Pieces per spline segment for the speed bounds of verification: finer
 /// pieces give tighter bounds where the motion is slow, hence longer steps.
-const SPEED_PIECES: usize = 8;
+pub const SPEED_PIECES: usize = 8;
 
 /// A travel budget below this (metres: a micrometre) means the pair sits on
 /// the threshold: counted as a violation rather than crept past.
@@ -70,6 +70,21 @@ pub fn lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Per limb: a bound on the distance from the figure's placement origin
+/// (the root joint's parent frame) to any point of the limb, whatever the
+/// pose: every offset down its chain plus the limb's own reach. A turning
+/// root moves the limb's points at most this far per radian.
+pub fn root_lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<f64> {
+    sk.limbs
+        .iter()
+        .zip(chains)
+        .map(|(l, chain)| {
+            let offsets: f64 = chain.iter().map(|&j| sk.joints[j].offset.norm()).sum();
+            offsets + l.start.coords.norm().max(l.end.coords.norm()) + l.radius
+        })
+        .collect()
+}
+
 /// Whether a pair `d₀` and `d₁` apart at two samples, whose points travel
 /// at most `travel` between them, stays at least `threshold` apart in
 /// between: the distance is 1-Lipschitz in the points' motion, so
@@ -84,8 +99,14 @@ pub fn certified_between(d0: f64, d1: f64, travel: f64, threshold: f64) -> bool 
 pub struct SpeedBounds {
     /// The spline's knot times.
     pub times: Vec<f64>,
-    /// `[segment · SPEED_PIECES + piece][limb]`, m/s.
+    /// `[segment · SPEED_PIECES + piece][limb]`, m/s, relative to the
+    /// figure's placement: what the joints move. Two limbs of the body move
+    /// relative to each other by this alone, however the root moves.
     pub bounds: Vec<Vec<f64>>,
+    /// The same relative to the world, when the placement moves (the
+    /// root's own speed added); `None` when it stands still, and `bounds`
+    /// is the world speed too.
+    pub world: Option<Vec<Vec<f64>>>,
 }
 
 impl SpeedBounds {
@@ -108,12 +129,22 @@ impl SpeedBounds {
         let mut piece = self.piece_at(ta);
         while t < tb && piece < self.bounds.len() {
             let end = self.piece_end(piece).min(tb);
-            let v = self.bounds[piece][limb] + other.map_or(0.0, |b| self.bounds[piece][b]);
+            let v = self.pair_speed(piece, limb, other);
             total += v * (end - t);
             t = end;
             piece += 1;
         }
         total
+    }
+
+    /// Bound on the speed (m/s) at which `limb` and `other` (a body limb)
+    /// approach each other on `piece`, or, without `other`, at which `limb`
+    /// moves in the world (towards any obstacle).
+    pub fn pair_speed(&self, piece: usize, limb: usize, other: Option<usize>) -> f64 {
+        match other {
+            Some(b) => self.bounds[piece][limb] + self.bounds[piece][b],
+            None => self.world.as_ref().map_or(self.bounds[piece][limb], |w| w[piece][limb]),
+        }
     }
 
     /// End time of a piece.
@@ -194,7 +225,8 @@ pub fn advance(
 /// never move, and for the others the frame below their unmoving ancestors.
 struct ChainCache {
     fixed: Vec<Option<Capsule>>,
-    /// Per limb: chain position to start at, and the world frame there.
+    /// Per limb: chain position to start at, and the frame there relative
+    /// to the figure's placement.
     prefixes: Vec<(usize, Isometry3<f64>)>,
 }
 
@@ -214,12 +246,17 @@ impl Planner<'_> {
         // Limbs that never move (no DOF of theirs changes) keep one capsule;
         // the others start their forward kinematics below the unmoving
         // joints at the top of their chain.
-        let start_pose = spline.eval(spline.span().0);
+        let t0 = spline.span().0;
+        let start_pose = spline.eval(t0);
         let fixed: Vec<Option<Capsule>> = (0..self.sk.limbs.len())
-            .map(|l| speeds.bounds.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, l)))
+            .map(|l| {
+                let world = speeds.world.as_ref().unwrap_or(&speeds.bounds);
+                world.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, t0, l))
+            })
             .collect();
         let moving: Vec<bool> =
             (0..self.sk.dof_count).map(|d| (0..spline.segments()).any(|seg| spline.max_speed(seg, d) > 0.0)).collect();
+        // Relative to the figure: placed in the world at each instant.
         let frames = forward(self.sk, &start_pose);
         let prefixes: Vec<(usize, Isometry3<f64>)> = self
             .chains
@@ -253,10 +290,16 @@ impl Planner<'_> {
 
     /// Upper bounds of each limb's point speeds (m/s) on each of
     /// [`SPEED_PIECES`] equal pieces of every spline segment: Σ over the
-    /// DOFs that move it of |q̇|max × lever arm.
+    /// DOFs that move it of |q̇|max × lever arm; in the world, when the
+    /// placement moves, plus its own motion there (its linear speed, and its
+    /// angular speed × the limb's reach from the placement origin). A world
+    /// point is `R(t) y(t) + p(t)` with `y` in the figure frame, so
+    /// `|ẋ| ≤ |ṗ| + |ω|·|y| + |ẏ|`.
     fn limb_speed_bounds(&self, spline: &Spline) -> SpeedBounds {
         let times = spline.times();
+        let moving = self.placement.is_moving();
         let mut bounds = Vec::with_capacity(spline.segments() * SPEED_PIECES);
+        let mut world = Vec::with_capacity(if moving { bounds.capacity() } else { 0 });
         let mut dof_speed = vec![0.0; self.sk.dof_count];
         for seg in 0..spline.segments() {
             let h = (times[seg + 1] - times[seg]) / SPEED_PIECES as f64;
@@ -264,11 +307,17 @@ impl Planner<'_> {
                 for (d, v) in dof_speed.iter_mut().enumerate() {
                     *v = spline.max_speed_between(seg, d, k as f64 * h, (k + 1) as f64 * h).to_radians();
                 }
-                bounds
-                    .push(self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect());
+                let joints: Vec<f64> =
+                    self.levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect();
+                if moving {
+                    let ta = times[seg] + k as f64 * h;
+                    let (lin, ang) = self.placement.speeds(ta, ta + h);
+                    world.push(joints.iter().zip(&self.root_levers).map(|(v, r)| v + lin + ang * r).collect());
+                }
+                bounds.push(joints);
             }
         }
-        SpeedBounds { times: times.to_vec(), bounds }
+        SpeedBounds { times: times.to_vec(), bounds, world: moving.then_some(world) }
     }
 
     /// Certifies one pair between every two consecutive samples, at once
@@ -316,8 +365,7 @@ impl Planner<'_> {
             Other::Limb(b) => Some(b),
             Other::Obstacle(_) => None,
         };
-        let speed =
-            |piece: usize| speeds.bounds[piece][pair.limb] + other_limb.map_or(0.0, |b| speeds.bounds[piece][b]);
+        let speed = |piece: usize| speeds.pair_speed(piece, pair.limb, other_limb);
         let dt_sample = self.span / (self.samples.len().max(2) - 1) as f64;
         let mut pose = vec![0.0; self.sk.dof_count];
         let found = {
@@ -330,8 +378,8 @@ impl Planner<'_> {
                 spline.eval_into(t, &mut pose);
                 let capsule = |l: usize| {
                     cache.fixed[l].unwrap_or_else(|| {
-                        let (from, iso) = cache.prefixes[l];
-                        this.limb_capsule_from(&pose, l, from, iso)
+                        let (from, rel) = cache.prefixes[l];
+                        this.limb_capsule_from(&pose, l, from, this.placement.place(t, &rel))
                     })
                 };
                 let a = capsule(pair.limb);
@@ -381,11 +429,11 @@ impl Planner<'_> {
         for k in 1..=VIOLATION_SCAN_STEPS {
             let t = iv.start + step * k as f64;
             spline.eval_into(t, &mut pose);
-            let a = self.limb_capsule(&pose, iv.pair.limb);
+            let a = self.limb_capsule(&pose, t, iv.pair.limb);
             self.counters.queries += 1;
             let d = match iv.pair.other {
                 Other::Obstacle(o) => self.scene.obstacles[o].separation(&a),
-                Other::Limb(b) => a.distance(&self.limb_capsule(&pose, b)),
+                Other::Limb(b) => a.distance(&self.limb_capsule(&pose, t, b)),
             };
             if d >= threshold {
                 break;
@@ -397,13 +445,14 @@ impl Planner<'_> {
         iv
     }
 
-    /// World capsule of one limb at `pose`, computing only its joint chain.
-    pub(super) fn limb_capsule(&self, pose: &[f64], limb: usize) -> Capsule {
-        self.limb_capsule_from(pose, limb, 0, Isometry3::identity())
+    /// World capsule of one limb at `pose` and time `t` (for the figure's
+    /// placement then), computing only its joint chain.
+    pub(super) fn limb_capsule(&self, pose: &[f64], t: f64, limb: usize) -> Capsule {
+        self.limb_capsule_from(pose, limb, 0, self.placement.place(t, &Isometry3::identity()))
     }
 
     /// As [`Planner::limb_capsule`], starting at chain position `from` with
-    /// `iso` the world frame reached there (a cached, unmoving prefix).
+    /// `iso` the world frame reached there (a cached, unmoving prefix, placed).
     fn limb_capsule_from(&self, pose: &[f64], limb: usize, from: usize, iso: Isometry3<f64>) -> Capsule {
         let l = &self.sk.limbs[limb];
         let iso = chain_frame(self.sk, pose, &self.chains[limb][from..], iso);
@@ -422,7 +471,7 @@ mod tests {
 
     /// One segment [0, 1] with every piece's bound `v` for limb 0.
     fn uniform(v: f64) -> SpeedBounds {
-        SpeedBounds { times: vec![0.0, 1.0], bounds: vec![vec![v]; SPEED_PIECES] }
+        SpeedBounds { times: vec![0.0, 1.0], bounds: vec![vec![v]; SPEED_PIECES], world: None }
     }
 
     fn run(b: &SpeedBounds, d: impl Fn(f64) -> f64, threshold: f64) -> (Advance, usize) {
@@ -440,6 +489,46 @@ mod tests {
             0.05,
         );
         (r, calls)
+    }
+
+    #[test]
+    fn world_speed_bounds_hold_for_a_walking_turning_figure() {
+        // Each limb's speed in the world, by finite differences of its
+        // capsule's ends along the spline and the placement, against the
+        // bound of its piece; and two limbs' relative speed against theirs.
+        for seed in [3, 777] {
+            let scene = crate::core::testing::walking_scene(seed);
+            let planner = Planner::new(&scene);
+            let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+            let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+            let speeds = planner.limb_speed_bounds(&spline);
+            assert!(speeds.world.is_some(), "the placement moves");
+            let steps = 2000;
+            let dt = 1.0 / steps as f64;
+            let limbs = scene.skeleton.limbs.len();
+            let (mut prev, mut q) = (Vec::new(), vec![0.0; scene.skeleton.dof_count]);
+            for k in 0..=steps {
+                let t = k as f64 * dt;
+                spline.eval_into(t, &mut q);
+                let caps: Vec<Capsule> = (0..limbs).map(|l| planner.limb_capsule(&q, t, l)).collect();
+                if k > 0 {
+                    let piece = speeds.piece_at(t - 0.5 * dt);
+                    for l in 0..limbs {
+                        let (a, b): (&Capsule, &Capsule) = (&prev[l], &caps[l]);
+                        let v = (b.a - a.a).norm().max((b.b - a.b).norm()) / dt;
+                        assert!(v <= speeds.pair_speed(piece, l, None) * (1.0 + 1e-6) + 1e-9, "limb {l} at {t}");
+                    }
+                    // Two limbs' ends approach each other no faster than
+                    // their joint speeds allow: the root turns and carries
+                    // both, which changes no distance between them.
+                    let (x, y) = (3, limbs - 1);
+                    let gap = |c: &[Capsule]| (c[x].a - c[y].a).norm();
+                    let v = (gap(&caps) - gap(&prev)).abs() / dt;
+                    assert!(v <= speeds.pair_speed(piece, x, Some(y)) * (1.0 + 1e-6) + 1e-9, "pair at {t}");
+                }
+                prev = caps;
+            }
+        }
     }
 
     #[test]
