@@ -11,7 +11,9 @@ use support::{expect_problem, reference, scene, slow_scene, zero_elapsed, TestSe
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_refused_at_once_and_admitted_work_completes() {
-    let s = TestServer::start(&["--workers", "1", "--queue", "1"]).await;
+    // A generous deadline: on a loaded machine the queued plan of a debug
+    // build must still finish, so that both admitted answers equal the CLI's.
+    let s = TestServer::start(&["--workers", "1", "--queue", "1", "--deadline-ms", "120000"]).await;
     let slow = slow_scene();
     let expected = reference(&slow);
     let burst: Vec<_> = (0..6)
