@@ -21,6 +21,7 @@ use crate::api::{Engine, PlanRequest};
 use crate::core::collision::Obstacle;
 use crate::core::kinematics::forward;
 use crate::core::mobility::{task_point, TaskPoint};
+use crate::core::plan::bake::grid_times;
 use crate::core::plan::{plan, Outcome};
 use crate::core::scene::Scene;
 use crate::core::skeleton::Skeleton;
@@ -137,19 +138,11 @@ pub struct ExportScene<'a> {
 /// Sample times for an animation over `[first, last]` at `rate_hz`: every
 /// `1/rate_hz` from `first`, and `last` itself when it falls between two
 /// (glTF keeps the exact end; an engine holds the last pose after it).
+///
+/// The same grid the planner bakes `output_rate_hz` frames on
+/// ([`grid_times`]), so a file and a baked answer sample the same instants.
 pub fn clip_times(first: f64, last: f64, rate_hz: f64) -> Vec<f64> {
-    let span = last - first;
-    // A few ulps of slack, so a span that is a whole number of frames in
-    // decimal (1 s at 30 Hz) does not lose its last grid point.
-    let steps = (span * rate_hz * (1.0 + 1e-12)).floor() as usize;
-    let mut t: Vec<f64> = (0..=steps).map(|i| (first + i as f64 / rate_hz).min(last)).collect();
-    // The end joins the grid unless a grid point already stands on it
-    // (closer than a hundredth of a frame: it moves onto the end).
-    match t.last_mut() {
-        Some(end) if last - *end <= 0.01 / rate_hz => *end = last,
-        _ => t.push(last),
-    }
-    t
+    grid_times(first, last, rate_hz)
 }
 
 /// Uniform sample times for formats with a fixed frame time (BVH): every
