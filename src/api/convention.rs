@@ -232,7 +232,7 @@ impl Convention {
     }
 
     /// The request's world-space numbers in glTF axes and metres (after
-    /// [`Convention::check`] found them sound). `clearance` and `proximity`
+    /// `check` found them sound). `clearance` and `proximity`
     /// are converted by the options' own validation, which words its
     /// messages in the client's unit.
     pub fn request_in(self, req: &mut PlanRequest) {
