@@ -10,7 +10,9 @@ mod support;
 use serde_json::Value;
 use std::io::BufRead;
 use std::time::{Duration, Instant};
-use support::{raw_exchange, reference, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient, TestServer};
+use support::{
+    raw_exchange, reference, scene_taking, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient, TestServer,
+};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tower::ServiceExt;
@@ -220,23 +222,15 @@ async fn readiness_fails_first_while_the_listener_still_serves() {
     tokio::time::timeout(Duration::from_secs(5), stopped).await.expect("run returns").unwrap();
 }
 
-/// A plan of a few hundred milliseconds on an unoptimised build: the slow
-/// scene at a tenth of its samples.
-fn medium_scene() -> Value {
-    let mut s = slow_scene();
-    s["options"]["frames"] = serde_json::json!(60);
-    s
-}
-
-/// One worker, three queued: four plans of `scene(0)` admitted, then shutdown with
+/// One worker, three queued: four plans of `scene` admitted, then shutdown with
 /// grace `grace_ms`. Returns each request's status and when it was
 /// answered, from the signal.
-async fn shutdown_with_four_admitted(grace_ms: u64) -> Vec<(u16, Value, Duration)> {
+async fn shutdown_with_four_admitted(grace_ms: u64, scene: &Value) -> Vec<(u16, Value, Duration)> {
     let grace = grace_ms.to_string();
     let mut s = TestServer::start(&["--workers", "1", "--queue", "3", "--shutdown-grace-ms", &grace]).await;
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
     for _ in 0..4 {
-        let post = s.json_request("/v1/plan", &support::scene(0));
+        let post = s.json_request("/v1/plan", scene);
         let tx = tx.clone();
         tokio::spawn(async move {
             let answer = match post.send().await {
@@ -277,14 +271,15 @@ async fn shutdown_with_four_admitted(grace_ms: u64) -> Vec<(u16, Value, Duration
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_admitted_request_is_answered_before_the_grace_ends() {
-    let full = time_to_plan(&support::scene(0));
+    // A plan long enough that 50 ms is far less than one in any build.
+    let (work, full) = scene_taking(Duration::from_millis(150));
     // Four plans, one plan, far less than one (capped, so a loaded machine
     // does not make the test long).
     let full_ms = full.as_millis() as u64;
     // Longest first: a shorter one leaves its abandoned plan computing.
     let graces = [(full_ms * 4).clamp(1000, 8000), full_ms.clamp(300, 3000), 50];
     for grace_ms in graces {
-        let answers = shutdown_with_four_admitted(grace_ms).await;
+        let answers = shutdown_with_four_admitted(grace_ms, &work).await;
         let summary: Vec<(u16, Duration)> = answers.iter().map(|a| (a.0, a.2)).collect();
         eprintln!("grace {grace_ms} ms, one plan {full:?}: (status, answered after the signal) {summary:?}");
         assert_eq!(answers.len(), 4, "grace {grace_ms} ms");
@@ -312,14 +307,14 @@ async fn every_admitted_request_is_answered_before_the_grace_ends() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_plan_started_during_the_drain_answers_deadline_within_the_grace() {
-    let full = time_to_plan(&medium_scene());
+    let (work, full) = scene_taking(Duration::from_millis(1200));
     // The plan's deadline becomes the cutoff, drain + grace - 2 margins =
     // drain + 0.6 grace: a third of what it needs, at least 150 ms of grace.
     let drain_ms = 100u64;
     let grace_ms = ((full.as_millis() as u64 / 3).saturating_sub(drain_ms) * 5 / 3).max(150);
     let (drain, grace) = (drain_ms.to_string(), grace_ms.to_string());
     let mut s = TestServer::start(&["--shutdown-drain-ms", &drain, "--shutdown-grace-ms", &grace]).await;
-    let post = s.json_request("/v1/plan", &medium_scene());
+    let post = s.json_request("/v1/plan", &work);
     let signalled = Instant::now();
     let stopped = s.begin_shutdown();
     let res = post.send().await.unwrap();

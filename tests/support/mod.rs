@@ -15,7 +15,7 @@ pub mod server;
 
 // Re-exported so suites name them `support::X`; each uses its own subset.
 #[allow(unused_imports)]
-pub use scenes::{cylinder_scene, engine_scene, mobility_request, scene, slow_scene};
+pub use scenes::{cylinder_scene, engine_scene, heavy_scene, mobility_request, scene, slow_scene};
 #[allow(unused_imports)]
 pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
 
@@ -125,4 +125,21 @@ pub fn time_to_plan(req: &Value) -> Duration {
     let started = Instant::now();
     Engine::default().plan_bytes(&body).unwrap();
     started.elapsed()
+}
+
+/// A scene whose plan takes at least `at_least` in this build, and how long
+/// it takes: the slow scene, then ever more swings of the heavy one (the
+/// tests' timings must not depend on how far the build is optimised). The
+/// heaviest tried when none is that slow.
+pub fn scene_taking(at_least: Duration) -> (Value, Duration) {
+    let mut scene = slow_scene();
+    let mut took = time_to_plan(&scene);
+    for swings in [2, 4, 8] {
+        if took >= at_least {
+            break;
+        }
+        scene = heavy_scene(swings);
+        took = time_to_plan(&scene);
+    }
+    (scene, took)
 }

@@ -74,3 +74,20 @@ pub fn slow_scene() -> Value {
 pub fn mobility_request() -> Value {
     json!({ "pose": { "r_shoulder": [40, 20, 10], "r_elbow": [70, 0] }, "arm": "right", "point": "hand" })
 }
+
+/// The slow scene swung back and forth `swings` times past its ball at
+/// every detection sample the limits allow: one correction a swing, each a
+/// whole candidate search, so the work grows with `swings`.
+pub fn heavy_scene(swings: usize) -> Value {
+    let mut s = slow_scene();
+    let keyframes: Vec<Value> = (0..=swings)
+        .map(|k| {
+            let flex = if k % 2 == 0 { 0 } else { 70 };
+            json!({ "time": k, "pose": { "r_shoulder": [flex, 10, 0], "r_elbow": [20 + k % 2 * 10, 0] } })
+        })
+        .collect();
+    s["keyframes"] = Value::Array(keyframes);
+    s["options"]["frames"] = json!(2000);
+    s["options"]["max_keyframes_inserted"] = json!(8);
+    s
+}
