@@ -169,6 +169,41 @@ fn divergence_limit_takes_the_first_acceptable_candidate() {
 }
 
 #[test]
+fn a_divergence_limit_the_grid_misses_sends_the_search_on_until_it_is_met() {
+    // On Cy the coarse grid's most stable posture is about 18° off; a 5°
+    // limit must not end there (the full search reaches 0.09°): the
+    // refinement and polish go on until the first acceptable candidate.
+    let mut req = example_value("cy_right");
+    let free = plan_json(&req.to_string());
+    let free_count = free["corrections"][0]["candidates_evaluated"].as_u64().unwrap();
+    let optimum = free["corrections"][0]["divergence_deg"].as_f64().unwrap();
+    let limit = 5.0;
+    assert!(optimum < limit, "the limit is reachable: {optimum}");
+    req["options"] = serde_json::json!({ "divergence_limit_deg": limit });
+    let limited = plan_json(&req.to_string());
+    assert_eq!(limited["status"], "collision_free");
+    let c = &limited["corrections"][0];
+    let cands = c["candidates"].as_array().unwrap();
+    let sel = c["selected"].as_u64().unwrap() as usize;
+    let theta = cands[sel]["divergence_deg"].as_f64().unwrap();
+    assert_eq!(cands[sel]["status"], "valid");
+    assert!(theta <= limit, "the limit is met: {theta}°");
+    assert_eq!(sel + 1, cands.len(), "generation stopped at the chosen one");
+    assert!((cands.len() as u64) < free_count, "{} candidates with the limit, {free_count} without", cands.len());
+    for x in &cands[..sel] {
+        let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= limit;
+        assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
+    }
+    // A loose limit stops in the grid, at a posture this limit refuses.
+    req["options"] = serde_json::json!({ "divergence_limit_deg": 20.0 });
+    let loose = plan_json(&req.to_string());
+    let lc = &loose["corrections"][0];
+    let loose_theta = lc["divergence_deg"].as_f64().unwrap();
+    assert!(loose_theta > limit, "the grid's first acceptable posture at 20° is {loose_theta}°");
+    assert!(lc["candidates_evaluated"].as_u64().unwrap() < cands.len() as u64);
+}
+
+#[test]
 fn an_expired_deadline_answers_unresolved_with_reason_deadline() {
     let engine = Engine::default();
     let req: PlanRequest = serde_json::from_str(&example("cy_right")).unwrap();

@@ -19,8 +19,10 @@
 //! [`SWIVELS`] nearest the interpolated posture first, then a compass
 //! search (halving steps) from the [`REFINE_CENTERS`] most stable valid
 //! postures and a joint-space polish, at most [`CANDIDATE_BUDGET`]
-//! candidates in all. With a
-//! divergence limit it stops at the first acceptable candidate.
+//! candidates in all. With a divergence limit every stage stops at the
+//! first acceptable candidate (valid, at or under the limit, its path
+//! clear), so a loose limit ends in the coarse grid and a tight one
+//! searches as far as it must.
 //!
 //! Each candidate is checked, cheapest test first: DOF limits, collisions of
 //! the whole arm (all obstacles, and the body when self-collision is on,
@@ -277,7 +279,11 @@ pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f
     match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
         Some(ik) => {
             g.coarse(&ik);
-            if g.accepted.is_none() && setup.divergence_limit_deg.is_none() {
+            // With a divergence limit the later stages run too until one
+            // candidate is acceptable: a limit the coarse grid misses is
+            // still met where the arm allows it (each stage stops at the
+            // first acceptable candidate).
+            if g.accepted.is_none() {
                 g.refine(&ik);
                 g.polish();
             }
