@@ -201,6 +201,21 @@ fn a_divergence_limit_the_grid_misses_sends_the_search_on_until_it_is_met() {
     let loose_theta = lc["divergence_deg"].as_f64().unwrap();
     assert!(loose_theta > limit, "the grid's first acceptable posture at 20° is {loose_theta}°");
     assert!(lc["candidates_evaluated"].as_u64().unwrap() < cands.len() as u64);
+    // A limit just above the optimum ends at the optimum itself: a posture
+    // under it whose full path check fails is passed over (and says so),
+    // and the search walks on as it does without a limit.
+    req["options"] = serde_json::json!({ "divergence_limit_deg": 2.0 });
+    let tight = plan_json(&req.to_string());
+    let tc = &tight["corrections"][0];
+    assert_eq!(tc["divergence_deg"], free["corrections"][0]["divergence_deg"]);
+    assert_eq!(tight["keyframes"], free["keyframes"]);
+    let tcands = tc["candidates"].as_array().unwrap();
+    let tsel = tc["selected"].as_u64().unwrap() as usize;
+    assert_eq!(tsel + 1, tcands.len(), "generation stopped at the chosen one");
+    for x in &tcands[..tsel] {
+        let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= 2.0;
+        assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
+    }
 }
 
 #[test]

@@ -107,7 +107,8 @@ fn sort_by_score(cands: &[Candidate], pool: &mut [usize], score: &dyn Fn(usize) 
 
 impl Planner<'_> {
     /// The chosen candidate (step 7): with a divergence limit, the first
-    /// acceptable one the search stopped at; otherwise the best-ranked by
+    /// acceptable one the search stopped at (its path already certified);
+    /// otherwise the best-ranked by
     /// [`rank`] whose path clears — candidates ranked above it get their
     /// path checked and, failing, the status `path_collides`, so the answer
     /// says why each was passed over. When no path clears, the best-ranked
@@ -122,11 +123,9 @@ impl Planner<'_> {
         spline: &Spline,
         check: &mut PathCheck,
     ) -> Option<usize> {
+        // With a divergence limit the search certified the one it stopped at.
         if let Some(i) = search.accepted {
-            let verdict = check.check(&search.candidates[i].pose);
-            if mark_path(&mut search.candidates[i], verdict) {
-                return Some(i);
-            }
+            return Some(i);
         }
         let opts = &self.scene.options;
         let rule = Rule { caution: opts.caution, divergence_limit_deg: opts.divergence_limit_deg };

@@ -270,11 +270,14 @@ struct Ring {
     radius: f64,
 }
 
-/// Builds and checks the candidates of one correction. `path` is the quick
-/// judge of the path a candidate's insertion makes (see
-/// [`crate::core::plan::path::PathCheck::quick`]); it is called only for
-/// candidates valid by themselves, at most `PATH_CHECK_BUDGET` (120) times a stage.
-pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64]) -> PathVerdict) -> Search {
+/// Builds and checks the candidates of one correction. `path` judges the
+/// path a candidate's insertion makes: with `false` the quick check (see
+/// [`crate::core::plan::path::PathCheck::quick`]), called only for
+/// candidates valid by themselves, at most `PATH_CHECK_BUDGET` (120) times
+/// a stage; with `true` the full one, called with a divergence limit for a
+/// candidate about to be accepted, so that the search goes on when its path
+/// does not clear after all.
+pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64], bool) -> PathVerdict) -> Search {
     let mut g = Generator::new(setup, counters, path);
     match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
         Some(ik) => {
@@ -290,13 +293,16 @@ pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f
         }
         None => g.fallback(),
     }
+    for (i, verdict) in std::mem::take(&mut g.uncertified) {
+        mark_path(&mut g.out[i], verdict);
+    }
     Search { candidates: g.out, cut: g.cut, accepted: g.accepted }
 }
 
 struct Generator<'s, 'c, 'p> {
     setup: &'s Setup<'s>,
     counters: &'c mut Counters,
-    path: &'p mut dyn FnMut(&[f64]) -> PathVerdict,
+    path: &'p mut dyn FnMut(&[f64], bool) -> PathVerdict,
     path_checks: usize,
     /// Frames at q* outside the arm; the arm's joints are recomputed per candidate.
     frames: Frames,
@@ -311,12 +317,19 @@ struct Generator<'s, 'c, 'p> {
     out: Vec<Candidate>,
     /// Postures already weighed, by their angles in [`SAME_POSTURE_DEG`] steps.
     seen: HashMap<[i64; 4], usize>,
+    /// With a divergence limit: acceptable candidates whose full path check
+    /// failed, with its verdict, recorded on them when the search ends.
+    uncertified: Vec<(usize, PathVerdict)>,
     cut: bool,
     accepted: Option<usize>,
 }
 
 impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
-    fn new(setup: &'s Setup<'s>, counters: &'c mut Counters, path: &'p mut dyn FnMut(&[f64]) -> PathVerdict) -> Self {
+    fn new(
+        setup: &'s Setup<'s>,
+        counters: &'c mut Counters,
+        path: &'p mut dyn FnMut(&[f64], bool) -> PathVerdict,
+    ) -> Self {
         let sk = setup.sk;
         let frames = forward_placed(sk, setup.q_star, setup.placement);
         let mut base_caps = Vec::with_capacity(sk.limbs.len());
@@ -366,6 +379,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             params: Vec::new(),
             out: Vec::new(),
             seen: HashMap::new(),
+            uncertified: Vec::new(),
             cut: false,
             accepted: None,
         }
@@ -448,7 +462,18 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
                 && self.out[i].divergence_deg.is_some_and(|t| t <= limit)
                 && self.check_path(i)
             {
-                self.accepted = Some(i);
+                // Certified here, not at selection: a path that fails the
+                // full check leaves the search going. The search still walks
+                // through it as it would without a limit (it only passed
+                // the quick check, as every posture the search walks
+                // through); the verdict is recorded when the search ends.
+                match (self.path)(&self.out[i].pose, true) {
+                    PathVerdict::Clear => {
+                        self.out[i].path = PathState::Clear;
+                        self.accepted = Some(i);
+                    }
+                    verdict => self.uncertified.push((i, verdict)),
+                }
             }
         }
         i
@@ -465,7 +490,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             return false;
         }
         self.path_checks += 1;
-        match (self.path)(&self.out[i].pose) {
+        match (self.path)(&self.out[i].pose, false) {
             PathVerdict::Clear => {
                 self.out[i].path = PathState::Promising;
                 true
