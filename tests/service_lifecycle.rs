@@ -11,7 +11,8 @@ use serde_json::Value;
 use std::io::BufRead;
 use std::time::{Duration, Instant};
 use support::{
-    raw_exchange, reference, scene_taking, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient, TestServer,
+    raw_exchange, reference, scene_taking, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient,
+    TestServer,
 };
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
