@@ -140,15 +140,11 @@ fn the_unsolvable_scene_reports_keyframe_collides() {
     assert_eq!(u["interval"][1].as_f64().unwrap(), 1.0, "the contact runs into the final keyframe");
 }
 
-#[test]
-fn divergence_limit_takes_the_first_acceptable_candidate() {
-    // The paper offers the limit for "time and precision constraints":
-    // generation stops at the first candidate at or under it whose path
-    // clears, and the answer says how many were made.
-    let mut req = example_value("cy_right");
-    let free = plan_json(&req.to_string());
-    let free_count = free["corrections"][0]["candidates_evaluated"].as_u64().unwrap();
-    let limit = 20.0;
+/// Plans `req` with `divergence_limit_deg: limit` and checks that the
+/// search stopped at its first acceptable candidate (valid, at or under
+/// the limit) and chose it; returns the answer, the number of candidates
+/// and the chosen one's divergence.
+fn plan_with_limit(req: &mut Value, limit: f64) -> (Value, u64, f64) {
     req["options"] = serde_json::json!({ "divergence_limit_deg": limit });
     let limited = plan_json(&req.to_string());
     assert_eq!(limited["status"], "collision_free");
@@ -158,14 +154,28 @@ fn divergence_limit_takes_the_first_acceptable_candidate() {
     let count = c["candidates_evaluated"].as_u64().unwrap();
     assert_eq!(cands.len() as u64, count);
     assert_eq!(sel + 1, cands.len(), "generation stopped at the chosen one");
-    assert!(count < free_count, "{count} evaluated with the limit, {free_count} without");
     assert_eq!(cands[sel]["status"], "valid");
-    assert!(cands[sel]["divergence_deg"].as_f64().unwrap() <= limit);
-    // Every earlier candidate was not acceptable: invalid, over the limit, or its path collides.
+    let theta = cands[sel]["divergence_deg"].as_f64().unwrap();
+    assert!(theta <= limit, "the limit {limit}° is met: {theta}°");
+    // Every earlier candidate was not acceptable: invalid, over the limit,
+    // or its path collides.
     for x in &cands[..sel] {
         let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= limit;
         assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
     }
+    (limited, count, theta)
+}
+
+#[test]
+fn divergence_limit_takes_the_first_acceptable_candidate() {
+    // The paper offers the limit for "time and precision constraints":
+    // generation stops at the first candidate at or under it whose path
+    // clears, and the answer says how many were made.
+    let mut req = example_value("cy_right");
+    let free = plan_json(&req.to_string());
+    let free_count = free["corrections"][0]["candidates_evaluated"].as_u64().unwrap();
+    let (_, count, _) = plan_with_limit(&mut req, 20.0);
+    assert!(count < free_count, "{count} evaluated with the limit, {free_count} without");
 }
 
 #[test]
@@ -179,43 +189,18 @@ fn a_divergence_limit_the_grid_misses_sends_the_search_on_until_it_is_met() {
     let optimum = free["corrections"][0]["divergence_deg"].as_f64().unwrap();
     let limit = 5.0;
     assert!(optimum < limit, "the limit is reachable: {optimum}");
-    req["options"] = serde_json::json!({ "divergence_limit_deg": limit });
-    let limited = plan_json(&req.to_string());
-    assert_eq!(limited["status"], "collision_free");
-    let c = &limited["corrections"][0];
-    let cands = c["candidates"].as_array().unwrap();
-    let sel = c["selected"].as_u64().unwrap() as usize;
-    let theta = cands[sel]["divergence_deg"].as_f64().unwrap();
-    assert_eq!(cands[sel]["status"], "valid");
-    assert!(theta <= limit, "the limit is met: {theta}°");
-    assert_eq!(sel + 1, cands.len(), "generation stopped at the chosen one");
-    assert!((cands.len() as u64) < free_count, "{} candidates with the limit, {free_count} without", cands.len());
-    for x in &cands[..sel] {
-        let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= limit;
-        assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
-    }
+    let (_, count, _) = plan_with_limit(&mut req, limit);
+    assert!(count < free_count, "{count} candidates with the limit, {free_count} without");
     // A loose limit stops in the grid, at a posture this limit refuses.
-    req["options"] = serde_json::json!({ "divergence_limit_deg": 20.0 });
-    let loose = plan_json(&req.to_string());
-    let lc = &loose["corrections"][0];
-    let loose_theta = lc["divergence_deg"].as_f64().unwrap();
+    let (_, loose_count, loose_theta) = plan_with_limit(&mut req, 20.0);
     assert!(loose_theta > limit, "the grid's first acceptable posture at 20° is {loose_theta}°");
-    assert!(lc["candidates_evaluated"].as_u64().unwrap() < cands.len() as u64);
+    assert!(loose_count < count);
     // A limit just above the optimum ends at the optimum itself: a posture
     // under it whose full path check fails is passed over (and says so),
     // and the search walks on as it does without a limit.
-    req["options"] = serde_json::json!({ "divergence_limit_deg": 2.0 });
-    let tight = plan_json(&req.to_string());
-    let tc = &tight["corrections"][0];
-    assert_eq!(tc["divergence_deg"], free["corrections"][0]["divergence_deg"]);
+    let (tight, _, theta) = plan_with_limit(&mut req, 2.0);
+    assert_eq!(theta, optimum);
     assert_eq!(tight["keyframes"], free["keyframes"]);
-    let tcands = tc["candidates"].as_array().unwrap();
-    let tsel = tc["selected"].as_u64().unwrap() as usize;
-    assert_eq!(tsel + 1, tcands.len(), "generation stopped at the chosen one");
-    for x in &tcands[..tsel] {
-        let ok = x["status"] == "valid" && x["divergence_deg"].as_f64().unwrap() <= 2.0;
-        assert!(!ok, "an earlier acceptable candidate was passed over: {x}");
-    }
 }
 
 #[test]
