@@ -1062,7 +1062,7 @@ components:
           type: number
           default: 0.1
         divergence_limit_deg:
-          description: Degrees (0 to 90); accept the first valid candidate at or under it. Absent = the most stable candidate, as in the paper.
+          description: Degrees (0 to 90); the search stops at the first valid candidate at or under it whose path clears, and takes it. The looser the limit, the sooner it stops (the plan's speed knob; a limit the arm cannot meet searches in full). Absent = the most stable candidate, as in the paper.
           type: number
           minimum: 0
           maximum: 90
