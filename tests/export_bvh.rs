@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
 use viapoint::api::export::{bvh, uniform_times, Clip, ExportFormat};
 use viapoint::api::Engine;
-use viapoint::core::kinematics::forward;
+use viapoint::core::kinematics::{forward, forward_placed};
 use viapoint::core::limits::Limits;
 use viapoint::core::skeleton::{builtin, Skeleton, SkeletonSpec};
 use viapoint::core::spline::Spline;
@@ -212,4 +212,53 @@ fn a_root_transform_moves_the_whole_figure() {
         }
     }
     assert!(worst < 1e-9, "{worst} m");
+}
+
+fn root_of(r: &Value) -> Isometry3<f64> {
+    let p = |i: usize| r["position"][i].as_f64().unwrap();
+    let q = |i: usize| r["rotation"][i].as_f64().unwrap();
+    Isometry3::from_parts(
+        Translation3::new(p(0), p(1), p(2)),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q(3), q(0), q(1), q(2))),
+    )
+}
+
+#[test]
+fn a_placed_moving_figure_is_exported_where_it_stands() {
+    let sk = builtin("adult-50th").unwrap();
+    let mut request = support::placed_scene();
+    // 1.2 s at 30 Hz is a whole number of frames: the BVH's frames are the
+    // JSON answer's baked frames.
+    request["options"]["output_rate_hz"] = serde_json::json!(30);
+    let body = serde_json::to_vec(&request).unwrap();
+    let engine = Engine::default();
+    let (bytes, _) = engine.export_bytes(&body, ExportFormat::Bvh, Some(30.0), "rate_hz").unwrap();
+    let answer = serde_json::to_value(engine.plan_bytes(&body).unwrap()).unwrap();
+    assert_eq!(answer["corrections"].as_array().unwrap().len(), 1, "the walk into the ball is corrected");
+    let frames: Vec<&Value> =
+        answer["frames"].as_array().unwrap().iter().filter(|f| f.get("extra").is_none()).collect();
+    let parsed = parse(std::str::from_utf8(&bytes).unwrap());
+    assert_eq!(parsed.frames.len(), frames.len());
+    let (name, _, offset, channels) = &parsed.joints[0];
+    assert_eq!((name.as_str(), *offset), ("pelvis", Vector3::zeros()));
+    assert_eq!(channels, &["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"]);
+    let pelvis = sk.fk_order[0];
+    for (f, frame) in frames.iter().enumerate() {
+        let place = root_of(&frame["root"]);
+        // The root channels: the pelvis placed, the figure's turn.
+        let row = &parsed.frames[f];
+        let at = place * Point3::from(sk.joints[pelvis].offset);
+        for c in 0..3 {
+            assert!((row[c] - at[c]).abs() < 1e-9, "frame {f} position {c}: {} vs {}", row[c], at[c]);
+        }
+        let turn = bvh::from_zxy_degrees([row[3], row[4], row[5]]);
+        assert!(turn.angle_to(&place.rotation) < 1e-9, "frame {f} rotation");
+        // Every joint, the hand's included, where the JSON answer's pose
+        // and root put it.
+        let fk = forward_placed(&sk, &pose_vector(&sk, &frame["pose"]), place);
+        for (joint, p) in parsed.positions(f) {
+            let want = fk.origin(sk.joint_index(&joint).unwrap());
+            assert!((p - want).norm() < 1e-9, "{joint} at frame {f}: {p} vs {want}");
+        }
+    }
 }

@@ -1,5 +1,5 @@
-//! The glTF export read back by a reader written here from the glTF 2.0
-//! specification (not by the writer's code): the GLB container, every
+//! The glTF export read back by a reader written from the glTF 2.0
+//! specification (`support::gltf`, not the writer's code): the GLB container, every
 //! accessor inside its buffer view and the buffer, the animations' sample
 //! counts, unit quaternions, the skin's inverse bind matrices, and the
 //! figure's joint positions — composed from the file's node hierarchy and
@@ -8,173 +8,14 @@
 
 mod support;
 
-use nalgebra::{Isometry3, Matrix4, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
+use support::gltf::{parse, Glb};
 use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
-use viapoint::core::kinematics::forward;
+use viapoint::core::kinematics::{forward, forward_placed};
 use viapoint::core::skeleton::{builtin, Skeleton};
 use viapoint::core::spline::Spline;
-
-/// A parsed GLB: its JSON document and BIN chunk.
-struct Glb {
-    doc: Value,
-    bin: Vec<u8>,
-}
-
-fn u32_at(b: &[u8], at: usize) -> u32 {
-    u32::from_le_bytes(b[at..at + 4].try_into().unwrap())
-}
-
-/// Reads the container (glTF 2.0 §4.4), checking every length.
-fn parse(bytes: &[u8]) -> Glb {
-    assert_eq!(&bytes[0..4], b"glTF", "magic");
-    assert_eq!(u32_at(bytes, 4), 2, "version");
-    assert_eq!(u32_at(bytes, 8) as usize, bytes.len(), "declared length");
-    let json_len = u32_at(bytes, 12) as usize;
-    assert_eq!(u32_at(bytes, 16), 0x4E4F_534A, "first chunk is JSON");
-    assert_eq!(json_len % 4, 0, "JSON chunk aligned");
-    let json = &bytes[20..20 + json_len];
-    let at = 20 + json_len;
-    let bin_len = u32_at(bytes, at) as usize;
-    assert_eq!(u32_at(bytes, at + 4), 0x004E_4942, "second chunk is BIN");
-    assert_eq!(bin_len % 4, 0, "BIN chunk aligned");
-    assert_eq!(at + 8 + bin_len, bytes.len(), "nothing after the BIN chunk");
-    let doc: Value = serde_json::from_slice(json).expect("JSON chunk parses");
-    let declared = doc["buffers"][0]["byteLength"].as_u64().unwrap() as usize;
-    assert!(declared <= bin_len && bin_len - declared < 4, "buffer {declared} in chunk {bin_len}");
-    Glb { doc, bin: bytes[at + 8..at + 8 + bin_len].to_vec() }
-}
-
-fn components(kind: &str) -> usize {
-    match kind {
-        "SCALAR" => 1,
-        "VEC3" => 3,
-        "VEC4" => 4,
-        "MAT4" => 16,
-        other => panic!("unexpected accessor type {other}"),
-    }
-}
-
-impl Glb {
-    /// Accessor `i` as f64 rows, after checking it lies inside its view and
-    /// the view inside the buffer.
-    fn accessor(&self, i: usize) -> Vec<Vec<f64>> {
-        let a = &self.doc["accessors"][i];
-        let view = &self.doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
-        let (v_off, v_len) =
-            (view["byteOffset"].as_u64().unwrap_or(0) as usize, view["byteLength"].as_u64().unwrap() as usize);
-        assert!(v_off + v_len <= self.doc["buffers"][0]["byteLength"].as_u64().unwrap() as usize, "view in buffer");
-        let size = match a["componentType"].as_u64().unwrap() {
-            5126 | 5125 => 4,
-            5123 => 2,
-            5121 => 1,
-            c => panic!("component type {c}"),
-        };
-        let width = components(a["type"].as_str().unwrap());
-        let count = a["count"].as_u64().unwrap() as usize;
-        let offset = a["byteOffset"].as_u64().unwrap_or(0) as usize;
-        assert!(offset + count * width * size <= v_len, "accessor {i} inside its view");
-        assert_eq!((v_off + offset) % size, 0, "accessor {i} aligned");
-        let data = &self.bin[v_off + offset..v_off + offset + count * width * size];
-        let value = |k: usize| -> f64 {
-            let b = &data[k * size..(k + 1) * size];
-            match a["componentType"].as_u64().unwrap() {
-                5126 => f64::from(f32::from_le_bytes(b.try_into().unwrap())),
-                5125 => f64::from(u32::from_le_bytes(b.try_into().unwrap())),
-                5123 => f64::from(u16::from_le_bytes(b.try_into().unwrap())),
-                _ => f64::from(b[0]),
-            }
-        };
-        let rows: Vec<Vec<f64>> = (0..count).map(|r| (0..width).map(|c| value(r * width + c)).collect()).collect();
-        if let (Some(min), Some(max)) = (a["min"].as_array(), a["max"].as_array()) {
-            for c in 0..width {
-                let lo = rows.iter().map(|r| r[c]).fold(f64::INFINITY, f64::min);
-                let hi = rows.iter().map(|r| r[c]).fold(f64::NEG_INFINITY, f64::max);
-                assert_eq!((min[c].as_f64().unwrap(), max[c].as_f64().unwrap()), (lo, hi), "accessor {i} bounds");
-            }
-        }
-        rows
-    }
-
-    fn animation(&self, name: &str) -> &Value {
-        self.doc["animations"].as_array().unwrap().iter().find(|a| a["name"] == name).expect("animation present")
-    }
-
-    /// The channels of an animation: target node, path and output rows.
-    fn channels(&self, animation: &Value) -> Vec<(usize, String, Vec<Vec<f64>>)> {
-        animation["channels"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|ch| {
-                let sampler = &animation["samplers"][ch["sampler"].as_u64().unwrap() as usize];
-                let out = self.accessor(sampler["output"].as_u64().unwrap() as usize);
-                (
-                    ch["target"]["node"].as_u64().unwrap() as usize,
-                    ch["target"]["path"].as_str().unwrap().to_owned(),
-                    out,
-                )
-            })
-            .collect()
-    }
-
-    /// World transform of every node at sample `s` of an animation's
-    /// `channels`: the nodes' TRS with each animated property replaced by
-    /// its sample.
-    fn world_at(&self, channels: &[(usize, String, Vec<Vec<f64>>)], s: usize) -> Vec<Isometry3<f64>> {
-        let nodes = self.doc["nodes"].as_array().unwrap();
-        let mut local: Vec<Isometry3<f64>> = nodes
-            .iter()
-            .map(|n| {
-                let t = n["translation"].as_array().map_or(Vector3::zeros(), |t| {
-                    Vector3::new(t[0].as_f64().unwrap(), t[1].as_f64().unwrap(), t[2].as_f64().unwrap())
-                });
-                let r = n["rotation"].as_array().map_or(UnitQuaternion::identity(), |r| {
-                    let q = Quaternion::new(
-                        r[3].as_f64().unwrap(),
-                        r[0].as_f64().unwrap(),
-                        r[1].as_f64().unwrap(),
-                        r[2].as_f64().unwrap(),
-                    );
-                    UnitQuaternion::new_unchecked(q)
-                });
-                Isometry3::from_parts(Translation3::from(t), r)
-            })
-            .collect();
-        for (node, path, out) in channels {
-            let node = *node;
-            match path.as_str() {
-                "rotation" => {
-                    let q = &out[s];
-                    local[node].rotation = UnitQuaternion::new_unchecked(Quaternion::new(q[3], q[0], q[1], q[2]));
-                }
-                "translation" => local[node].translation = Translation3::new(out[s][0], out[s][1], out[s][2]),
-                p => panic!("unexpected path {p}"),
-            }
-        }
-        let mut parent = vec![None; nodes.len()];
-        for (i, n) in nodes.iter().enumerate() {
-            for c in n["children"].as_array().into_iter().flatten() {
-                parent[c.as_u64().unwrap() as usize] = Some(i);
-            }
-        }
-        (0..nodes.len())
-            .map(|mut i| {
-                let mut w = local[i];
-                while let Some(p) = parent[i] {
-                    w = local[p] * w;
-                    i = p;
-                }
-                w
-            })
-            .collect()
-    }
-
-    fn node_index(&self, name: &str) -> usize {
-        self.doc["nodes"].as_array().unwrap().iter().position(|n| n["name"] == name).expect("node present")
-    }
-}
 
 /// A keyframe of the JSON answer as a full pose vector (joints it does not
 /// name at 0, as the contract says).
@@ -394,4 +235,99 @@ fn a_root_transform_animates_the_root_joint() {
         }
     }
     assert!(worst < 1e-6, "{worst} m");
+}
+
+/// `root: {position, rotation}` of the JSON answer as an isometry.
+fn root_of(r: &Value) -> Isometry3<f64> {
+    let p = |i: usize| r["position"][i].as_f64().unwrap();
+    let q = |i: usize| r["rotation"][i].as_f64().unwrap();
+    Isometry3::from_parts(
+        Translation3::new(p(0), p(1), p(2)),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q(3), q(0), q(1), q(2))),
+    )
+}
+
+/// Within float32 rounding of `want` (glTF buffers hold 32-bit floats).
+fn f32_close(got: f64, want: f64, what: &str) {
+    assert!((got - want).abs() <= 2.0 * f64::from(f32::EPSILON) * want.abs().max(1.0), "{what}: {got} vs {want}");
+}
+
+#[test]
+fn a_placed_moving_figure_is_exported_where_it_stands() {
+    let sk = builtin("adult-50th").unwrap();
+    let mut request = support::placed_scene();
+    // The JSON answer's frames on the export's own grid, with their roots.
+    request["options"]["output_rate_hz"] = serde_json::json!(30);
+    let body = serde_json::to_vec(&request).unwrap();
+    let engine = Engine::default();
+    let (bytes, exported_plan) = engine.export_bytes(&body, ExportFormat::Gltf, None, "rate_hz").unwrap();
+    let answer = serde_json::to_value(engine.plan_bytes(&body).unwrap()).unwrap();
+    assert_eq!(answer["status"], "collision_free", "{answer}");
+    assert_eq!(answer["corrections"].as_array().unwrap().len(), 1, "the walk into the ball is corrected");
+    // The plan that comes with the file is the JSON answer itself (roots included).
+    let mut exported_plan = serde_json::to_value(exported_plan).unwrap();
+    let mut expected = answer.clone();
+    support::zero_elapsed_value(&mut exported_plan);
+    support::zero_elapsed_value(&mut expected);
+    assert_eq!(exported_plan, expected);
+
+    let glb = parse(&bytes);
+    let frames: Vec<&Value> =
+        answer["frames"].as_array().unwrap().iter().filter(|f| f.get("extra").is_none()).collect();
+    assert_eq!(frames.len(), 37, "1.2 s at 30 Hz");
+    let pelvis = sk.fk_order[0];
+    let offset = sk.joints[pelvis].offset;
+    let hand = &sk.limbs[sk.limb_index("r_hand").unwrap()];
+    for animation in ["corrected", "original"] {
+        let channels = glb.channels(glb.animation(animation));
+        let track = |path: &str| {
+            channels.iter().find(|(n, p, _)| *n == pelvis && p == path).map(|(_, _, out)| out.clone()).unwrap()
+        };
+        let (translation, rotation) = (track("translation"), track("rotation"));
+        assert_eq!(translation.len(), frames.len());
+        for (s, frame) in frames.iter().enumerate() {
+            // The root node holds the placement at the sample: the pelvis
+            // at its offset in the placed figure frame, turned with it.
+            let place = root_of(&frame["root"]);
+            let at = place * Point3::from(offset);
+            for c in 0..3 {
+                f32_close(translation[s][c], at[c], &format!("{animation} root translation {s}"));
+            }
+            let q = &rotation[s];
+            let got = UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+            assert!(got.angle_to(&place.rotation) < 1e-6, "{animation} root rotation {s}");
+            if animation == "corrected" {
+                // The hand's tip from the file's nodes is where the JSON
+                // answer's pose puts it, placed by its root.
+                let world = glb.world_at(&channels, s);
+                let tip = world[glb.node_index(&sk.joints[hand.joint].name)] * hand.end;
+                let want = forward_placed(&sk, &pose_vector(&sk, &frame["pose"]), place).point(hand.joint, &hand.end);
+                // Float32 translations 3.5 m from the origin and rotations down the arm.
+                assert!((tip - want).norm() < 2e-6, "hand at sample {s}: {tip} vs {want}");
+            }
+        }
+    }
+    // The via-point marker is at the placed hand of the inserted keyframe.
+    let inserted = answer["keyframes"].as_array().unwrap().iter().find(|k| k["inserted"] == true).unwrap();
+    let want = forward_placed(&sk, &pose_vector(&sk, &inserted["pose"]), root_of(&inserted["root"]))
+        .point(hand.joint, &hand.end);
+    let marker =
+        glb.doc["nodes"].as_array().unwrap().iter().find(|n| n["name"].as_str().unwrap().starts_with("via 0")).unwrap();
+    let p: Vec<f64> = marker["translation"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!((Point3::new(p[0], p[1], p[2]) - want).norm() < 1e-9, "{p:?} vs {want}");
+    // The obstacle stands where the request put it, in world coordinates.
+    let ball = &glb.doc["nodes"][glb.node_index("ball")]["translation"];
+    assert_eq!(ball, &request["obstacles"][0]["position"]);
+}
+
+#[test]
+fn an_unplaced_figure_animates_no_root() {
+    // Without roots nothing of the root is animated: the files are those
+    // of before roots existed.
+    let (glb, _) = example_export("cy_right");
+    let pelvis = glb.node_index("pelvis");
+    for animation in ["corrected", "original"] {
+        let channels = glb.channels(glb.animation(animation));
+        assert!(channels.iter().all(|(n, _, _)| *n != pelvis), "{animation}");
+    }
 }

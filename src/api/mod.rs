@@ -248,16 +248,36 @@ impl Engine {
     /// # Errors
     /// See [`Engine::scene`].
     pub fn plan_request(&self, req: PlanRequest, started: Instant) -> Result<Plan, Problem> {
+        self.plan_and(req, started, |_| Ok(()), |_, _| ()).map(|(p, ())| p)
+    }
+
+    /// Validates and plans a parsed request as [`Engine::plan_request`]
+    /// does, with two steps of the caller's: `check` of the validated scene
+    /// before planning (a refusal costs no planning), and `also` of the
+    /// scene and the planner's outcome after (a file written from them).
+    /// The plan is the JSON answer, whatever the steps.
+    ///
+    /// # Errors
+    /// See [`Engine::scene`]; and `check`'s.
+    pub(crate) fn plan_and<T>(
+        &self,
+        req: PlanRequest,
+        started: Instant,
+        check: impl FnOnce(&Scene) -> Result<(), Problem>,
+        also: impl FnOnce(&Scene, &crate::core::plan::Outcome) -> T,
+    ) -> Result<(Plan, T), Problem> {
         let convention = req.convention.unwrap_or_default();
         let given_roots: Vec<Option<RootSpec>> = req.keyframes.iter().map(|k| k.root.clone()).collect();
         let Prepared { scene, warnings } = self.prepare(req, started)?;
+        check(&scene)?;
         let outcome = plan(&scene);
+        let extra = also(&scene, &outcome);
         let mut p = Plan::from_outcome(&scene.skeleton, &scene.obstacles, outcome);
         p.warnings.splice(0..0, warnings);
         place_answer(&mut p, &scene, &given_roots, convention);
         convention.answer_out(&mut p);
         p.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(p)
+        Ok((p, extra))
     }
 
     /// One batch element: a JSON value that should be a plan request.

@@ -4,18 +4,20 @@
 //! - here: the requests of `examples/`, plans with their one wall-clock
 //!   number (`stats.elapsed_ms`) zeroed, as JSON values and as text;
 //! - [`scenes`]: scenes built inline (a reach past a ball, the issue's
-//!   cylinder, a slow scene, a mobility request);
+//!   cylinder, a placed and walking figure, a slow scene, a mobility request);
 //! - [`server`]: the real service on port 0 with a client and its request
 //!   helpers, waiting for a busy worker, a raw socket exchange, and the
-//!   check of a problem answer.
+//!   check of a problem answer;
+//! - [`gltf`]: a reader of binary glTF written from the specification.
 #![allow(dead_code)] // each suite uses its own subset
 
+pub mod gltf;
 pub mod scenes;
 pub mod server;
 
 // Re-exported so suites name them `support::X`; each uses its own subset.
 #[allow(unused_imports)]
-pub use scenes::{cylinder_scene, engine_scene, mobility_request, scene, slow_scene};
+pub use scenes::{cylinder_scene, engine_scene, mobility_request, placed_scene, scene, slow_scene};
 #[allow(unused_imports)]
 pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
 

@@ -1,5 +1,6 @@
 //! Scenes built inline, so a suite needs no file to plan.
 
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::{json, Value};
 
 /// A two-keyframe right-arm reach past a ball; `i` varies the ball, the
@@ -68,6 +69,38 @@ pub fn slow_scene() -> Value {
     }
     s["options"]["frames"] = json!(600);
     s
+}
+
+/// A figure placed away from the origin and moving, in glTF terms: the arm
+/// held still and forward while the root walks 0.7 m to the figure's right
+/// and turns 15°, which carries the hand into a ball (one correction); the
+/// whole scene — roots and ball, in world coordinates — then moved 2 m
+/// along +X and 3 m along −Z and turned 30° about +Y, so no root is the
+/// origin or unturned.
+pub fn placed_scene() -> Value {
+    let world = Isometry3::from_parts(
+        Translation3::new(2.0, 0.0, -3.0),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 30f64.to_radians()),
+    );
+    let root = |x: f64, turn_deg: f64| {
+        let iso = world
+            * Isometry3::from_parts(
+                Translation3::new(x, 0.0, 0.0),
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), turn_deg.to_radians()),
+            );
+        let (p, q) = (iso.translation.vector, iso.rotation);
+        json!({ "position": [p.x, p.y, p.z], "rotation": [q.i, q.j, q.k, q.w] })
+    };
+    let ball = world * Point3::new(0.0, 1.2, 0.5);
+    let pose = json!({ "r_shoulder": [50, 10, 0], "r_elbow": [60, 0] });
+    json!({
+        "keyframes": [
+            { "time": 0, "pose": pose, "root": root(0.4, 0.0) },
+            { "time": 1.2, "pose": pose, "root": root(-0.3, 15.0) }
+        ],
+        "obstacles": [{ "id": "ball", "shape": { "type": "sphere", "radius": 0.05 }, "position": [ball.x, ball.y, ball.z] }],
+        "options": { "include_candidates": false }
+    })
 }
 
 /// A mobility request for the right hand.

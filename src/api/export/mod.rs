@@ -5,7 +5,13 @@
 //! The motion is sampled from the core's own spline (docs/contract.md §3
 //! step 1) at `rate_hz`, so what an engine plays between two baked frames
 //! is its own interpolation of two points of that spline. The figure
-//! stands at its fixed root, as in the JSON answer.
+//! stands where the scene places it (docs/contract.md §2.4): with roots in
+//! the request, the root joint is animated by the root transform at each
+//! sample and the via-point markers stand at the placed figure's task
+//! points; without, nothing of the root is animated, as before roots
+//! existed. Files are always in the format's own axes and metres (glTF's,
+//! which BVH shares): a request's `convention` is converted at the edge on
+//! the way in (docs/contract.md §2.7), so the scene is already in them.
 //!
 //! This module holds what both formats share: the sampled [`Clip`], the
 //! sample grids, the via-point [`Marker`]s, the rate's bounds, and
@@ -19,10 +25,11 @@ use crate::api::problem::Problem;
 use crate::api::response::Plan;
 use crate::api::{Engine, PlanRequest};
 use crate::core::collision::Obstacle;
-use crate::core::kinematics::forward;
+use crate::core::kinematics::forward_placed;
 use crate::core::mobility::{task_point, TaskPoint};
+use crate::core::placement::Placement;
 use crate::core::plan::bake::grid_times;
-use crate::core::plan::{plan, Outcome};
+use crate::core::plan::Outcome;
 use crate::core::scene::Scene;
 use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
@@ -182,9 +189,10 @@ pub fn check_rate(rate_hz: f64, first: f64, last: f64, path: &str) -> Result<(),
     Ok(())
 }
 
-/// The via points of a plan: for each correction, the task point of its arm
-/// at the inserted keyframe nearest its time.
-pub fn markers(sk: &Skeleton, obstacles: &[Obstacle], outcome: &Outcome) -> Vec<Marker> {
+/// The via points of a plan: for each correction, the world position of
+/// the task point of its arm at the inserted keyframe nearest its time,
+/// the figure placed by `placement` at that time.
+pub fn markers(sk: &Skeleton, obstacles: &[Obstacle], placement: &Placement, outcome: &Outcome) -> Vec<Marker> {
     let mut out = Vec::with_capacity(outcome.corrections.len());
     for (i, c) in outcome.corrections.iter().enumerate() {
         let key = outcome
@@ -194,7 +202,7 @@ pub fn markers(sk: &Skeleton, obstacles: &[Obstacle], outcome: &Outcome) -> Vec<
             .min_by(|a, b| (a.time - c.time).abs().total_cmp(&(b.time - c.time).abs()));
         let Some(key) = key else { continue };
         let arm = &sk.arms[c.arm];
-        let frames = forward(sk, &key.pose);
+        let frames = forward_placed(sk, &key.pose, placement.at(key.time));
         let (position, _) = task_point(sk, arm, &frames, c.task);
         let limb = match c.task {
             TaskPoint::Hand => &sk.limbs[arm.hand_point_limb].name,
@@ -245,14 +253,32 @@ impl Engine {
     ) -> Result<Exports, Problem> {
         let started = Instant::now();
         let req: PlanRequest = self.parse(body)?;
-        let scene = self.scene(req, started)?;
+        self.export_request(req, formats, rate_hz, rate_path, started)
+    }
+
+    /// [`Engine::export`] of a parsed request (the gRPC `Export` call's
+    /// way in), timed from `started`. The plan is the JSON answer of the
+    /// same request, roots, warnings and convention included.
+    ///
+    /// # Errors
+    /// See [`Engine::export`].
+    pub fn export_request(
+        &self,
+        req: PlanRequest,
+        formats: &[ExportFormat],
+        rate_hz: Option<f64>,
+        rate_path: &str,
+        started: Instant,
+    ) -> Result<Exports, Problem> {
         let rate = rate_hz.unwrap_or(DEFAULT_RATE_HZ);
-        let (first, last) = span(&scene);
-        check_rate(rate, first, last, rate_path)?;
-        let outcome = plan(&scene);
-        let files = formats.iter().map(|&f| write(&scene, &outcome, f, rate)).collect();
-        let mut plan = Plan::from_outcome(&scene.skeleton, &scene.obstacles, outcome);
-        plan.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+        let check = |scene: &Scene| {
+            let (first, last) = span(scene);
+            check_rate(rate, first, last, rate_path)
+        };
+        let files = |scene: &Scene, outcome: &Outcome| -> Vec<Vec<u8>> {
+            formats.iter().map(|&f| write(scene, outcome, f, rate)).collect()
+        };
+        let (plan, files) = self.plan_and(req, started, check, files)?;
         Ok(Exports { files, plan })
     }
 
@@ -279,7 +305,9 @@ fn span(scene: &Scene) -> (f64, f64) {
 }
 
 /// The corrected and the original motion of a planned scene, sampled at
-/// `times`.
+/// `times`, each with the scene's root transform at every sample when the
+/// request placed the figure (the original motion has the same roots: they
+/// are the input keyframes', which a correction never changes).
 pub fn clips(scene: &Scene, outcome: &Outcome, times: &[f64]) -> [Clip; 2] {
     let corrected = {
         let t: Vec<f64> = outcome.keyframes.iter().map(|k| k.time).collect();
@@ -291,7 +319,16 @@ pub fn clips(scene: &Scene, outcome: &Outcome, times: &[f64]) -> [Clip; 2] {
         let v: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
         Spline::interpolate(&t, &v)
     };
-    [Clip::sample("corrected", &corrected, times), Clip::sample("original", &original, times)]
+    let mut clips = [Clip::sample("corrected", &corrected, times), Clip::sample("original", &original, times)];
+    // At the origin nothing of the root is animated: the files of an
+    // unplaced figure stay as they were before roots existed.
+    if !scene.placement.is_origin() {
+        let roots: Vec<Isometry3<f64>> = times.iter().map(|&t| scene.placement.at(t)).collect();
+        for c in &mut clips {
+            c.root = Some(roots.clone());
+        }
+    }
+    clips
 }
 
 /// Writes a planned scene in `format` at `rate_hz` (already checked).
@@ -309,7 +346,7 @@ pub fn write(scene: &Scene, outcome: &Outcome, format: ExportFormat, rate_hz: f6
                 skeleton: sk,
                 obstacles: &scene.obstacles,
                 clips: vec![corrected, original],
-                markers: markers(sk, &scene.obstacles, outcome),
+                markers: markers(sk, &scene.obstacles, &scene.placement, outcome),
                 rate_hz,
                 status: status.to_owned(),
             };
