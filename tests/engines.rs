@@ -10,7 +10,9 @@
 //! - baked frames played back linearly and by slerp keep the clearance, by
 //!   an independent forward kinematics and interpolation, where the keys
 //!   alone played linearly do not; sparse frames get extra ones;
-//! - 30 s at 90 Hz is baked; centimetres sent as metres are warned about.
+//! - 30 s at 90 Hz is baked; centimetres sent as metres are warned about;
+//! - a placed scene sent in each convention exports the same glTF and BVH
+//!   files, in glTF's axes and metres.
 //!
 //! The checks here compute forward kinematics, interpolation and the
 //! conventions' axes themselves, from the skeleton's JSON, so they do not
@@ -641,6 +643,76 @@ async fn the_engine_scene_answers_in_unreal_terms() {
     let p = arr3(&mid["root"]["position"]);
     for (a, b) in p.iter().zip([1.0, -2.5, 0.0]) {
         close(*a, b, 1e-12, "halfway root");
+    }
+    s.shutdown().await;
+}
+
+/// Two JSON values alike, numbers to `tol` relative.
+fn same_json(a: &Value, b: &Value, tol: f64, at: &str) {
+    match (a, b) {
+        (Value::Number(_), Value::Number(_)) => close(f(a), f(b), tol, at),
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}: lengths");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                same_json(p, q, tol, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Object(x), Value::Object(y)) => {
+            assert_eq!(x.keys().collect::<Vec<_>>(), y.keys().collect::<Vec<_>>(), "{at}: keys");
+            for (k, p) in x {
+                same_json(p, &y[k], tol, &format!("{at}.{k}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
+}
+
+/// `POST /v1/plan` answered as a file: its status header and bytes.
+async fn export(s: &TestServer, req: &Value, accept: &str) -> (String, Vec<u8>) {
+    let res = s.json_request("/v1/plan", req).header("accept", accept).send().await.unwrap();
+    assert_eq!(res.status(), 200, "{accept}");
+    assert_eq!(res.headers()["content-type"], accept);
+    let status = res.headers()["x-viapoint-status"].to_str().unwrap().to_string();
+    (status, res.bytes().await.unwrap().to_vec())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn exports_are_in_the_file_format_s_axes_whatever_the_convention() {
+    // One placed, walking scene sent in glTF, Unity and Unreal terms: the
+    // glTF and BVH files are the same motion in glTF's axes and metres,
+    // number for number (the centimetres' division may change a last bit).
+    let s = TestServer::start(SLOW_OK).await;
+    let gltf = support::placed_scene();
+    let (status, glb) = export(&s, &gltf, "model/gltf-binary").await;
+    assert_eq!(status, "collision_free");
+    let (_, bvh) = export(&s, &gltf, "application/x-bvh").await;
+    let reference = support::gltf::parse(&glb);
+    let bvh = String::from_utf8(bvh).unwrap();
+    for conv in [Conv::Unity, Conv::Unreal] {
+        let what = conv.name();
+        let req = conv.request(&gltf);
+        let (got_status, got) = export(&s, &req, "model/gltf-binary").await;
+        assert_eq!(got_status, status, "{what}");
+        let got = support::gltf::parse(&got);
+        same_json(&reference.doc, &got.doc, 1e-9, &format!("{what}: glTF"));
+        for i in 0..reference.doc["accessors"].as_array().unwrap().len() {
+            let (a, b) = (reference.accessor(i), got.accessor(i));
+            for (r, (x, y)) in a.iter().zip(&b).enumerate() {
+                for (c, (p, q)) in x.iter().zip(y).enumerate() {
+                    close(*p, *q, 1e-9, &format!("{what}: accessor {i} [{r}][{c}]"));
+                }
+            }
+        }
+        let (_, got) = export(&s, &req, "application/x-bvh").await;
+        let got = String::from_utf8(got).unwrap();
+        let (a, b): (Vec<&str>, Vec<&str>) = (bvh.split_whitespace().collect(), got.split_whitespace().collect());
+        assert_eq!(a.len(), b.len(), "{what}: BVH words");
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            match (x.parse::<f64>(), y.parse::<f64>()) {
+                (Ok(p), Ok(q)) => close(p, q, 1e-9, &format!("{what}: BVH number {k}")),
+                _ => assert_eq!(x, y, "{what}: BVH word {k}"),
+            }
+        }
     }
     s.shutdown().await;
 }
