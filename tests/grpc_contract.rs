@@ -188,6 +188,7 @@ fn the_service_has_the_issue_s_methods() {
     assert_eq!(methods["Mobility"], (false, false));
     assert_eq!(methods["ListSkeletons"], (false, false));
     assert_eq!(methods["GetSkeleton"], (false, false));
+    assert_eq!(methods["Export"], (false, false));
     // Comments travel with the descriptors (for `grpcurl describe`).
     assert!(set.file.iter().all(|f| f.source_code_info.is_some()), "source info embedded");
 }

@@ -1,8 +1,9 @@
 //! The gRPC side against a real server on port 0, with a tonic client on
 //! the HTTP port: every example scene plans over gRPC exactly as over
-//! JSON; a stream of 100 scenes is answered completely; invalid input,
-//! overload, auth, deadlines and panics give the right status codes; health
-//! checking and reflection answer.
+//! JSON; `Export` answers the HTTP export's bytes; a stream of 100 scenes
+//! is answered completely; invalid input, overload, auth, deadlines and
+//! panics give the right status codes; health checking and reflection
+//! answer.
 
 mod support;
 
@@ -373,6 +374,70 @@ async fn engine_fields_plan_over_grpc_as_over_json() {
     assert_eq!(http["warnings"][0]["kind"], "clamped_to_limits");
     let plan = grpc.plan(plan_request(&req)).await.unwrap().into_inner();
     assert_eq!(normalised(&proto_plan_json(&plan)), normalised(&http), "gRPC and JSON plans differ");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn export_answers_the_http_file_byte_for_byte() {
+    use prost::Message;
+    let s = TestServer::start(&["--deadline-ms", "600000"]).await;
+    let mut grpc = client(&s).await;
+    let req = example_value("cy_right");
+    for (format, accept, rate) in [
+        (proto::ExportFormat::Gltf, "model/gltf-binary", None),
+        (proto::ExportFormat::Bvh, "application/x-bvh", Some(60.0)),
+    ] {
+        let path = rate.map_or("/v1/plan".to_string(), |r| format!("/v1/plan?rate_hz={r}"));
+        let res = s.json_request(&path, &req).header("accept", accept).send().await.unwrap();
+        assert_eq!(res.status(), 200);
+        let status = res.headers()["x-viapoint-status"].to_str().unwrap().to_string();
+        let http = res.bytes().await.unwrap();
+        let msg = proto::ExportRequest { request: Some(plan_request(&req)), format: format as i32, rate_hz: rate };
+        let got = grpc.export(msg.clone()).await.unwrap().into_inner();
+        assert_eq!(got.data, &http[..], "{accept}: gRPC and HTTP files differ");
+        assert_eq!(got.media_type, accept);
+        assert_eq!(got.status, proto::PlanStatus::CollisionFree as i32);
+        assert_eq!(status, "collision_free");
+        // gRPC-Web shares the router: the same bytes over HTTP/1.1.
+        let res = s
+            .client
+            .post(s.url("/viapoint.v1.Planner/Export"))
+            .header("content-type", "application/grpc-web+proto")
+            .body(grpc_web_body(&msg))
+            .send()
+            .await
+            .unwrap();
+        let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+        assert_eq!(trailers.get("grpc-status").map(String::as_str), Some("0"), "{trailers:?}");
+        assert_eq!(proto::ExportResponse::decode(messages[0].as_slice()).unwrap().data, &http[..]);
+    }
+    // Errors: the paths of the JSON side (the rate's is the query's name).
+    let export = |request: Option<proto::PlanRequest>, format: proto::ExportFormat, rate_hz: Option<f64>| {
+        proto::ExportRequest { request, format: format as i32, rate_hz }
+    };
+    let field = |e: &tonic::Status| {
+        let details = e.get_error_details();
+        details.bad_request().unwrap().field_violations.iter().map(|v| v.field.clone()).collect::<Vec<_>>()
+    };
+    let err = grpc.export(export(None, proto::ExportFormat::Unspecified, None)).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert_eq!(field(&err), ["format", "request"]);
+    for rate in [0.0, 5000.0, f64::NAN] {
+        let err =
+            grpc.export(export(Some(plan_request(&req)), proto::ExportFormat::Gltf, Some(rate))).await.unwrap_err();
+        assert_eq!((err.code(), field(&err)), (Code::InvalidArgument, vec!["rate_hz".to_string()]), "{rate}");
+    }
+    let mut bad = plan_request(&req);
+    bad.keyframes[0].pose.insert("r_knuckle".into(), proto::Angles { degrees: vec![1.0] });
+    let err = grpc.export(export(Some(bad), proto::ExportFormat::Bvh, None)).await.unwrap_err();
+    assert_eq!(field(&err), ["keyframes[0].pose.r_knuckle"]);
+    s.shutdown().await;
+
+    // Authenticated like Plan.
+    let s = TestServer::start(&["--api-token", "0123456789abcdef-test"]).await;
+    let err =
+        client(&s).await.export(export(Some(plan_request(&req)), proto::ExportFormat::Gltf, None)).await.unwrap_err();
+    assert_eq!(err.code(), Code::Unauthenticated);
     s.shutdown().await;
 }
 

@@ -10,6 +10,7 @@
 //! other way, field for field.
 
 use super::proto;
+use crate::api::export::ExportFormat;
 use crate::api::problem::Problem;
 use crate::api::response::{CorrectionOut, Plan, PoseOut, RootOut, RotationsOut, UnresolvedOut, WarningOut};
 use crate::api::{self, Convention, MobilityResponse, RootSpec, SkeletonRef};
@@ -101,6 +102,34 @@ pub fn plan_request(r: proto::PlanRequest) -> Result<api::PlanRequest, Problem> 
         }
     };
     done(e, api::PlanRequest { skeleton, keyframes, obstacles, options, convention })
+}
+
+/// An export request: the plan request as the JSON side would have parsed
+/// it, the format and the rate (`rate_hz` of the HTTP query).
+///
+/// # Errors
+/// 422 at `request` when it is missing, at `format` for an unset or
+/// unknown format, with the plan request's own paths (as over JSON, not
+/// prefixed) for its fields; the rate's bounds are the engine's.
+pub fn export_request(r: proto::ExportRequest) -> Result<(api::PlanRequest, ExportFormat, Option<f64>), Problem> {
+    let format = match proto::ExportFormat::try_from(r.format) {
+        Ok(proto::ExportFormat::Gltf) => Some(ExportFormat::Gltf),
+        Ok(proto::ExportFormat::Bvh) => Some(ExportFormat::Bvh),
+        Ok(proto::ExportFormat::Unspecified) | Err(_) => None,
+    };
+    let mut e = Errors::default();
+    if format.is_none() {
+        e.push("format", "must be EXPORT_FORMAT_GLTF or EXPORT_FORMAT_BVH");
+    }
+    if r.request.is_none() {
+        e.push("request", "required: the scene to plan");
+    }
+    e.finish().map_err(Problem::from)?;
+    match (r.request, format) {
+        (Some(request), Some(format)) => Ok((plan_request(request)?, format, r.rate_hz)),
+        // Not reached: an unset one was reported above.
+        _ => Err(Problem::field("request", "required: the scene to plan")),
+    }
 }
 
 /// A root transform, as JSON's `{position: [x, y, z], rotation: [x, y, z, w]}`.
@@ -376,13 +405,19 @@ fn index(i: usize) -> u32 {
     u32::try_from(i).unwrap_or(u32::MAX)
 }
 
+/// A plan's status.
+pub fn plan_status(v: Verdict) -> i32 {
+    let status = match v {
+        Verdict::CollisionFree => proto::PlanStatus::CollisionFree,
+        Verdict::Unresolved => proto::PlanStatus::Unresolved,
+    };
+    status as i32
+}
+
 /// A plan, field for field.
 pub fn plan(p: &Plan) -> proto::Plan {
     proto::Plan {
-        status: match p.status {
-            Verdict::CollisionFree => proto::PlanStatus::CollisionFree,
-            Verdict::Unresolved => proto::PlanStatus::Unresolved,
-        } as i32,
+        status: plan_status(p.status),
         keyframes: p
             .keyframes
             .iter()

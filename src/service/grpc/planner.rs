@@ -3,7 +3,8 @@
 //! Each call does what its HTTP handler does (see `handlers`): it checks
 //! the token, takes an admission ticket from the same pool (or answers
 //! RESOURCE_EXHAUSTED at once), and runs the conversion from protobuf, the
-//! engine and the conversion back on a worker. Batch items go through the
+//! engine and the conversion back on a worker. `Export` writes its file
+//! with the HTTP export's own code, so the bytes are the same. Batch items go through the
 //! same envelope check and fan-out as HTTP batch items
 //! ([`batch`]); stream scenes share the workers alike.
 
@@ -88,6 +89,27 @@ fn plan_job(
     Ok((convert::plan(&plan), Outcome::of_plan(&plan)))
 }
 
+/// One export on a worker: the plan request converted, planned and
+/// written by the HTTP export's own path ([`Engine::export_request`]).
+fn export_job(
+    engine: &Engine,
+    msg: proto::ExportRequest,
+    deadline: Option<Instant>,
+    panic: bool,
+) -> Result<(proto::ExportResponse, Outcome), Failure> {
+    PanicAt::trigger(panic);
+    let started = Instant::now();
+    let (mut req, format, rate) = convert::export_request(msg)?;
+    cap_deadline(&mut req.options, deadline)?;
+    let mut exports = engine.export_request(req, &[format], rate, "rate_hz", started)?;
+    let response = proto::ExportResponse {
+        data: exports.files.remove(0),
+        media_type: format.media_type().to_owned(),
+        status: convert::plan_status(exports.plan.status),
+    };
+    Ok((response, Outcome::of_plan(&exports.plan)))
+}
+
 /// Runs one plan on the pool and counts its outcome.
 async fn run_plan(
     state: &AppState,
@@ -100,12 +122,9 @@ async fn run_plan(
     settle_plan(state, ticket.run(move || plan_job(&engine, msg, deadline, panic)).await)
 }
 
-/// What became of a plan job on the pool: the plan, or why it failed;
-/// counts its outcome.
-fn settle_plan(
-    state: &AppState,
-    ran: Result<Result<(proto::Plan, Outcome), Failure>, Panicked>,
-) -> Result<proto::Plan, Failure> {
+/// What became of a plan job (or an export) on the pool: its answer, or
+/// why it failed; counts the plan's outcome.
+fn settle_plan<T>(state: &AppState, ran: Result<Result<(T, Outcome), Failure>, Panicked>) -> Result<T, Failure> {
     let result = ran.unwrap_or_else(|panicked| Err(Failure::from(panicked)));
     match result {
         Ok((plan, outcome)) => {
@@ -218,6 +237,19 @@ impl Planner for PlannerService {
                 Ok(convert::mobility(&m))
             };
             ticket.run(job).await?
+        };
+        let result = work.instrument(call.span.clone()).await;
+        call.finish(&self.state, result)
+    }
+
+    async fn export(&self, req: Request<proto::ExportRequest>) -> Result<Response<proto::ExportResponse>, Status> {
+        let call = Call::begin(&self.state, &req, "Export");
+        let work = async {
+            call.authorize()?;
+            let ticket = self.state.pool.admit()?;
+            let (engine, msg, deadline, panic) =
+                (self.state.engine.clone(), req.into_inner(), call.deadline, call.panic.job());
+            settle_plan(&self.state, ticket.run(move || export_job(&engine, msg, deadline, panic)).await)
         };
         let result = work.instrument(call.span.clone()).await;
         call.finish(&self.state, result)
