@@ -400,6 +400,140 @@ paths:
         '503':
           $ref: '#/components/responses/Overloaded'
 
+  /v1/import/bvh:
+    post:
+      tags: [planning]
+      operationId: importBvh
+      summary: Keyframes for adult-50th from a BVH motion-capture clip.
+      description: |
+        The CLI's `viapoint import-bvh` over HTTP (docs/engines.md,
+        "Importing a clip"): the clip's bones are mapped onto the built-in
+        figure's joints by a bone map (`cmu`, `mixamo` or one of your own),
+        and each mapped joint's rotation at each of `times` is split into
+        its DOF angles, clamped into their limits (each clamp a
+        `clamped_to_limits` warning). With `root`, each keyframe also has
+        the figure's `root`, placed and turned as the clip's root bone (its
+        position read in metres times `scale`). The keyframes, in glTF axes
+        and metres, stand as they are in a plan request of the default
+        `convention`.
+
+        The clip travels as text in a JSON body, beside the map (an object)
+        and the times: one content type for every route, and every field
+        validated with its JSON path. A clip that is not BVH is a 422 at
+        `bvh` naming the line. Bodies are limited like every other
+        (`--max-body-bytes`); a clip may have at most 100 000 frames, and
+        `times` at most `--max-keyframes` entries.
+      security:
+        - {}
+        - bearer: []
+      parameters:
+        - $ref: '#/components/parameters/RequestId'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/ImportBvhRequest'
+            examples:
+              custom_map:
+                summary: A two-bone clip in centimetres, a map of its own; the elbow bent past straight is clamped
+                value:
+                  bvh: |
+                    HIERARCHY
+                    ROOT Hips
+                    {
+                    	OFFSET 0 0 0
+                    	CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+                    	JOINT RightArm
+                    	{
+                    		OFFSET -20 40 0
+                    		CHANNELS 3 Zrotation Xrotation Yrotation
+                    		JOINT RightForeArm
+                    		{
+                    			OFFSET -28 0 0
+                    			CHANNELS 3 Zrotation Xrotation Yrotation
+                    			End Site
+                    			{
+                    				OFFSET -25 0 0
+                    			}
+                    		}
+                    	}
+                    }
+                    MOTION
+                    Frames: 2
+                    Frame Time: 0.5
+                    0 95 0 0 0 0 0 0 0 0 0 0
+                    0 95 10 0 0 45 0 0 0 0 0 -30
+                  map:
+                    root: Hips
+                    bones: { r_shoulder: RightArm, r_elbow: RightForeArm }
+                    rest_pose: { r_shoulder: [0, 90, 0] }
+                  times: [0, 0.25, 0.5]
+              with_root:
+                summary: The same clip with the root, its hips walking 10 cm forward and turning 45° (centimetres, so scale 0.01)
+                value:
+                  bvh: |
+                    HIERARCHY
+                    ROOT Hips
+                    {
+                    	OFFSET 0 0 0
+                    	CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+                    	JOINT RightArm
+                    	{
+                    		OFFSET -20 40 0
+                    		CHANNELS 3 Zrotation Xrotation Yrotation
+                    		JOINT RightForeArm
+                    		{
+                    			OFFSET -28 0 0
+                    			CHANNELS 3 Zrotation Xrotation Yrotation
+                    			End Site
+                    			{
+                    				OFFSET -25 0 0
+                    			}
+                    		}
+                    	}
+                    }
+                    MOTION
+                    Frames: 2
+                    Frame Time: 0.5
+                    0 95 0 0 0 0 0 0 0 0 0 0
+                    0 95 10 0 0 45 0 0 0 0 0 -30
+                  map:
+                    root: Hips
+                    bones: { r_shoulder: RightArm, r_elbow: RightForeArm }
+                    rest_pose: { r_shoulder: [0, 90, 0] }
+                  times: [0, 0.5]
+                  root: true
+                  scale: 0.01
+      responses:
+        '200':
+          description: One keyframe per time, and the angles clamped.
+          headers:
+            x-request-id:
+              $ref: '#/components/headers/RequestId'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ImportedClip'
+        '400':
+          $ref: '#/components/responses/BadRequest'
+        '401':
+          $ref: '#/components/responses/Unauthorized'
+        '405':
+          $ref: '#/components/responses/MethodNotAllowed'
+        '408':
+          $ref: '#/components/responses/BodyTimeout'
+        '413':
+          $ref: '#/components/responses/TooLarge'
+        '415':
+          $ref: '#/components/responses/UnsupportedMediaType'
+        '422':
+          $ref: '#/components/responses/Invalid'
+        '500':
+          $ref: '#/components/responses/Internal'
+        '503':
+          $ref: '#/components/responses/Overloaded'
+
   /v1/skeletons:
     get:
       tags: [skeletons]
@@ -1147,6 +1281,60 @@ components:
           description: The task point whose mobility is asked.
           enum: [hand, elbow]
 
+    ImportBvhRequest:
+      description: A BVH clip, the bone map onto `adult-50th` and the times to take keyframes at. Unknown fields are rejected.
+      type: object
+      additionalProperties: false
+      required: [bvh, map, times]
+      properties:
+        bvh:
+          description: The BVH file's text (HIERARCHY and MOTION; at most 100 000 frames).
+          type: string
+          minLength: 1
+        map:
+          description: A built-in bone map's name (`cmu` or `mixamo`, both with the T-pose offset) or a map of your own.
+          oneOf:
+            - enum: [cmu, mixamo]
+            - $ref: '#/components/schemas/BoneMap'
+        times:
+          description: Seconds from the clip's first frame, strictly increasing, within the clip (1 to `--max-keyframes`, 256 by default); one keyframe each.
+          type: array
+          minItems: 1
+          items: { type: number }
+        root:
+          description: Also give each keyframe its `root`, the figure placed and turned as the clip's root bone (glTF axes, metres).
+          type: boolean
+          default: false
+        scale:
+          description: The clip's length unit in metres, for the root's position (1 for metres, 0.01 for centimetres as Mixamo writes, 0.056444 for CMU's); only with `root`.
+          type: number
+          exclusiveMinimum: 0
+          maximum: 100
+          default: 1
+    BoneMap:
+      description: How a clip's bones drive the figure's joints (docs/engines.md, "Importing a clip").
+      type: object
+      additionalProperties: false
+      required: [bones]
+      properties:
+        root:
+          description: The clip's root bone (a namespace prefix such as `mixamorig:` is ignored); its motion becomes the keyframes' `root`, or is dropped.
+          type: string
+          default: Hips
+        bones:
+          description: A viapoint joint (with DOFs) → the clip's bone that drives it.
+          type: object
+          additionalProperties: { type: string }
+        rest_pose:
+          description: The figure's angles, degrees, per joint (one per DOF), that match the clip's rest (every channel 0); joints left out are at 0.
+          type: object
+          additionalProperties:
+            type: array
+            items: { type: number }
+        source_rotation:
+          description: The rotation from the clip's frame to viapoint's (+Y up, facing +Z), a unit quaternion; identity when absent.
+          $ref: '#/components/schemas/Quaternion'
+
     # --------------------------------------------------------------- skeleton
     Skeleton:
       description: |
@@ -1379,14 +1567,14 @@ components:
             interval: { $ref: '#/components/schemas/Interval' }
             angle: { type: number, description: 'Worst angle reached, degrees.' }
         - title: clamped_to_limits
-          description: An input angle beyond its DOF's limits was clamped (`clamp_to_limits`).
+          description: An input angle beyond its DOF's limits was clamped (`clamp_to_limits`), or, in a BVH import, an angle of the clip.
           type: object
           additionalProperties: false
           required: [kind, message, keyframe, joint, dof, angle, limit]
           properties:
             kind: { const: clamped_to_limits }
             message: { type: string }
-            keyframe: { type: integer, minimum: 0, description: Index of the input keyframe. }
+            keyframe: { type: integer, minimum: 0, description: 'Index of the input keyframe (of the time, in a BVH import).' }
             joint: { type: string }
             dof: { type: string }
             angle: { type: number, description: 'The angle given, degrees.' }
@@ -1515,6 +1703,21 @@ components:
             shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres.' }
             elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres.' }
             point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres.' }
+    ImportedClip:
+      type: object
+      additionalProperties: false
+      required: [keyframes, warnings]
+      properties:
+        keyframes:
+          description: One per time asked, in the request's shape (the mapped joints' angles, degrees; `root` with `root`).
+          type: array
+          items:
+            $ref: '#/components/schemas/Keyframe'
+        warnings:
+          description: A `clamped_to_limits` warning per angle clamped into its limits (`keyframe` is the index of its time).
+          type: array
+          items:
+            $ref: '#/components/schemas/Warning'
     Health:
       type: object
       additionalProperties: false

@@ -113,15 +113,17 @@ pub fn export(
     ExitCode::SUCCESS
 }
 
-/// `viapoint import-bvh CLIP.bvh --map cmu|mixamo|MAP.json --times T,T,…`:
-/// prints `{"keyframes": [...]}` for `adult-50th` (ready to merge into a plan
-/// request) and, on stderr, every angle that had to be clamped into its
-/// limits. Exit 2 with a problem on stderr for an unreadable clip, map or
-/// time list.
-pub fn import_bvh(clip: &Path, map: &str, times: &str, pretty: bool) -> ExitCode {
+/// `viapoint import-bvh CLIP.bvh --map cmu|mixamo|MAP.json --times T,T,…
+/// [--root [--scale METRES]]`: prints `{"keyframes": [...]}` for
+/// `adult-50th` (ready to merge into a plan request; with `--root` each has
+/// its `root`) and, on stderr, every angle that had to be clamped into its
+/// limits. Exit 2 with a problem on stderr for an unreadable clip, map,
+/// time list or scale.
+pub fn import_bvh(clip: &Path, map: &str, times: &str, (root, scale): (bool, Option<f64>), pretty: bool) -> ExitCode {
     use crate::api::import::{self, parse::parse_bvh, BoneMap};
     let result = (|| -> Result<import::Imported, Problem> {
         let unreadable = |msg: String| Problem::new(400, "unreadable-input", "Unreadable input", msg);
+        let scale = import::root_scale(root, scale, "--scale")?;
         let text = String::from_utf8(read_input(clip).map_err(unreadable)?)
             .map_err(|_| Problem::new(422, "invalid-bvh", "Invalid BVH", "the clip is not UTF-8 text"))?;
         let clip = parse_bvh(&text)?;
@@ -149,12 +151,17 @@ pub fn import_bvh(clip: &Path, map: &str, times: &str, pretty: bool) -> ExitCode
             .collect::<Result<Vec<f64>, Problem>>()?;
         // The built-in skeleton is valid (a unit test pins it).
         let sk = crate::core::skeleton::builtin(crate::api::DEFAULT_SKELETON).expect("the built-in skeleton");
-        import::import(&sk, &clip, &map, &times)
+        let imported = import::import_with(&sk, &clip, &map, &times, scale)?;
+        import::check_roots(&imported, crate::core::limits::Limits::default().max_abs_coordinate, "--scale")?;
+        Ok(imported)
     })();
     match result {
         Ok(imported) => {
-            for (t, dof, asked, kept) in &imported.clamped {
-                eprintln!("viapoint: at {t} s, {dof} {asked:.3}° is outside its limits; kept {kept}°");
+            for c in &imported.clamped {
+                eprintln!(
+                    "viapoint: at {} s, {}.{} {:.3}° is outside its limits; kept {}°",
+                    c.time, c.joint, c.dof, c.asked, c.kept
+                );
             }
             #[derive(Serialize)]
             struct Out<'a> {

@@ -57,6 +57,14 @@ enum Command {
         /// Times, seconds from the clip's first frame, comma-separated, increasing.
         #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
         times: String,
+        /// Also write each keyframe's `root` (the figure placed and turned as the clip's
+        /// root bone), in glTF axes and metres.
+        #[arg(long)]
+        root: bool,
+        /// The clip's length unit in metres, for --root (default 1; centimetres 0.01,
+        /// CMU's 0.056444).
+        #[arg(long, value_name = "METRES", allow_hyphen_values = true)]
+        scale: Option<f64>,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -88,8 +96,8 @@ fn main() -> ExitCode {
             }
             return viapoint::cli::export(&Engine::default(), &file, &outputs, rate_hz, pretty);
         }
-        Some(Command::ImportBvh { clip, map, times, pretty }) => {
-            return viapoint::cli::import_bvh(&clip, &map, &times, pretty)
+        Some(Command::ImportBvh { clip, map, times, root, scale, pretty }) => {
+            return viapoint::cli::import_bvh(&clip, &map, &times, (root, scale), pretty)
         }
         Some(Command::Mobility { file, pretty }) => return viapoint::cli::mobility(&Engine::default(), &file, pretty),
         Some(Command::Serve(settings)) => *settings,

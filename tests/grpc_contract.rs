@@ -13,9 +13,22 @@ use std::collections::{BTreeMap, BTreeSet};
 use viapoint::service::grpc::proto::FILE_DESCRIPTOR_SET;
 
 /// Schemas that are arrays or maps in JSON and messages (or map values) in
-/// protobuf, or HTTP-only answers with a gRPC twin of another shape.
-const NOT_MESSAGES: &[&str] =
-    &["Vec3", "Quaternion", "Interval", "Matrix", "Pose", "Rotations", "Shape", "Health", "Ready"];
+/// protobuf, HTTP-only answers with a gRPC twin of another shape, and the
+/// HTTP-only BVH import (`POST /v1/import/bvh`, the CLI's `import-bvh`).
+const NOT_MESSAGES: &[&str] = &[
+    "Vec3",
+    "Quaternion",
+    "Interval",
+    "Matrix",
+    "Pose",
+    "Rotations",
+    "Shape",
+    "Health",
+    "Ready",
+    "ImportBvhRequest",
+    "BoneMap",
+    "ImportedClip",
+];
 
 struct Proto {
     messages: BTreeMap<String, DescriptorProto>,

@@ -143,3 +143,108 @@ fn the_cli_prints_keyframes_a_plan_accepts() {
     let p: Value = serde_json::from_slice(&out.stderr).unwrap();
     assert_eq!(p["errors"][0]["path"], "map");
 }
+
+/// The Mixamo clip's hierarchy with a motion of `frames` rows, 0.25 s
+/// apart: every bone at its T-pose rest but the hips, which walk a curve
+/// (centimetres), rise, bend and turn.
+fn walking_clip(frames: usize) -> (String, Vec<[f64; 6]>) {
+    let text = clip_text();
+    let (hierarchy, motion) = text.split_once("MOTION").unwrap();
+    let rest: Vec<&str> = motion.lines().nth(3).unwrap().split_whitespace().skip(6).collect();
+    let hips: Vec<[f64; 6]> = (0..frames)
+        .map(|k| {
+            let k = k as f64;
+            [30.0 * k.sin(), 95.0 + 2.0 * k, 20.0 * k, 5.0 * k, 3.0, 30.0 * k]
+        })
+        .collect();
+    let mut out = format!("{hierarchy}MOTION\nFrames: {frames}\nFrame Time: 0.25\n");
+    for h in &hips {
+        let row: Vec<String> = h.iter().map(|x| x.to_string()).chain(rest.iter().map(|s| s.to_string())).collect();
+        out.push_str(&row.join(" "));
+        out.push('\n');
+    }
+    (out, hips)
+}
+
+#[test]
+fn the_root_follows_the_hips_and_a_bvh_export_gives_their_path_back() {
+    use viapoint::api::import::import_with;
+    let sk = builtin("adult-50th").unwrap();
+    let (text, hips) = walking_clip(5);
+    let clip = parse_bvh(&text).unwrap();
+    let times = [0.0, 0.25, 0.5, 0.75, 1.0];
+    // Mixamo clips are in centimetres.
+    let out = import_with(&sk, &clip, &builtin_map("mixamo").unwrap(), &times, Some(0.01)).unwrap();
+    // Without the root the angles are the same: the hips' motion was
+    // dropped before, and the joints are fitted relative to the hips.
+    let without = import(&sk, &clip, &builtin_map("mixamo").unwrap(), &times).unwrap();
+    let keyframes = serde_json::to_value(&out.keyframes).unwrap();
+    for (k, w) in serde_json::to_value(&without.keyframes).unwrap().as_array().unwrap().iter().enumerate() {
+        assert_eq!(keyframes[k]["pose"], w["pose"], "keyframe {k}");
+        assert!(w.get("root").is_none());
+    }
+    // The imported keyframes planned and written as BVH at the clip's own
+    // rate: the root channels are the hips' path, in metres.
+    let request = serde_json::json!({ "keyframes": keyframes, "options": { "include_candidates": false } });
+    let body = serde_json::to_vec(&request).unwrap();
+    let (bvh, _) = Engine::default().export_bytes(&body, ExportFormat::Bvh, Some(4.0), "rate_hz").unwrap();
+    let back = parse_bvh(std::str::from_utf8(&bvh).unwrap()).unwrap();
+    assert_eq!(back.joints[0].name, "pelvis");
+    assert_eq!(back.frames.len(), hips.len());
+    for (f, h) in hips.iter().enumerate() {
+        let p = back.local_translation(0, f);
+        for c in 0..3 {
+            assert!((p[c] - 0.01 * h[c]).abs() < 1e-9, "frame {f} position {c}: {} vs {}", p[c], 0.01 * h[c]);
+        }
+        let want = clip.local_rotation(0, f);
+        let got = back.local_rotation(0, f);
+        assert!(got.angle_to(&want) < 1e-9, "frame {f}: the hips turned {}", got.angle_to(&want));
+    }
+}
+
+#[test]
+fn the_cli_writes_roots_with_root_and_refuses_a_scale_without() {
+    let dir = std::env::temp_dir().join(format!("viapoint-import-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("walk.bvh");
+    std::fs::write(&path, walking_clip(3).0).unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_viapoint"))
+            .args(["import-bvh", path.to_str().unwrap(), "--map", "mixamo", "--times", "0,0.5"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&["--root", "--scale", "0.01"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let keys: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // At 0 s the hips stand 95 cm above the origin, bent 3° forward about
+    // +X: the figure's frame turns with them about the pelvis, so its floor
+    // point swings back from under it by 0.95 m·sin 3°.
+    let root = &keys["keyframes"][0]["root"];
+    let a = 3f64.to_radians();
+    let want = [0.0, 0.95 * (1.0 - a.cos()), -0.95 * a.sin()];
+    let turn = [(a / 2.0).sin(), 0.0, 0.0, (a / 2.0).cos()];
+    for c in 0..3 {
+        assert!((root["position"][c].as_f64().unwrap() - want[c]).abs() < 1e-12, "{root}");
+    }
+    for c in 0..4 {
+        assert!((root["rotation"][c].as_f64().unwrap() - turn[c]).abs() < 1e-12, "{root}");
+    }
+    let lib = viapoint::api::import::import_with(
+        &builtin("adult-50th").unwrap(),
+        &parse_bvh(&walking_clip(3).0).unwrap(),
+        &builtin_map("mixamo").unwrap(),
+        &[0.0, 0.5],
+        Some(0.01),
+    )
+    .unwrap();
+    assert_eq!(keys["keyframes"], serde_json::to_value(&lib.keyframes).unwrap());
+    let out = run(&["--scale", "0.01"]);
+    assert_eq!(out.status.code(), Some(2));
+    let p: Value = serde_json::from_slice(&out.stderr).unwrap();
+    assert_eq!(p["errors"][0]["path"], "--scale");
+    let out = run(&["--root", "--scale", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

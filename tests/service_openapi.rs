@@ -173,7 +173,7 @@ fn the_schemas_reject_what_they_should() {
 async fn request_examples_are_accepted_by_the_service() {
     let spec = Spec::load();
     let s = TestServer::start(&[]).await;
-    for path in ["/v1/plan", "/v1/plan/batch", "/v1/mobility"] {
+    for path in ["/v1/plan", "/v1/plan/batch", "/v1/mobility", "/v1/import/bvh"] {
         let content = &spec.operation(path, "post")["requestBody"]["content"]["application/json"];
         for (name, e) in content["examples"].as_object().unwrap() {
             let res = s.post_json(path, &spec.resolve(e)["value"]).await;
@@ -193,7 +193,11 @@ async fn exchange(spec: &Spec, template: &str, req: reqwest::RequestBuilder) -> 
     let status = res.status().as_u16();
     let ct = res.headers().get("content-type").map(|v| v.to_str().unwrap().to_string()).unwrap_or_default();
     let body = res.text().await.unwrap();
-    let method = if ["/v1/plan", "/v1/plan/batch", "/v1/mobility"].contains(&template) { "post" } else { "get" };
+    let method = if ["/v1/plan", "/v1/plan/batch", "/v1/mobility", "/v1/import/bvh"].contains(&template) {
+        "post"
+    } else {
+        "get"
+    };
     spec.check_response(template, method, status, &ct, &body);
     status
 }
@@ -221,6 +225,11 @@ async fn real_responses_validate_against_the_schemas() {
     let mut elbow = mobility_request();
     elbow["point"] = json!("elbow");
     assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &elbow)).await, 200);
+    // A BVH import with the root and clamps (the document's own example).
+    let import = spec.operation("/v1/import/bvh", "post")["requestBody"]["content"]["application/json"]["examples"]
+        ["with_root"]["value"]
+        .clone();
+    assert_eq!(exchange(&spec, "/v1/import/bvh", s.json_request("/v1/import/bvh", &import)).await, 200);
     for (template, path) in [
         ("/v1/skeletons", "/v1/skeletons"),
         ("/v1/skeletons/{name}", "/v1/skeletons/adult-50th"),
@@ -264,6 +273,9 @@ async fn real_responses_validate_against_the_schemas() {
             .await,
         422
     );
+    let mut bad_clip = import.clone();
+    bad_clip["bvh"] = json!("HIERARCHY\nROOT Hips\n{\n  CHANNELS 1 Wrotation\n}\n");
+    assert_eq!(exchange(&spec, "/v1/import/bvh", s.json_request("/v1/import/bvh", &bad_clip)).await, 422);
     let panic = s.json_request("/v1/plan", &scene(14)).header("x-viapoint-test-panic", "1");
     assert_eq!(exchange(&spec, "/v1/plan", panic).await, 500);
     assert_eq!(exchange(&spec, "/v1/skeletons/{name}", s.client.get(s.url("/v1/skeletons/giant"))).await, 404);

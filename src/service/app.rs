@@ -38,6 +38,8 @@ pub enum Operation {
     Batch,
     /// `POST /v1/mobility`.
     Mobility,
+    /// `POST /v1/import/bvh`.
+    ImportBvh,
     /// `GET /v1/skeletons`.
     Skeletons,
     /// `GET /v1/skeletons/{name}`.
@@ -70,6 +72,7 @@ pub const ROUTES: &[Route] = &[
     Route { method: Method::POST, path: "/v1/plan", operation: Operation::Plan, authenticated: true },
     Route { method: Method::POST, path: "/v1/plan/batch", operation: Operation::Batch, authenticated: true },
     Route { method: Method::POST, path: "/v1/mobility", operation: Operation::Mobility, authenticated: true },
+    Route { method: Method::POST, path: "/v1/import/bvh", operation: Operation::ImportBvh, authenticated: true },
     Route { method: Method::GET, path: "/v1/skeletons", operation: Operation::Skeletons, authenticated: true },
     Route { method: Method::GET, path: "/v1/skeletons/{name}", operation: Operation::Skeleton, authenticated: true },
     Route { method: Method::GET, path: "/healthz", operation: Operation::Health, authenticated: false },
@@ -174,6 +177,7 @@ fn endpoint(route: &Route) -> MethodRouter<AppState> {
         Operation::Plan => on(m, handlers::plan),
         Operation::Batch => on(m, handlers::batch),
         Operation::Mobility => on(m, handlers::mobility),
+        Operation::ImportBvh => on(m, handlers::import_bvh),
         Operation::Skeletons => on(m, handlers::skeletons),
         Operation::Skeleton => on(m, handlers::skeleton),
         Operation::Health => on(m, handlers::healthz),

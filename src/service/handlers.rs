@@ -1,4 +1,4 @@
-//! The endpoints (docs/contract.md §4, §5).
+//! The endpoints (docs/contract.md §4, §5, §7).
 //!
 //! Every computation — parsing and validating a body, planning, mobility,
 //! serialising the answer — runs on the worker pool; the handlers only
@@ -7,6 +7,7 @@
 //! `viapoint plan` agree byte for byte except `stats.elapsed_ms`.
 
 use crate::api::export::ExportFormat;
+use crate::api::import::PARSE_BYTES_PER_BODY_BYTE;
 use crate::api::problem::Problem;
 use crate::api::request::{parse_batch, parse_json_within};
 use crate::api::{BatchItem, Engine, PlanRequest};
@@ -294,6 +295,29 @@ pub async fn mobility(
     JsonBody(body, _hold): JsonBody,
 ) -> Result<Response, ApiError> {
     let work = on_pool(&s, &headers, move |engine| engine.mobility_bytes(&body).map(|m| to_json(&m)));
+    let answer = s.shutdown.in_time(work).await????;
+    Ok(json(StatusCode::OK, answer))
+}
+
+/// `POST /v1/import/bvh`: keyframes from a BVH clip, parsed and mapped on
+/// a worker. Besides the body's own share, the parsed clip's is reserved
+/// in the memory budget before it is parsed (a clip's numbers take up to
+/// [`PARSE_BYTES_PER_BODY_BYTE`] times its text), so a large clip is
+/// refused with 503 rather than parsed past the budget.
+pub async fn import_bvh(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    JsonBody(body, _hold): JsonBody,
+) -> Result<Response, ApiError> {
+    let parsing = s
+        .budget
+        .try_reserve(PARSE_BYTES_PER_BODY_BYTE.saturating_mul(body.len()))
+        .map_err(|e| ApiError::OverBudget { total: e.total })?;
+    let work = on_pool(&s, &headers, move |engine| {
+        let answer = engine.import_bvh_bytes(&body).map(|a| to_json(&a));
+        drop(parsing);
+        answer
+    });
     let answer = s.shutdown.in_time(work).await????;
     Ok(json(StatusCode::OK, answer))
 }

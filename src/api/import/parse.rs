@@ -9,6 +9,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// hundred (fingers, face), so more is not a skeleton.
 pub const MAX_BVH_JOINTS: usize = 1024;
 
+/// Most frames a clip sent to the service may have ([`parse_bvh_within`]):
+/// 55 minutes at 30 Hz, 14 at 120 Hz — any one take — while bounding the
+/// rows a body can make (a frame of one channel is two bytes of text).
+pub const MAX_BVH_FRAMES: usize = 100_000;
+
 /// One channel of a BVH joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
@@ -68,6 +73,19 @@ impl BvhClip {
         r
     }
 
+    /// Joint `j`'s local translation at frame `f`: its `OFFSET` plus its
+    /// position channels, in the file's units.
+    pub fn local_translation(&self, j: usize, f: usize) -> Vector3<f64> {
+        let joint = &self.joints[j];
+        let mut p = joint.offset;
+        for (k, c) in joint.channels.iter().enumerate() {
+            if let Channel::Position(a) = c {
+                p[*a] += self.frames[f][joint.first + k];
+            }
+        }
+        p
+    }
+
     /// The clip's length, seconds (first frame at 0).
     pub fn duration(&self) -> f64 {
         (self.frames.len().saturating_sub(1)) as f64 * self.frame_time
@@ -96,6 +114,14 @@ fn number(line: usize, word: Option<&str>, what: &str) -> Result<f64, Problem> {
 /// `[XYZ]position`/`[XYZ]rotation`, a frame row of the wrong length, a
 /// frame count that does not match, a frame time that is not positive.
 pub fn parse_bvh(text: &str) -> Result<BvhClip, Problem> {
+    parse_bvh_within(text, usize::MAX)
+}
+
+/// [`parse_bvh`] of at most `max_frames` frames.
+///
+/// # Errors
+/// Those of [`parse_bvh`], and 422 at the first frame row past the limit.
+pub fn parse_bvh_within(text: &str, max_frames: usize) -> Result<BvhClip, Problem> {
     let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty());
     match lines.next() {
         Some((_, "HIERARCHY")) => {}
@@ -216,8 +242,11 @@ pub fn parse_bvh(text: &str) -> Result<BvhClip, Problem> {
     if frame_time <= 0.0 {
         return Err(bad(n, format!("the frame time must be positive, got {frame_time}")));
     }
-    let mut frames = Vec::with_capacity(count.min(1 << 16));
+    let mut frames = Vec::with_capacity(count.min(max_frames).min(1 << 16));
     for (n, line) in lines {
+        if frames.len() == max_frames {
+            return Err(bad(n, format!("more than {max_frames} frames; split the clip")));
+        }
         let row: Vec<f64> =
             line.split_whitespace().map(|w| number(n, Some(w), "a channel value")).collect::<Result<_, _>>()?;
         if row.len() != at {

@@ -11,7 +11,8 @@
 //!   "absent": an optional field is left out to take its default.
 //! - **Sizes.** Every array is counted while it is read and none is kept:
 //!   one named by the limits (`keyframes`, `requests`, `obstacles`,
-//!   `joints`, `limbs`, `arms`, `points`, `vertices`, `indices`) may hold
+//!   `joints`, `limbs`, `arms`, `points`, `vertices`, `indices`, and a
+//!   BVH import's `times`, as keyframes) may hold
 //!   at most its limit, any other at most [`MAX_OTHER_ARRAY`]; an object
 //!   holds at most [`max_members`] members. So the typed reading that follows
 //!   never builds more than the limits allow, whatever the body holds
@@ -214,6 +215,8 @@ impl State<'_> {
         match node.key() {
             Some("requests") => (l.max_batch, "requests"),
             Some("keyframes") => (l.max_keyframes, "keyframes"),
+            // A BVH import's times: one keyframe each.
+            Some("times") => (l.max_keyframes, "times (one keyframe each)"),
             Some("obstacles") => (l.max_obstacles, "obstacles"),
             Some("joints") => (l.max_joints, "joints"),
             Some("limbs") => (l.max_limbs, "limbs"),
