@@ -12,6 +12,7 @@ the answer's angles to 1e-6 degrees, with the sign of each DOF's axis.
 """
 
 import json
+import math
 import sys
 
 from bvh import Bvh
@@ -19,6 +20,27 @@ from bvh import Bvh
 TOLERANCE_DEG = 1e-6
 AXES = {(1, 0, 0): ("X", 1), (-1, 0, 0): ("X", -1), (0, 1, 0): ("Y", 1),
         (0, -1, 0): ("Y", -1), (0, 0, 1): ("Z", 1), (0, 0, -1): ("Z", -1)}
+
+
+def quaternion_matrix(q):
+    """The rotation matrix of a unit quaternion [x, y, z, w]."""
+    x, y, z, w = q
+    return [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+
+
+def euler_matrix(channels, degrees):
+    """BVH's rotation of a joint: the product of its rotation channels in
+    the order listed, each about its axis."""
+    out = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    for channel, angle in zip(channels, degrees):
+        c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        r = {"X": [[1, 0, 0], [0, c, -s], [0, s, c]],
+             "Y": [[c, 0, s], [0, 1, 0], [-s, 0, c]],
+             "Z": [[c, -s, 0], [s, c, 0], [0, 0, 1]]}[channel[0]]
+        out = [[sum(out[i][k] * r[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+    return out
 
 
 def check(skeleton, rate, plan_path, bvh_path):
@@ -51,8 +73,23 @@ def check(skeleton, rate, plan_path, bvh_path):
     root = next(n for n in names if joints[n]["parent"] is None)
     for f, frame in enumerate(frames):
         pos = clip.frame_joint_channels(f, root, ["Xposition", "Yposition", "Zposition"])
-        if max(abs(a - b) for a, b in zip(pos, joints[root]["offset"])) > 1e-12:
-            errors.append(f"frame {f}: root at {pos}, not at its rest offset")
+        placed = frame.get("root")
+        if placed is None:
+            if max(abs(a - b) for a, b in zip(pos, joints[root]["offset"])) > 1e-12:
+                errors.append(f"frame {f}: root at {pos}, not at its rest offset")
+        else:
+            # The figure placed in the world: the root joint at the placement
+            # of its rest offset, turned by the placement's rotation (the
+            # root joint has no DOFs of its own in these scenes).
+            turn = quaternion_matrix(placed["rotation"])
+            want = [sum(turn[i][k] * joints[root]["offset"][k] for k in range(3)) + placed["position"][i]
+                    for i in range(3)]
+            if max(abs(a - b) for a, b in zip(pos, want)) > 1e-9:
+                errors.append(f"frame {f}: root at {pos}, not at the placement's {want}")
+            order = [c for c in clip.joint_channels(root) if c.endswith("rotation")]
+            got = euler_matrix(order, clip.frame_joint_channels(f, root, order))
+            if max(abs(got[i][k] - turn[i][k]) for i in range(3) for k in range(3)) > 1e-9:
+                errors.append(f"frame {f}: root turned {got}, not by the placement's {turn}")
         for name, angles in frame["pose"].items():
             dofs = joints[name].get("dofs", [])
             channels = clip.joint_channels(name)
