@@ -1,7 +1,9 @@
 //! Keyframes from BVH clips: a clip in Mixamo's names and T-pose gives the
 //! angles worked out by hand (tests/data/mixamo_reach.bvh: the arms lowered
 //! from the T-pose, the right elbow bent forward, the chest bent, the hips
-//! turned); viapoint's own BVH export imports back to the JSON answer's
+//! turned), and so does the same motion in the CMU conversions' hierarchy
+//! (clavicles, two spine bones, `Zrotation Yrotation Xrotation`); viapoint's
+//! own BVH export imports back to the JSON answer's
 //! angles; the CLI prints keyframes a plan request accepts.
 
 mod support;
@@ -247,4 +249,120 @@ fn the_cli_writes_roots_with_root_and_refuses_a_scale_without() {
     let out = run(&["--root", "--scale", "0"]);
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A clip in the hierarchy, names and channel order of the CMU motion
+/// capture database's BVH conversions: hip joints, a lower back and two
+/// spine bones, clavicles (`LeftShoulder`) between the chest and the arms,
+/// finger and thumb bones, and every rotation as `Zrotation Yrotation
+/// Xrotation`. `motion` gives each joint's three angles (Z, Y, X) for the
+/// second frame, by name; the first frame is the rest (the T-pose).
+fn cmu_clip(motion: &[(&str, [f64; 3])]) -> String {
+    // (name, parent, offset); the root first, parents before children.
+    let bones: [(&str, &str, [f64; 3]); 31] = [
+        ("Hips", "", [0.0, 0.0, 0.0]),
+        ("LHipJoint", "Hips", [0.0, 0.0, 0.0]),
+        ("LeftUpLeg", "LHipJoint", [1.65, -1.8, 0.84]),
+        ("LeftLeg", "LeftUpLeg", [2.6, -7.1, 0.0]),
+        ("LeftFoot", "LeftLeg", [2.6, -7.2, 0.0]),
+        ("LeftToeBase", "LeftFoot", [0.16, -0.43, 2.1]),
+        ("RHipJoint", "Hips", [0.0, 0.0, 0.0]),
+        ("RightUpLeg", "RHipJoint", [-1.6, -1.8, 0.84]),
+        ("RightLeg", "RightUpLeg", [-2.5, -6.9, 0.0]),
+        ("RightFoot", "RightLeg", [-2.6, -7.1, 0.0]),
+        ("RightToeBase", "RightFoot", [-0.15, -0.42, 2.2]),
+        ("LowerBack", "Hips", [0.0, 0.0, 0.0]),
+        ("Spine", "LowerBack", [0.03, 2.06, -0.01]),
+        ("Spine1", "Spine", [0.01, 2.07, 0.0]),
+        ("Neck", "Spine1", [0.0, 0.0, 0.0]),
+        ("Neck1", "Neck", [-0.02, 1.65, 0.03]),
+        ("Head", "Neck1", [-0.02, 1.68, -0.03]),
+        ("LeftShoulder", "Spine1", [0.0, 0.0, 0.0]),
+        ("LeftArm", "LeftShoulder", [3.5, 0.0, 0.0]),
+        ("LeftForeArm", "LeftArm", [5.0, 0.0, 0.0]),
+        ("LeftHand", "LeftForeArm", [3.4, 0.0, 0.0]),
+        ("LeftFingerBase", "LeftHand", [0.0, 0.0, 0.0]),
+        ("LeftHandIndex1", "LeftFingerBase", [0.7, 0.0, 0.0]),
+        ("LThumb", "LeftHand", [0.0, 0.0, 0.0]),
+        ("RightShoulder", "Spine1", [0.0, 0.0, 0.0]),
+        ("RightArm", "RightShoulder", [-3.5, 0.0, 0.0]),
+        ("RightForeArm", "RightArm", [-5.0, 0.0, 0.0]),
+        ("RightHand", "RightForeArm", [-3.4, 0.0, 0.0]),
+        ("RightFingerBase", "RightHand", [0.0, 0.0, 0.0]),
+        ("RightHandIndex1", "RightFingerBase", [-0.7, 0.0, 0.0]),
+        ("RThumb", "RightHand", [0.0, 0.0, 0.0]),
+    ];
+    fn write(bones: &[(&str, &str, [f64; 3])], i: usize, depth: usize, out: &mut String, order: &mut Vec<usize>) {
+        let (name, parent, o) = bones[i];
+        let pad = "\t".repeat(depth);
+        let kind = if parent.is_empty() { "ROOT" } else { "JOINT" };
+        let channels = if parent.is_empty() {
+            "CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+        } else {
+            "CHANNELS 3 Zrotation Yrotation Xrotation"
+        };
+        out.push_str(&format!(
+            "{pad}{kind} {name}\n{pad}{{\n{pad}\tOFFSET {} {} {}\n{pad}\t{channels}\n",
+            o[0], o[1], o[2]
+        ));
+        order.push(i);
+        let children: Vec<usize> = (0..bones.len()).filter(|&c| bones[c].1 == name).collect();
+        if children.is_empty() {
+            out.push_str(&format!("{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET 0 0.5 0\n{pad}\t}}\n"));
+        }
+        for c in children {
+            write(bones, c, depth + 1, out, order);
+        }
+        out.push_str(&format!("{pad}}}\n"));
+    }
+    let mut text = String::from("HIERARCHY\n");
+    let mut order = Vec::new();
+    write(&bones, 0, 0, &mut text, &mut order);
+    text.push_str("MOTION\nFrames: 2\nFrame Time: 0.5\n");
+    for frame in 0..2 {
+        let mut line = vec![0.0, 17.0, 0.0];
+        for &i in &order {
+            let angles = motion.iter().find(|(n, _)| *n == bones[i].0).map_or([0.0; 3], |m| m.1);
+            line.extend(if frame == 0 { [0.0; 3] } else { angles });
+        }
+        text.push_str(&line.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" "));
+        text.push('\n');
+    }
+    text
+}
+
+#[test]
+fn a_clip_in_cmu_s_hierarchy_gives_the_hand_worked_angles() {
+    // The second frame as the Mixamo clip's, in CMU's bones: the chest
+    // (Spine1) bent 20° forward, the right arm lowered by its clavicle
+    // (10°) and the arm itself (80°) together, the left arm by the arm
+    // alone, the right forearm turned 90° about the vertical, the hips
+    // turned 45° (dropped without `root`).
+    let text = cmu_clip(&[
+        ("Hips", [0.0, 45.0, 0.0]),
+        ("Spine1", [0.0, 0.0, 20.0]),
+        ("RightShoulder", [10.0, 0.0, 0.0]),
+        ("RightArm", [80.0, 0.0, 0.0]),
+        ("RightForeArm", [0.0, 90.0, 0.0]),
+        ("LeftArm", [-90.0, 0.0, 0.0]),
+    ]);
+    let sk = builtin("adult-50th").unwrap();
+    let clip = parse_bvh(&text).unwrap();
+    let out = import(&sk, &clip, &builtin_map("cmu").unwrap(), &[0.0, 0.5]).unwrap();
+    assert!(out.clamped.is_empty(), "{:?}", out.clamped);
+    let keys = serde_json::to_value(&out.keyframes).unwrap();
+    let expected = [
+        (0.0, [[0.0, 0.0, 0.0], [0.0, 90.0, 0.0], [0.0, 90.0, 0.0]], 0.0),
+        (0.5, [[20.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], 90.0),
+    ];
+    for (k, (t, [thorax, r_shoulder, l_shoulder], r_flex)) in expected.iter().enumerate() {
+        let kf = &keys[k];
+        assert_eq!(kf["time"], *t);
+        close(&angles(kf, "thorax"), thorax, &format!("thorax at {t}"));
+        close(&angles(kf, "r_shoulder"), r_shoulder, &format!("r_shoulder at {t}"));
+        close(&angles(kf, "l_shoulder"), l_shoulder, &format!("l_shoulder at {t}"));
+        close(&angles(kf, "r_elbow"), &[*r_flex, 0.0], &format!("r_elbow at {t}"));
+        close(&angles(kf, "l_elbow"), &[0.0, 0.0], &format!("l_elbow at {t}"));
+        close(&angles(kf, "r_knee"), &[0.0], &format!("r_knee at {t}"));
+    }
 }
