@@ -31,9 +31,9 @@ pub fn check_envelope(count: usize, limits: &Limits) -> Result<(), Problem> {
     Ok(())
 }
 
-/// Runs `job` on every item, each as its own job on the pool under the
-/// batch's `ticket`, all at once; item `i` panics first thing on its worker
-/// when `panic` arms it (the test hook). As each item's job returns (or
+/// Runs `job` on every item (with its index), each as its own job on the
+/// pool under the batch's `ticket`, all at once; item `i` panics first
+/// thing on its worker when `panic` arms it (the test hook). As each item's job returns (or
 /// panics), `settle` turns the result into the item's answer, with its
 /// index; the answers are returned in item order.
 ///
@@ -44,7 +44,7 @@ where
     I: Send + 'static,
     T: Send + 'static,
     O: Send + 'static,
-    J: Fn(I) -> T + Clone + Send + 'static,
+    J: Fn(usize, I) -> T + Clone + Send + 'static,
     S: Fn(usize, Result<T, Panicked>) -> O + Clone + Send + 'static,
 {
     let count = items.len();
@@ -53,7 +53,7 @@ where
         let (ticket, job, settle, armed) = (ticket.clone(), job.clone(), settle.clone(), panic.item(i));
         let work = move || {
             PanicAt::trigger(armed);
-            job(item)
+            job(i, item)
         };
         set.spawn(
             async move {
@@ -98,7 +98,7 @@ mod tests {
         let pool = Pool::new(2, 8, Arc::new(Metrics::new(2, 8)));
         let ticket = pool.admit().unwrap();
         // Later items finish first.
-        let job = |ms: u64| {
+        let job = |_, ms: u64| {
             std::thread::sleep(Duration::from_millis(ms));
             ms
         };

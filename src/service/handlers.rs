@@ -16,7 +16,7 @@ use crate::service::batch;
 use crate::service::body::JsonBody;
 use crate::service::budget::{to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
-use crate::service::hooks::PanicAt;
+use crate::service::hooks::{DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{self, PlanFormat};
 use crate::service::pool::{Panicked, Ticket};
@@ -228,6 +228,7 @@ async fn batch_admitted(
     ticket: Ticket,
 ) -> Result<Response, ApiError> {
     let panic = PanicAt::from_headers(s.test_hooks, &headers);
+    let delay = DelayAt::from_headers(s.test_hooks, &headers);
     let engine = s.engine.clone();
     let max_frames = s.max_answer_frames;
     let whole = body.clone();
@@ -245,7 +246,8 @@ async fn batch_admitted(
     let engine = s.engine.clone();
     let cap = Arc::new(AnswerCap::new(s.max_answer_bytes));
     let budget = s.budget.clone();
-    let job = move |item: Bytes| {
+    let job = move |i: usize, item: Bytes| {
+        delay.trigger(i);
         let answer = engine.plan_item(&item);
         let outcome = match &answer {
             BatchItem::Plan(p) => Outcome::of_plan(p),

@@ -153,7 +153,7 @@ impl Planner for PlannerService {
             batch::check_envelope(requests.len(), self.state.engine.limits())?;
             let (engine, deadline) = (self.state.engine.clone(), call.deadline);
             // The hook is armed by the fan-out, per item.
-            let job = move |msg| plan_job(&engine, msg, deadline, false);
+            let job = move |_, msg| plan_job(&engine, msg, deadline, false);
             let state = self.state.clone();
             let settle = move |_: usize, ran| {
                 let result = Some(match settle_plan(&state, ran) {
