@@ -138,7 +138,10 @@ async fn a_panic_fails_only_its_own_request() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn batch_items_run_in_parallel_and_answer_in_order() {
-    let s = TestServer::start(&["--workers", "2"]).await;
+    // A generous deadline, as above: on a loaded machine the slow items of
+    // a debug build must not stop at the 10 s default and differ from the
+    // CLI's answers.
+    let s = TestServer::start(&["--workers", "2", "--deadline-ms", "120000"]).await;
     let requests: Vec<Value> = (10..16)
         .map(|i| {
             let mut r = slow_scene();
