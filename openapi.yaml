@@ -257,6 +257,13 @@ paths:
         admission queue; its items share the workers with other requests.
         Only an invalid envelope (not JSON, no `requests`, an empty batch,
         more than `--max-batch` scenes) fails the whole request.
+
+        The answer is streamed: once the envelope is valid the status is
+        200, and each result is sent as soon as it and every result before
+        it are ready, so a client reading the body as it arrives gets the
+        first results while later ones are still planned. The body has no
+        `Content-Length` (chunked on HTTP/1.1); its JSON is the same, byte
+        for byte, as if it were sent whole.
       security:
         - {}
         - bearer: []

@@ -19,15 +19,18 @@ use crate::service::errors::ApiError;
 use crate::service::hooks::{DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{self, PlanFormat};
+use crate::service::observe::StreamedAnswer;
 use crate::service::pool::{Panicked, Ticket};
+use crate::service::server::{Computing, ConnectionActivity};
+use crate::service::streamed;
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
-use axum::extract::{Path, RawQuery, State};
+use axum::extract::{Extension, Path, RawQuery, State};
 use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use tracing::error;
+use tracing::{error, Instrument};
 
 /// The OpenAPI document, served as shipped at the repository root.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
@@ -206,49 +209,77 @@ async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes, mut hold: Hold)
 
 /// `POST /v1/plan/batch`: one admission, the envelope checked on a worker
 /// (its items kept as byte ranges of the body, not built), then every item
-/// parsed and planned on the pool in parallel ([`batch::fan_out`]);
-/// answered in request order, each item a plan or a problem, the answer
-/// within `--max-answer-bytes` and the memory budget.
+/// parsed and planned on the pool in parallel ([`batch::fan_out`]); the
+/// answer within `--max-answer-bytes` and the memory budget, each item a
+/// plan or a problem.
+///
+/// A bad envelope is its own answer (422, 400, 503). Once the envelope is
+/// valid the answer is 200 and streams: its head at once, then each item
+/// as soon as it and every item before it are done, in request order
+/// (docs/service.md "Memory").
 pub async fn batch(
     State(s): State<AppState>,
     headers: HeaderMap,
+    connection: Option<Extension<ConnectionActivity>>,
     JsonBody(body, hold): JsonBody,
 ) -> Result<Response, ApiError> {
     let ticket = s.pool.admit()?;
-    let clock = s.shutdown.clone();
-    clock.in_time(batch_admitted(s, headers, body, hold, ticket)).await?
-}
-
-/// The batch once admitted: its envelope, its items, its answer.
-async fn batch_admitted(
-    s: AppState,
-    headers: HeaderMap,
-    body: Bytes,
-    mut hold: Hold,
-    ticket: Ticket,
-) -> Result<Response, ApiError> {
-    let panic = PanicAt::from_headers(s.test_hooks, &headers);
-    let delay = DelayAt::from_headers(s.test_hooks, &headers);
     let engine = s.engine.clone();
     let max_frames = s.max_answer_frames;
     let whole = body.clone();
-    let ranges = ticket
-        .run(move || -> Result<Vec<std::ops::Range<usize>>, Problem> {
-            let (ranges, scanned) = parse_batch(&whole, engine.limits())?;
-            batch::check_envelope(ranges.len(), engine.limits())?;
-            check_answer_frames(engine.answer_frames(&scanned, Some(ranges.len())), max_frames, "requests")?;
-            Ok(ranges)
-        })
-        .await??;
+    let envelope = ticket.run(move || -> Result<Vec<std::ops::Range<usize>>, Problem> {
+        let (ranges, scanned) = parse_batch(&whole, engine.limits())?;
+        batch::check_envelope(ranges.len(), engine.limits())?;
+        check_answer_frames(engine.answer_frames(&scanned, Some(ranges.len())), max_frames, "requests")?;
+        Ok(ranges)
+    });
+    let ranges = s.shutdown.in_time(envelope).await???;
     let items: Vec<Bytes> = ranges.into_iter().map(|r| body.slice(r)).collect();
     drop(body);
+    let computing = connection.map(|Extension(c)| c.computing());
+    Ok(stream_batch(&s, &headers, items, hold, ticket, computing))
+}
 
+/// Pieces of a batch answer queued ahead of the client at most: the
+/// opening, then an item and a comma each.
+const BATCH_PIECES: usize = 16;
+
+/// Plans the items of a valid batch and answers 200 with a body streamed
+/// from a task: `{"results":[`, each item's JSON as soon as it and every
+/// item before it are done, `,` between them, `]}` — byte for byte the
+/// answer gathered whole.
+///
+/// Each item's buffer is sent as it is and keeps its share of the budget
+/// until hyper takes the next piece ([`streamed`]). A client that stops
+/// reading fills the channel and stops the sender, nothing else: its items
+/// still compute (their answers held, and charged, until sent), and other
+/// requests go on. The request body's share (`body_hold`), the connection's
+/// computing mark and the batch's admission place are given back when the
+/// last item's job is done, even if the answer is not read yet. At the
+/// shutdown's answer-by moment, each item still without its answer is sent
+/// as a 503 `shutting-down` item and the answer ends.
+fn stream_batch(
+    s: &AppState,
+    headers: &HeaderMap,
+    items: Vec<Bytes>,
+    body_hold: Hold,
+    ticket: Ticket,
+    computing: Option<Computing>,
+) -> Response {
+    let panic = PanicAt::from_headers(s.test_hooks, headers);
+    let delay = DelayAt::from_headers(s.test_hooks, headers);
     let engine = s.engine.clone();
     let cap = Arc::new(AnswerCap::new(s.max_answer_bytes));
     let budget = s.budget.clone();
+    // Held by every item's job (each holds a clone of this closure), so
+    // given back when the last job is done: the items' bytes are slices of
+    // the body, which lives until then.
+    let shared = Arc::new((body_hold, computing));
     let job = move |i: usize, item: Bytes| {
+        let _shared = &shared;
         delay.trigger(i);
         let answer = engine.plan_item(&item);
+        drop(item);
         let outcome = match &answer {
             BatchItem::Plan(p) => Outcome::of_plan(p),
             BatchItem::Error(_) => Outcome::Invalid,
@@ -272,21 +303,63 @@ async fn batch_admitted(
         metrics.observe_plan(&answer.outcome);
         answer
     };
-    let results = batch::fan_out(&ticket, panic, items, job, settle).await;
-    // Sent as the items' own buffers, one after the other: the answer is
-    // never copied into one more buffer of its whole size.
-    let mut chunks = Vec::with_capacity(2 * results.len() + 1);
-    chunks.push(Bytes::from_static(b"{\"results\":["));
-    for (i, r) in results.into_iter().enumerate() {
+    let answers = batch::fan_out(&ticket, panic, items, job, settle);
+    // The items hold the admission place from here on.
+    drop(ticket);
+    let (tx, body) = streamed::channel(BATCH_PIECES);
+    let late = s.shutdown.answer_by_passed();
+    tokio::spawn(send_batch(answers, tx, late).in_current_span());
+    let mut res = json(StatusCode::OK, axum::body::Body::new(body));
+    res.extensions_mut().insert(StreamedAnswer);
+    res
+}
+
+/// Sends the batch answer's pieces in order; returns when the answer is
+/// complete or the client went away (dropping `answers` then drops the
+/// answers still to come).
+async fn send_batch(
+    mut answers: batch::InOrder<Answer>,
+    tx: streamed::Sender,
+    late: impl std::future::Future<Output = ()>,
+) {
+    let count = answers.count();
+    tokio::pin!(late);
+    let mut past_answer_by = false;
+    let piece = |b: &'static [u8]| (Bytes::from_static(b), Hold::default());
+    let mut pieces = vec![piece(b"{\"results\":[")];
+    for i in 0..count {
         if i > 0 {
-            chunks.push(Bytes::from_static(b","));
+            pieces.push(piece(b","));
         }
-        hold.merge(r.hold);
-        chunks.push(Bytes::from(r.body));
+        for (bytes, hold) in pieces.drain(..) {
+            if tx.send(bytes, hold).await.is_err() {
+                return;
+            }
+        }
+        let answer = if past_answer_by {
+            answers.next_now()
+        } else {
+            tokio::select! {
+                answer = answers.next() => answer,
+                () = &mut late => {
+                    past_answer_by = true;
+                    answers.next_now()
+                }
+                () = tx.closed() => return,
+            }
+        };
+        pieces.push(match answer {
+            Some(a) => (Bytes::from(a.body), a.hold),
+            // Shutdown's answer-by moment passed before this item was done.
+            None => (Bytes::from(to_json(&BatchItem::Error(ApiError::ShutDown.problem()))), Hold::default()),
+        });
     }
-    chunks.push(Bytes::from_static(b"]}"));
-    let stream = tokio_stream::iter(chunks.into_iter().map(Ok::<_, std::convert::Infallible>));
-    Ok(held(json(StatusCode::OK, axum::body::Body::from_stream(stream)), hold))
+    pieces.push(piece(b"]}"));
+    for (bytes, hold) in pieces {
+        if tx.send(bytes, hold).await.is_err() {
+            return;
+        }
+    }
 }
 
 /// `POST /v1/mobility`.

@@ -10,6 +10,7 @@
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
 //! - [`body`] — the JSON body extractor (415, 413, 408), its bytes reserved first.
 //! - [`budget`] — the process-wide memory budget of bodies and answers in flight.
+//! - [`streamed`] — a response body sent piece by piece (the batch answer), each piece charged until sent.
 //! - [`negotiate`] — the answer format of `POST /v1/plan` by `Accept` (JSON, glTF, BVH; 406).
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
@@ -44,6 +45,7 @@ pub mod protocol;
 pub mod server;
 pub mod settings;
 pub mod shutdown;
+pub mod streamed;
 pub mod viewer;
 
 pub use settings::{LogFormat, Settings};

@@ -10,16 +10,24 @@
 //! replaced by a generated one. Every log line of
 //! the request, including the core's `debug!` lines on the worker thread,
 //! carries it through the `request` span.
+//!
+//! A request is logged (`answered`) and counted in the request metrics when
+//! its answer is complete: at once for an answer whose body is ready with
+//! its head, and when the last byte is handed over (or the client goes away)
+//! for one marked [`StreamedAnswer`], whose body is still being made.
 
 use crate::api::problem::Problem;
 use crate::service::app::AppState;
 use crate::service::errors::{ApiError, InternalDetail};
+use axum::body::Body;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderMap, HeaderName, HeaderValue};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use std::pin::Pin;
+use std::task::{Context, Poll};
 use std::time::Instant;
-use tracing::{error, info, info_span, Instrument};
+use tracing::{error, info, info_span, Instrument, Span};
 
 /// The request id header, in and out.
 pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
@@ -28,6 +36,11 @@ pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 /// HTTP (replaced over gRPC), so a client cannot make every log line of its
 /// request kilobytes long.
 pub const MAX_REQUEST_ID_LEN: usize = 128;
+
+/// A response extension: the body goes on being made after the head (a
+/// streamed batch), so the request is logged and counted when the body ends.
+#[derive(Debug, Clone, Copy)]
+pub struct StreamedAnswer;
 
 /// The id of one request, available to handlers as an extension.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -84,18 +97,80 @@ pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next
         None => next.run(req).instrument(span.clone()).await,
     };
 
-    let elapsed = started.elapsed();
     let status = res.status().as_u16();
-    let _entered = span.enter();
     if let Some(InternalDetail(detail)) = res.extensions_mut().remove::<InternalDetail>() {
+        let _entered = span.enter();
         error!(%detail, "internal error");
     }
-    info!(status, elapsed_ms = elapsed.as_secs_f64() * 1e3, "answered");
     // The id is visible ASCII (checked, or a UUID): always a valid header value.
     res.headers_mut()
         .insert(X_REQUEST_ID.clone(), HeaderValue::from_str(&id.0).expect("request ids are visible ASCII"));
-    state.metrics.observe_request(method.as_str(), &route, status, elapsed);
+    let done = Answered { state, method: method.as_str().to_string(), route, status, started, span };
+    if res.extensions_mut().remove::<StreamedAnswer>().is_some() {
+        return res.map(|body| Body::new(Observed { body, done: Some(done) }));
+    }
+    done.record();
     res
+}
+
+/// What is logged and counted of a request once its answer is complete.
+struct Answered {
+    state: AppState,
+    method: String,
+    route: String,
+    status: u16,
+    started: Instant,
+    span: Span,
+}
+
+impl Answered {
+    fn record(self) {
+        let elapsed = self.started.elapsed();
+        let _entered = self.span.enter();
+        info!(status = self.status, elapsed_ms = elapsed.as_secs_f64() * 1e3, "answered");
+        self.state.metrics.observe_request(&self.method, &self.route, self.status, elapsed);
+    }
+}
+
+/// A streamed answer's body, recording its request when it ends or is
+/// dropped (the client went away).
+struct Observed {
+    body: Body,
+    done: Option<Answered>,
+}
+
+impl http_body::Body for Observed {
+    type Data = axum::body::Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        let polled = Pin::new(&mut self.body).poll_frame(cx);
+        if matches!(polled, Poll::Ready(None)) {
+            if let Some(done) = self.done.take() {
+                done.record();
+            }
+        }
+        polled
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.body.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.body.size_hint()
+    }
+}
+
+impl Drop for Observed {
+    fn drop(&mut self) {
+        if let Some(done) = self.done.take() {
+            done.record();
+        }
+    }
 }
 
 #[cfg(test)]

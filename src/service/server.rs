@@ -10,7 +10,9 @@
 //! - **body timeout** (the JSON body extractor): 408 when a body trickles;
 //! - **idle timeout** (here): a connection that moves no byte for
 //!   `--idle-timeout-ms` while none of its requests is being computed is
-//!   closed, e.g. a client that stopped reading a large answer.
+//!   closed, e.g. a client that stopped reading a large answer. A
+//!   streamed batch answer counts as computing while its items do
+//!   ([`ConnectionActivity`]), not while it only waits for the client.
 //!
 //! Each connection speaks HTTP/1.1 or HTTP/2 (h2c with prior knowledge,
 //! as gRPC clients do), told apart by the first bytes; a request whose
@@ -119,8 +121,9 @@ async fn connection(
     let activity = Arc::new(Activity::new());
     let io = TokioIo::new(Tracked::new(stream, activity.clone()));
     let in_flight = activity.clone();
-    let service = hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
+    let service = hyper::service::service_fn(move |mut req: hyper::Request<Incoming>| {
         let busy = Busy::begin(&in_flight);
+        req.extensions_mut().insert(ConnectionActivity(in_flight.clone()));
         let grpc = routers.grpc.as_ref().filter(|_| crate::service::grpc::is_grpc(req.headers()));
         let streamed = grpc.is_some();
         let answer = grpc.unwrap_or(&routers.http).clone().oneshot(req.map(Body::new));
@@ -223,6 +226,7 @@ impl Activity {
 }
 
 /// A request being computed on a connection, for the idle timeout.
+#[derive(Debug)]
 struct Busy(Arc<Activity>);
 
 impl Busy {
@@ -237,6 +241,26 @@ impl Drop for Busy {
         self.0.touch();
         self.0.in_flight.fetch_sub(1, Ordering::SeqCst);
     }
+}
+
+/// The connection a request came on, as a request extension: a handler
+/// whose work goes on after its answer's head (a streamed batch) keeps the
+/// connection from idling out while that work computes.
+#[derive(Debug, Clone)]
+pub struct ConnectionActivity(Arc<Activity>);
+
+impl ConnectionActivity {
+    /// The request computes until the returned guard is dropped: the idle
+    /// timeout does not close its connection meanwhile.
+    pub fn computing(&self) -> Computing {
+        Computing { _busy: Busy::begin(&self.0) }
+    }
+}
+
+/// Work of a request still computing; see [`ConnectionActivity::computing`].
+#[derive(Debug)]
+pub struct Computing {
+    _busy: Busy,
 }
 
 /// A response body that keeps its request in flight until it is done.

@@ -21,7 +21,9 @@
 //! - a request still without its answer at `T − m` — a plan that began
 //!   before `S` with a longer deadline, or one still waiting in the queue —
 //!   is answered 503 `shutting-down` then (its worker finishes the
-//!   computation in the background; threads cannot be cancelled).
+//!   computation in the background; threads cannot be cancelled). A batch
+//!   whose answer is already streaming sends each item still without its
+//!   answer as a 503 `shutting-down` item then, and ends.
 
 use crate::api::Cutoff;
 use crate::service::errors::ApiError;
@@ -80,14 +82,12 @@ impl ShutdownClock {
         self.answer_by.send_replace(Some(t.answer_by));
     }
 
-    /// `work`'s output, or — if shutdown begins and its answer-by moment
-    /// passes first — a 503 `shutting-down`.
-    ///
-    /// # Errors
-    /// [`ApiError::ShutDown`] when the answer-by moment came first.
-    pub async fn in_time<F: Future>(&self, work: F) -> Result<F::Output, ApiError> {
+    /// Resolves once shutdown has begun and its answer-by moment (`T − m`)
+    /// has passed; never before. Owns what it needs: it can outlive the
+    /// handler that asked (a streamed answer's sender).
+    pub fn answer_by_passed(&self) -> impl Future<Output = ()> + Send + 'static {
         let mut rx = self.answer_by.subscribe();
-        let deadline = async move {
+        async move {
             loop {
                 // Copied out: the borrow must not live across an await.
                 let set = *rx.borrow_and_update();
@@ -99,10 +99,18 @@ impl ShutdownClock {
                     std::future::pending::<()>().await;
                 }
             }
-        };
+        }
+    }
+
+    /// `work`'s output, or — if shutdown begins and its answer-by moment
+    /// passes first — a 503 `shutting-down`.
+    ///
+    /// # Errors
+    /// [`ApiError::ShutDown`] when the answer-by moment came first.
+    pub async fn in_time<F: Future>(&self, work: F) -> Result<F::Output, ApiError> {
         tokio::select! {
             out = work => Ok(out),
-            () = deadline => Err(ApiError::ShutDown),
+            () = self.answer_by_passed() => Err(ApiError::ShutDown),
         }
     }
 }

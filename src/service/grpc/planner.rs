@@ -162,7 +162,7 @@ impl Planner for PlannerService {
                 });
                 proto::BatchResult { result }
             };
-            let results = batch::fan_out(&ticket, call.panic, requests, job, settle).await;
+            let results = batch::fan_out(&ticket, call.panic, requests, job, settle).collect().await;
             Ok(proto::BatchResponse { results })
         };
         let result = work.instrument(call.span.clone()).await;

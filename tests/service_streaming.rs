@@ -1,0 +1,153 @@
+//! The batch answer is streamed: the envelope's opening, then each item's
+//! JSON as soon as it and every item before it are planned, then the
+//! closing — the same bytes as an answer gathered whole, sent sooner.
+
+mod support;
+
+use std::time::{Duration, Instant};
+use support::{example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer};
+use viapoint::api::Engine;
+
+/// The batch answer as one buffer, built from each item planned alone:
+/// `{"results":[` + the items' JSON joined by `,` + `]}`, `elapsed_ms` zeroed.
+fn gathered(items: &[String]) -> String {
+    let engine = Engine::default();
+    let answers: Vec<String> =
+        items.iter().map(|i| serde_json::to_string(&engine.plan_item(i.as_bytes())).unwrap()).collect();
+    zero_elapsed(&format!("{{\"results\":[{}]}}", answers.join(",")))
+}
+
+/// `{"requests":[..]}` of these item texts, each as given.
+fn batch_body(items: &[String]) -> String {
+    format!("{{\"requests\":[{}]}}", items.join(","))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_streamed_answer_is_the_gathered_one_byte_for_byte() {
+    let s = TestServer::start(&["--deadline-ms", "120000"]).await;
+    // Every example and a bad item: plans and an error, finishing in any order.
+    let mut items: Vec<String> = example_names().iter().map(|n| example(n)).collect();
+    items.insert(2, r#"{"keyframes":[{"time":0,"pose":{"r_knuckle":[1]}}]}"#.to_string());
+    // The items planned alone, meanwhile.
+    let alone = {
+        let items = items.clone();
+        tokio::task::spawn_blocking(move || gathered(&items))
+    };
+    let res = s.post_raw("/v1/plan/batch", "application/json", batch_body(&items)).await;
+    assert_eq!(res.status().as_u16(), 200);
+    assert_eq!(res.headers()["content-type"], "application/json");
+    assert!(res.headers().get("content-length").is_none(), "streamed, so no length ahead: {:?}", res.headers());
+    let text = res.text().await.unwrap();
+    assert!(zero_elapsed(&text) == alone.await.unwrap(), "the streamed answer differs from the gathered one");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_item_is_sent_while_a_later_one_still_computes() {
+    let s = TestServer::start(&["--test-hooks", "--workers", "2", "--deadline-ms", "120000"]).await;
+    let items = vec![example("cy_right"), example("cy_left"), example("cx_right")];
+    // Item 1 is held on its worker far longer than item 0 takes to plan.
+    let plan = time_to_plan(&example_value("cy_right"));
+    let delay = (plan * 6).max(Duration::from_secs(10));
+    let want = gathered(&items);
+    // Up to and with the comma after item 0.
+    let item0_end = want.find(r#"},{"plan""#).expect("two plans") + 2;
+    // Item 0 whole (and its comma) must arrive well before item 1's worker
+    // is done sleeping, counted from the request; an answer gathered whole
+    // would only come after it.
+    let by = delay * 4 / 5;
+    let started = Instant::now();
+    let request = s
+        .client
+        .post(s.url("/v1/plan/batch"))
+        .header("content-type", "application/json")
+        .header("x-viapoint-test-delay", format!("1:{}", delay.as_millis()))
+        .body(batch_body(&items));
+    let mut got = Vec::new();
+    let first = tokio::time::timeout(by, async {
+        let mut res = request.send().await.unwrap();
+        assert_eq!(res.status().as_u16(), 200);
+        while zero_elapsed(&String::from_utf8_lossy(&got)).len() < item0_end {
+            let chunk = res.chunk().await.unwrap().expect("the answer goes on");
+            got.extend_from_slice(&chunk);
+        }
+        res
+    })
+    .await;
+    let Ok(mut res) = first else {
+        panic!("item 0 did not arrive within {by:?} of the request while item 1 was delayed {delay:?}");
+    };
+    let at = started.elapsed();
+    let text = String::from_utf8(got.clone()).unwrap();
+    assert!(zero_elapsed(&text).starts_with(&want[..item0_end]), "{text}");
+    // The rest comes once item 1 is done, in order.
+    while let Some(chunk) = res.chunk().await.unwrap() {
+        got.extend_from_slice(&chunk);
+    }
+    let total = started.elapsed();
+    assert!(total >= delay, "the whole answer came after {total:?}, before item 1's delay of {delay:?}");
+    assert!(zero_elapsed(&String::from_utf8(got).unwrap()) == want, "the streamed answer differs");
+    eprintln!("item 0 after {at:?}, the whole answer after {total:?} (item 1 delayed {delay:?})");
+
+    // The request is logged and counted when its last byte is sent, not
+    // when its head is: its duration covers item 1's delay.
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    let sum: f64 = metrics
+        .lines()
+        .find(|l| l.starts_with(r#"viapoint_http_request_duration_seconds_sum{route="/v1/plan/batch"}"#))
+        .and_then(|l| l.split_whitespace().last()?.parse().ok())
+        .unwrap_or_else(|| panic!("no duration of the batch route in {metrics}"));
+    assert!(sum >= delay.as_secs_f64(), "the batch's duration is {sum} s, less than item 1's delay");
+    let counted = r#"viapoint_http_requests_total{method="POST",route="/v1/plan/batch",status="200"} 1"#;
+    assert!(metrics.contains(counted), "{metrics}");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn at_shutdown_an_item_still_computing_is_a_503_item_and_the_answer_ends_in_time() {
+    let grace = Duration::from_secs(2);
+    let mut s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "2",
+        "--deadline-ms",
+        "120000",
+        "--shutdown-grace-ms",
+        &grace.as_millis().to_string(),
+    ])
+    .await;
+    let items = vec![scene(1).to_string(), scene(2).to_string()];
+    let mut res = s
+        .client
+        .post(s.url("/v1/plan/batch"))
+        .header("content-type", "application/json")
+        .header("x-viapoint-test-delay", "1:30000")
+        .body(batch_body(&items))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status().as_u16(), 200);
+    // Item 0 arrives; item 1 sleeps on its worker; then shutdown begins.
+    let mut got = res.chunk().await.unwrap().unwrap().to_vec();
+    while !String::from_utf8_lossy(&got).contains("},") {
+        got.extend_from_slice(&res.chunk().await.unwrap().expect("item 0 comes"));
+    }
+    let signalled = Instant::now();
+    let run = s.begin_shutdown();
+    let rest = tokio::time::timeout(grace + Duration::from_secs(1), async {
+        while let Some(chunk) = res.chunk().await.unwrap() {
+            got.extend_from_slice(&chunk);
+        }
+    })
+    .await;
+    assert!(rest.is_ok(), "the answer did not end within the grace period");
+    let took = signalled.elapsed();
+    assert!(took < grace, "the answer ended {took:?} after the signal, past the grace of {grace:?}");
+    let answer: serde_json::Value = serde_json::from_slice(&got).expect("a whole JSON answer");
+    let results = answer["results"].as_array().unwrap();
+    assert_eq!(results.len(), 2, "{answer}");
+    assert!(results[0].get("plan").is_some(), "{answer}");
+    assert_eq!(results[1]["error"]["status"], 503, "{answer}");
+    assert_eq!(results[1]["error"]["type"], "https://viapoint.dev/problems/shutting-down", "{answer}");
+    run.await.unwrap();
+}
