@@ -9,11 +9,64 @@ use viapoint::api::Engine;
 use viapoint::service::{self, Settings};
 
 /// mimalloc serves the worker threads' many short-lived allocations from
-/// per-thread pages and gives freed pages back to the system; the figures
-/// against the system allocator are in BENCHMARKS.md.
+/// per-thread pages; built without its transparent-huge-page advice
+/// (Cargo.toml) and set by `allocator::tune` to give freed pages back at
+/// once. The figures against the system allocator are in BENCHMARKS.md.
 #[cfg(feature = "mimalloc")]
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// mimalloc's settings for a long-running service (docs/service.md,
+/// "Allocator"; measured with loadtest/rss_after_peak.py).
+#[cfg(feature = "mimalloc")]
+mod allocator {
+    use std::ffi::{c_int, c_long};
+
+    /// `mi_option_purge_delay` of `mi_option_t` in mimalloc.h (the same in
+    /// mimalloc 2 and 3; checked by the test below against its default).
+    const MI_OPTION_PURGE_DELAY: c_int = 15;
+
+    extern "C" {
+        // Part of the mimalloc library the `mimalloc` crate links.
+        #[cfg(test)]
+        fn mi_option_get(option: c_int) -> c_long;
+        fn mi_option_set(option: c_int, value: c_long);
+    }
+
+    /// Freed memory goes back to the system at once rather than after
+    /// mimalloc's purge delay (1 s): delayed purges are carried out on later
+    /// allocator activity, so a service idle after a peak kept tens of MiB
+    /// (measured). `MIMALLOC_PURGE_DELAY` in the environment still decides
+    /// when set.
+    pub fn tune() {
+        if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+            // SAFETY: sets one of mimalloc's options, which it reads atomically; any thread may.
+            unsafe { mi_option_set(MI_OPTION_PURGE_DELAY, 0) };
+        }
+    }
+
+    /// The purge delay in force, milliseconds.
+    #[cfg(test)]
+    pub fn purge_delay_ms() -> c_long {
+        // SAFETY: reads one of mimalloc's options.
+        unsafe { mi_option_get(MI_OPTION_PURGE_DELAY) }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        #[test]
+        fn the_purge_delay_is_the_option_set() {
+            if std::env::var_os("MIMALLOC_PURGE_DELAY").is_some() {
+                return;
+            }
+            // mimalloc 3's default delay, 1000 ms (10 in mimalloc 2): the
+            // index names that option.
+            assert!(matches!(super::purge_delay_ms(), 1000 | 10), "{}", super::purge_delay_ms());
+            super::tune();
+            assert_eq!(super::purge_delay_ms(), 0);
+        }
+    }
+}
 
 #[derive(Parser)]
 #[command(name = "viapoint", version, about = "Collision-free keyframe animation of human arms, the way people move")]
@@ -72,6 +125,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    #[cfg(feature = "mimalloc")]
+    allocator::tune();
     let cli = Cli::parse();
     let settings = match cli.command {
         Some(Command::Plan { file, pretty, gltf, bvh, rate_hz }) => {
