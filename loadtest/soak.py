@@ -4,14 +4,16 @@
 Starts the binary ($VIAPOINT_BIN, default target/release/viapoint) on a free
 loopback port, then for --seconds (600 by default) keeps --clients threads
 sending a mix: valid plans, invalid bodies (malformed, null, duplicate
-keys), oversized bodies (413), the 256-scene batch asking for 2 000 frames
-each (refused), the 210 000-keyframe batch item (refused), small batches,
-and slow clients (a head, then a trickling body; a client that stops
-reading its answer). RSS (VmRSS of /proc/PID/status) is sampled every
-second into --out (CSV: seconds, rss_kib). At the end it prints the RSS
-after warm-up (the first --warmup seconds) and fails (exit 1) if RSS grew
-by more than --max-growth (25 % by default) from its warm-up level, or if
-the service answered any 5xx other than 503.
+keys), oversized bodies (a head declaring 9 MiB: 413 before the body is
+sent), the 256-scene batch asking for 2 000 frames each (refused), the
+210 000-keyframe batch item (refused), small batches, slow clients (a head,
+then a trickling body; a client that stops reading its answer) and stalled
+batches (a 16-scene batch whose 4 MB streamed answer is not read for 2 s,
+then dropped). RSS (VmRSS of /proc/PID/status) is sampled every second into
+--out (CSV: seconds, rss_kib). At the end it prints the answers by kind and
+status and the RSS after warm-up (the first --warmup seconds), and fails
+(exit 1) if RSS grew by more than --max-growth (25 % by default) from its
+warm-up level, or if the service answered any 5xx other than 503.
 
 Standard library only. Example: loadtest/soak.py --seconds 30 --clients 4
 """
@@ -58,9 +60,9 @@ def bodies():
         "malformed": ("/v1/plan", b'{"keyframes": ['),
         "null": ("/v1/plan", json.dumps(dict(cx, skeleton=None)).encode()),
         "duplicate": ("/v1/plan", b'{"keyframes":[],"keyframes":[]}'),
+        "stalled": ("/v1/plan/batch", json.dumps({"requests": [cx] * 16}).encode()),
         "frames": ("/v1/plan/batch", json.dumps({"requests": [frames] * 256}).encode()),
         "hostile": ("/v1/plan/batch", ('{"requests":[{"keyframes":[' + ",".join([kf] * 210_000) + "]}]}").encode()),
-        "oversized": ("/v1/plan", b" " * (9 * 1024 * 1024)),
     }
 
 
@@ -68,27 +70,32 @@ class Counts:
     def __init__(self):
         self.lock = threading.Lock()
         self.by_status = {}
+        self.by_kind = {}
         self.errors = 0
 
-    def add(self, status):
+    def add(self, kind, status):
         with self.lock:
             self.by_status[status] = self.by_status.get(status, 0) + 1
+            per = self.by_kind.setdefault(kind, {})
+            per[status] = per.get(status, 0) + 1
 
-    def error(self):
+    def error(self, kind):
         with self.lock:
             self.errors += 1
+            per = self.by_kind.setdefault(kind, {})
+            per["error"] = per.get("error", 0) + 1
 
 
-def post(port, path, body, counts):
+def post(port, kind, path, body, counts):
     try:
         c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
         c.request("POST", path, body=body, headers={"content-type": "application/json"})
         r = c.getresponse()
         r.read()
-        counts.add(r.status)
+        counts.add(kind, r.status)
         c.close()
     except OSError:
-        counts.error()
+        counts.error(kind)
 
 
 def slow_client(port, counts):
@@ -102,9 +109,39 @@ def slow_client(port, counts):
             s.sendall(b"GET /v1/skeletons HTTP/1.1\r\nhost: t\r\n\r\n")
             time.sleep(2)  # never reads the answer
         s.close()
-        counts.add("slow")
+        counts.add("slow", "slow")
     except OSError:
-        counts.error()
+        counts.error("slow")
+
+
+def oversized_client(port, counts):
+    """A head declaring a 9 MiB body: refused (413) before a byte of it is read, so only the head is sent."""
+    try:
+        s = socket.create_connection(("127.0.0.1", port), timeout=60)
+        s.sendall(b"POST /v1/plan HTTP/1.1\r\nhost: t\r\ncontent-type: application/json\r\n"
+                  + f"content-length: {9 * 1024 * 1024}\r\n\r\n".encode())
+        head = s.recv(65536)
+        s.close()
+        counts.add("oversized", int(head.split(b" ", 2)[1]) if head.startswith(b"HTTP/1.1 ") else "no answer")
+    except (OSError, ValueError, IndexError):
+        counts.error("oversized")
+
+
+def stalled_client(port, body, counts):
+    """A batch whose streamed answer is not read for 2 s (a 4 KiB receive window), then dropped half-read."""
+    try:
+        s = socket.socket()
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        s.settimeout(60)
+        s.connect(("127.0.0.1", port))
+        s.sendall(b"POST /v1/plan/batch HTTP/1.1\r\nhost: t\r\ncontent-type: application/json\r\n"
+                  + f"content-length: {len(body)}\r\n\r\n".encode() + body)
+        time.sleep(2)
+        head = s.recv(65536)
+        s.close()
+        counts.add("stalled", int(head.split(b" ", 2)[1]) if head.startswith(b"HTTP/1.1 ") else "no answer")
+    except (OSError, ValueError, IndexError):
+        counts.error("stalled")
 
 
 def main():
@@ -131,7 +168,7 @@ def main():
                 time.sleep(0.1)
         mix = bodies()
         weights = {"valid": 40, "batch": 10, "malformed": 8, "null": 8, "duplicate": 8, "frames": 4,
-                   "hostile": 2, "oversized": 4, "slow": 6}
+                   "hostile": 2, "oversized": 4, "slow": 6, "stalled": 4}
         kinds = [k for k, w in weights.items() for _ in range(w)]
         counts = Counts()
         stop = time.monotonic() + args.seconds
@@ -141,9 +178,13 @@ def main():
                 kind = random.choice(kinds)
                 if kind == "slow":
                     slow_client(port, counts)
+                elif kind == "stalled":
+                    stalled_client(port, mix[kind][1], counts)
+                elif kind == "oversized":
+                    oversized_client(port, counts)
                 else:
                     path, body = mix[kind]
-                    post(port, path, body, counts)
+                    post(port, kind, path, body, counts)
 
         threads = [threading.Thread(target=client, daemon=True) for _ in range(args.clients)]
         for t in threads:
@@ -165,6 +206,9 @@ def main():
         level = after[0] if after else 0
         peak = max(after) if after else 0
         print(f"answers: {dict(sorted(counts.by_status.items(), key=str))}; connection errors: {counts.errors}")
+        for kind in sorted(counts.by_kind):
+            per = counts.by_kind[kind]
+            print(f"  {kind}: {sum(per.values())} ({', '.join(f'{k}: {v}' for k, v in sorted(per.items(), key=str))})")
         print(f"RSS after {warmup} s warm-up: {level / 1024:.1f} MiB, then at most {peak / 1024:.1f} MiB, "
               f"last {after[-1] / 1024 if after else 0:.1f} MiB; samples in {args.out}")
         bad = {s: n for s, n in counts.by_status.items() if isinstance(s, int) and s >= 500 and s != 503}
