@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
 """Draws the soak test's RSS samples (CSV: seconds,rss_kib) as an SVG line chart.
 
-Standard library only: a polyline over labelled axes, the warm-up's end
-and the failure threshold (--max-growth above the RSS at the warm-up's
-end, as soak.py judges) marked. Example, after loadtest/soak.py:
+Standard library only: the samples and their rolling one-minute median as
+polylines over labelled axes, with the warm-up's end and the threshold
+soak.py judges the median by (--max-growth above the median of the first
+minute after the warm-up) marked. Example, after loadtest/soak.py:
 
   loadtest/plot_rss.py loadtest/out/soak_rss.csv docs/figures/soak-rss.svg
 """
 import argparse
 import csv
 import math
+import statistics
 import sys
 
 
@@ -41,12 +43,15 @@ def main():
     if not rows:
         print(f"no samples in {args.csv}", file=sys.stderr)
         return 1
-    after = [m for t, m in rows if t > args.warmup]
-    level = after[0] if after else rows[0][1]
+    after = [m for t, m in rows if t > args.warmup] or [m for _, m in rows]
+    window = max(1, min(60, len(after) // 3))
+    level = statistics.median(after[:window])
     limit = level * (1 + args.max_growth)
+    # The rolling median over the minute before each sample.
+    rolling = [(t, statistics.median([m for u, m in rows if t - 60 < u <= t])) for t, _ in rows if t >= 60]
 
-    width, height = 800, 420
-    left, right, top, bottom = 70, 20, 40, 60
+    width, height = 800, 500
+    left, right, top, bottom = 70, 20, 40, 140
     pw, ph = width - left - right, height - top - bottom
     t_max = max(t for t, _ in rows) or 1
     y_top = max(max(m for _, m in rows), limit) * 1.08
@@ -78,7 +83,7 @@ def main():
         tick += x_step
     out.append(f'<line x1="{left}" y1="{top}" x2="{left}" y2="{top + ph}" stroke="black"/>')
     out.append(f'<line x1="{left}" y1="{top + ph}" x2="{left + pw}" y2="{top + ph}" stroke="black"/>')
-    out.append(f'<text x="{left + pw / 2}" y="{height - 18}" text-anchor="middle">time (s)</text>')
+    out.append(f'<text x="{left + pw / 2}" y="{top + ph + 36}" text-anchor="middle">time (s)</text>')
     out.append(f'<text x="18" y="{top + ph / 2}" text-anchor="middle" '
                f'transform="rotate(-90 18 {top + ph / 2})">RSS (MiB)</text>')
     if args.warmup < t_max:
@@ -87,13 +92,25 @@ def main():
         out.append(f'<text x="{x(args.warmup) + 4:.1f}" y="{top + 12}" fill="#555">end of warm-up</text>')
     out.append(f'<line x1="{left}" y1="{y(limit):.1f}" x2="{left + pw}" y2="{y(limit):.1f}" '
                f'stroke="#c33" stroke-dasharray="6 4"/>')
-    out.append(f'<text x="{left + pw - 4}" y="{y(limit) - 5:.1f}" text-anchor="end" fill="#c33">'
-               f'fail above {limit:.1f} MiB (+{args.max_growth:.0%} of {level:.1f} MiB)</text>')
     points = " ".join(f"{x(t):.1f},{y(m):.1f}" for t, m in rows)
-    out.append(f'<polyline points="{points}" fill="none" stroke="#1f5fa8" stroke-width="1.5"/>')
+    out.append(f'<polyline points="{points}" fill="none" stroke="#8fb3dd" stroke-width="1"/>')
+    if rolling:
+        points = " ".join(f"{x(t):.1f},{y(m):.1f}" for t, m in rolling)
+        out.append(f'<polyline points="{points}" fill="none" stroke="#0b3d78" stroke-width="2.5"/>')
     peak_t, peak_m = max(rows, key=lambda r: r[1])
-    out.append(f'<text x="{left + 8}" y="{top + ph - 8}" fill="#1f5fa8">{len(rows)} samples, one a second; '
-               f'peak {peak_m:.1f} MiB at {peak_t:g} s, last {rows[-1][1]:.1f} MiB</text>')
+    legend = [
+        ('stroke="#8fb3dd" stroke-width="1"',
+         f"RSS, sampled every second: {len(rows)} samples, peak {peak_m:.1f} MiB at {peak_t:g} s, "
+         f"last {rows[-1][1]:.1f} MiB"),
+        ('stroke="#0b3d78" stroke-width="2.5"', "its median over the minute before each sample"),
+        ('stroke="#c33" stroke-dasharray="6 4"',
+         f"the median's limit, {limit:.1f} MiB: +{args.max_growth:.0%} of {level:.1f} MiB, "
+         f"its value over the first minute after the warm-up"),
+    ]
+    for k, (style, text) in enumerate(legend):
+        ly = top + ph + 62 + 20 * k
+        out.append(f'<line x1="{left}" y1="{ly}" x2="{left + 28}" y2="{ly}" {style}/>')
+        out.append(f'<text x="{left + 36}" y="{ly + 4}">{esc(text)}</text>')
     out.append("</svg>")
     with open(args.svg, "w") as f:
         f.write("\n".join(out) + "\n")

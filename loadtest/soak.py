@@ -12,8 +12,10 @@ batches (a 16-scene batch whose 4 MB streamed answer is not read for 2 s,
 then dropped). RSS (VmRSS of /proc/PID/status) is sampled every second into
 --out (CSV: seconds, rss_kib). At the end it prints the answers by kind and
 status and the RSS after warm-up (the first --warmup seconds), and fails
-(exit 1) if RSS grew by more than --max-growth (25 % by default) from its
-warm-up level, or if the service answered any 5xx other than 503.
+(exit 1) if the RSS level (the median over a minute) at the end is more
+than --max-growth (25 % by default) above the level just after the
+warm-up, if any sample passes the memory bound of docs/service.md
+(--max-rss-mib), or if the service answered any 5xx other than 503.
 
 Standard library only. Example: loadtest/soak.py --seconds 30 --clients 4
 """
@@ -23,6 +25,7 @@ import json
 import os
 import random
 import socket
+import statistics
 import subprocess
 import sys
 import threading
@@ -149,7 +152,11 @@ def main():
     ap.add_argument("--seconds", type=int, default=600)
     ap.add_argument("--warmup", type=int, default=60)
     ap.add_argument("--clients", type=int, default=8)
-    ap.add_argument("--max-growth", type=float, default=0.25)
+    ap.add_argument("--max-growth", type=float, default=0.25,
+                    help="largest growth of the RSS level (median of a minute) from after the warm-up to the end")
+    # docs/service.md "Memory": R0 + B + workers x W + S with the defaults (a worker per core).
+    ap.add_argument("--max-rss-mib", type=float, default=25 + 128 + (os.cpu_count() or 1) * 8 + 32,
+                    help="largest RSS at any sample, MiB (the bound of docs/service.md for the default settings)")
     ap.add_argument("--out", default=os.path.join(HERE, "out", "soak_rss.csv"))
     args = ap.parse_args()
     warmup = min(args.warmup, max(args.seconds // 3, 1))
@@ -203,20 +210,31 @@ def main():
         for t in threads:
             t.join(timeout=70)
         after = [r for t, r in samples if t > warmup]
-        level = after[0] if after else 0
+        # Growth is judged on levels, not single samples: RSS swings by tens
+        # of MiB within seconds as large bodies come and go (each within the
+        # budget), so the median of the first minute after the warm-up is
+        # compared with the median of the last minute.
+        window = max(1, min(60, len(after) // 3))
+        start = statistics.median(after[:window]) if after else 0
+        end = statistics.median(after[-window:]) if after else 0
         peak = max(after) if after else 0
         print(f"answers: {dict(sorted(counts.by_status.items(), key=str))}; connection errors: {counts.errors}")
         for kind in sorted(counts.by_kind):
             per = counts.by_kind[kind]
             print(f"  {kind}: {sum(per.values())} ({', '.join(f'{k}: {v}' for k, v in sorted(per.items(), key=str))})")
-        print(f"RSS after {warmup} s warm-up: {level / 1024:.1f} MiB, then at most {peak / 1024:.1f} MiB, "
-              f"last {after[-1] / 1024 if after else 0:.1f} MiB; samples in {args.out}")
+        print(f"RSS after {warmup} s warm-up: median {start / 1024:.1f} MiB over the first {window} s, "
+              f"{end / 1024:.1f} MiB over the last {window} s; min {min(after, default=0) / 1024:.1f}, "
+              f"peak {peak / 1024:.1f} MiB (bound {args.max_rss_mib:.0f} MiB); samples in {args.out}")
         bad = {s: n for s, n in counts.by_status.items() if isinstance(s, int) and s >= 500 and s != 503}
-        ok = not bad and (level == 0 or peak <= level * (1 + args.max_growth))
+        grew = start > 0 and end > start * (1 + args.max_growth)
+        over = peak / 1024 > args.max_rss_mib
+        ok = not bad and not grew and not over
         if bad:
             print(f"FAIL: server errors {bad}")
-        if not ok and not bad:
+        if grew:
             print(f"FAIL: RSS grew more than {args.max_growth:.0%} after warm-up")
+        if over:
+            print(f"FAIL: RSS peaked over the memory bound of {args.max_rss_mib:.0f} MiB")
         return 0 if ok else 1
     finally:
         proc.terminate()
