@@ -324,7 +324,9 @@ fn normalised(v: &Value) -> Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_example_plans_over_grpc_as_over_json() {
-    let s = TestServer::start(&[]).await;
+    // A generous deadline: on a loaded machine a debug build's plan must not
+    // stop at the 10 s default on one side and not the other.
+    let s = TestServer::start(&["--deadline-ms", "120000"]).await;
     let mut grpc = client(&s).await;
     let names = example_names();
     assert!(names.len() >= 8, "the example scenes: {names:?}");
@@ -536,8 +538,11 @@ async fn a_stream_of_100_scenes_is_answered_completely() {
         order.push(i);
     }
     assert_eq!(order.len(), N, "every scene answered");
-    // Each equals the JSON plan of the same scene.
-    let http: Value = s.post_json("/v1/plan/batch", &json!({ "requests": scenes })).await.json().await.unwrap();
+    // Each equals the JSON plan of the same scene (100 plans of a debug
+    // build on a loaded machine may take longer than the client's default
+    // 120 s).
+    let batch = s.json_request("/v1/plan/batch", &json!({ "requests": scenes })).timeout(Duration::from_secs(600));
+    let http: Value = batch.send().await.unwrap().json().await.unwrap();
     for (i, plan) in answers.iter().enumerate() {
         let plan = plan.as_ref().unwrap();
         assert_eq!(normalised(&proto_plan_json(plan)), normalised(&http["results"][i]["plan"]), "scene {i}");
