@@ -31,24 +31,7 @@ import sys
 import threading
 import time
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
-
-
-def free_port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def rss_kib(pid):
-    with open(f"/proc/{pid}/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    return 0
+from vp_common import HERE, ROOT, free_port, status_kib  # a sibling module
 
 
 def bodies():
@@ -203,7 +186,7 @@ def main():
             f.write("seconds,rss_kib\n")
             while time.monotonic() < stop:
                 time.sleep(1)
-                t, r = round(time.monotonic() - started), rss_kib(proc.pid)
+                t, r = round(time.monotonic() - started), status_kib(proc.pid, "VmRSS")
                 samples.append((t, r))
                 f.write(f"{t},{r}\n")
                 f.flush()

@@ -31,6 +31,22 @@ fn close(got: &[f64], want: &[f64], what: &str) {
     }
 }
 
+/// The reach clips' keyframes against the angles worked by hand: per
+/// keyframe its time, the thorax's, right and left shoulders' angles and
+/// the right elbow's flexion (every other joint at 0).
+fn check_reach(keys: &Value, expected: &[(f64, [[f64; 3]; 3], f64)]) {
+    for (k, (t, [thorax, r_shoulder, l_shoulder], r_flex)) in expected.iter().enumerate() {
+        let kf = &keys[k];
+        assert_eq!(kf["time"], *t);
+        close(&angles(kf, "thorax"), thorax, &format!("thorax at {t}"));
+        close(&angles(kf, "r_shoulder"), r_shoulder, &format!("r_shoulder at {t}"));
+        close(&angles(kf, "l_shoulder"), l_shoulder, &format!("l_shoulder at {t}"));
+        close(&angles(kf, "r_elbow"), &[*r_flex, 0.0], &format!("r_elbow at {t}"));
+        close(&angles(kf, "l_elbow"), &[0.0, 0.0], &format!("l_elbow at {t}"));
+        close(&angles(kf, "r_knee"), &[0.0], &format!("r_knee at {t}"));
+    }
+}
+
 #[test]
 fn a_mixamo_clip_in_t_pose_gives_the_hand_worked_angles() {
     let sk = builtin("adult-50th").unwrap();
@@ -48,16 +64,7 @@ fn a_mixamo_clip_in_t_pose_gives_the_hand_worked_angles() {
         // bent 20° forward; the hips' own 45° turn is dropped.
         (0.5, [[20.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], 90.0),
     ];
-    for (k, (t, [thorax, r_shoulder, l_shoulder], r_flex)) in expected.iter().enumerate() {
-        let kf = &keys[k];
-        assert_eq!(kf["time"], *t);
-        close(&angles(kf, "thorax"), thorax, &format!("thorax at {t}"));
-        close(&angles(kf, "r_shoulder"), r_shoulder, &format!("r_shoulder at {t}"));
-        close(&angles(kf, "l_shoulder"), l_shoulder, &format!("l_shoulder at {t}"));
-        close(&angles(kf, "r_elbow"), &[*r_flex, 0.0], &format!("r_elbow at {t}"));
-        close(&angles(kf, "l_elbow"), &[0.0, 0.0], &format!("l_elbow at {t}"));
-        close(&angles(kf, "r_knee"), &[0.0], &format!("r_knee at {t}"));
-    }
+    check_reach(&keys, &expected);
 }
 
 #[test]
@@ -355,14 +362,5 @@ fn a_clip_in_cmu_s_hierarchy_gives_the_hand_worked_angles() {
         (0.0, [[0.0, 0.0, 0.0], [0.0, 90.0, 0.0], [0.0, 90.0, 0.0]], 0.0),
         (0.5, [[20.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], 90.0),
     ];
-    for (k, (t, [thorax, r_shoulder, l_shoulder], r_flex)) in expected.iter().enumerate() {
-        let kf = &keys[k];
-        assert_eq!(kf["time"], *t);
-        close(&angles(kf, "thorax"), thorax, &format!("thorax at {t}"));
-        close(&angles(kf, "r_shoulder"), r_shoulder, &format!("r_shoulder at {t}"));
-        close(&angles(kf, "l_shoulder"), l_shoulder, &format!("l_shoulder at {t}"));
-        close(&angles(kf, "r_elbow"), &[*r_flex, 0.0], &format!("r_elbow at {t}"));
-        close(&angles(kf, "l_elbow"), &[0.0, 0.0], &format!("l_elbow at {t}"));
-        close(&angles(kf, "r_knee"), &[0.0], &format!("r_knee at {t}"));
-    }
+    check_reach(&keys, &expected);
 }

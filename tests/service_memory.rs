@@ -13,20 +13,7 @@ mod support;
 
 use serde_json::{json, Value};
 use std::time::Duration;
-use support::{example_value, expect_problem, TestServer};
-
-const MIB: u64 = 1024 * 1024;
-
-/// `VmRSS` and `VmHWM` of this process, bytes.
-fn rss_and_peak() -> (u64, u64) {
-    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
-    let field = |name: &str| -> u64 {
-        let line = status.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no {name}"));
-        let kb: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        kb * 1024
-    };
-    (field("VmRSS:"), field("VmHWM:"))
-}
+use support::{example_value, expect_problem, rss_and_peak, TestServer, MIB};
 
 /// `{"requests":[{"keyframes":[n keyframes]}]}`.
 fn hostile_batch(n: usize) -> Vec<u8> {

@@ -9,22 +9,9 @@
 mod support;
 
 use std::time::{Duration, Instant};
-use support::{reference, scene, zero_elapsed, TestServer};
+use support::{reference, rss_and_peak, scene, zero_elapsed, TestServer, MIB};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use viapoint::api::Engine;
-
-const MIB: u64 = 1024 * 1024;
-
-/// `VmRSS` and `VmHWM` of this process, bytes.
-fn rss_and_peak() -> (u64, u64) {
-    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
-    let field = |name: &str| -> u64 {
-        let line = status.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no {name}"));
-        let kb: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        kb * 1024
-    };
-    (field("VmRSS:"), field("VmHWM:"))
-}
 
 /// The body of a chunked HTTP/1.1 answer, and its head.
 fn dechunk(raw: &[u8]) -> (String, Vec<u8>) {
