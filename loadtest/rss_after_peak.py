@@ -28,13 +28,12 @@ import argparse
 import http.client
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
 import time
 
-from vp_common import ROOT, free_port, status_kib  # a sibling module
+from vp_common import ROOT, free_port, status_kib, wait_listening  # a sibling module
 
 
 def bodies():
@@ -85,12 +84,7 @@ def measure(binary, env_extra, args, mix, plan):
     proc = subprocess.Popen([binary, "serve"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rows = []
     try:
-        for _ in range(100):
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
-            except OSError:
-                time.sleep(0.1)
+        wait_listening(port)
         # Warm-up: ordinary plans on two connections, their CPU cost measured.
         cpu = cpu_seconds(proc.pid)
         warm = [threading.Thread(target=lambda: [post(port, "/v1/plan", plan, []) for _ in range(args.plans // 2)])

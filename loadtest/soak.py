@@ -31,7 +31,7 @@ import sys
 import threading
 import time
 
-from vp_common import HERE, ROOT, free_port, status_kib  # a sibling module
+from vp_common import HERE, ROOT, free_port, status_kib, wait_listening  # a sibling module
 
 
 def bodies():
@@ -150,12 +150,7 @@ def main():
                VIAPOINT_SHUTDOWN_DRAIN_MS="0", VIAPOINT_BODY_TIMEOUT_MS="1000")
     proc = subprocess.Popen([binary, "serve"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        for _ in range(100):
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
-            except OSError:
-                time.sleep(0.1)
+        wait_listening(port)
         mix = bodies()
         weights = {"valid": 40, "batch": 10, "malformed": 8, "null": 8, "duplicate": 8, "frames": 4,
                    "hostile": 2, "oversized": 4, "slow": 6, "stalled": 4}

@@ -2,6 +2,7 @@
 loopback port and a process's memory figures."""
 import os
 import socket
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -22,3 +23,13 @@ def status_kib(pid, field):
             if line.startswith(field + ":"):
                 return int(line.split()[1])
     return 0
+
+
+def wait_listening(port, seconds=10):
+    """Waits until something accepts connections on loopback `port` (at most `seconds`)."""
+    for _ in range(int(seconds * 10)):
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return
+        except OSError:
+            time.sleep(0.1)

@@ -214,15 +214,6 @@ fn a_root_transform_moves_the_whole_figure() {
     assert!(worst < 1e-9, "{worst} m");
 }
 
-fn root_of(r: &Value) -> Isometry3<f64> {
-    let p = |i: usize| r["position"][i].as_f64().unwrap();
-    let q = |i: usize| r["rotation"][i].as_f64().unwrap();
-    Isometry3::from_parts(
-        Translation3::new(p(0), p(1), p(2)),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q(3), q(0), q(1), q(2))),
-    )
-}
-
 #[test]
 fn a_placed_moving_figure_is_exported_where_it_stands() {
     let sk = builtin("adult-50th").unwrap();
@@ -244,7 +235,7 @@ fn a_placed_moving_figure_is_exported_where_it_stands() {
     assert_eq!(channels, &["Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation"]);
     let pelvis = sk.fk_order[0];
     for (f, frame) in frames.iter().enumerate() {
-        let place = root_of(&frame["root"]);
+        let place = support::root_of(&frame["root"]);
         // The root channels: the pelvis placed, the figure's turn.
         let row = &parsed.frames[f];
         let at = place * Point3::from(sk.joints[pelvis].offset);

@@ -237,16 +237,6 @@ fn a_root_transform_animates_the_root_joint() {
     assert!(worst < 1e-6, "{worst} m");
 }
 
-/// `root: {position, rotation}` of the JSON answer as an isometry.
-fn root_of(r: &Value) -> Isometry3<f64> {
-    let p = |i: usize| r["position"][i].as_f64().unwrap();
-    let q = |i: usize| r["rotation"][i].as_f64().unwrap();
-    Isometry3::from_parts(
-        Translation3::new(p(0), p(1), p(2)),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q(3), q(0), q(1), q(2))),
-    )
-}
-
 /// Within float32 rounding of `want` (glTF buffers hold 32-bit floats).
 fn f32_close(got: f64, want: f64, what: &str) {
     assert!((got - want).abs() <= 2.0 * f64::from(f32::EPSILON) * want.abs().max(1.0), "{what}: {got} vs {want}");
@@ -288,7 +278,7 @@ fn a_placed_moving_figure_is_exported_where_it_stands() {
         for (s, frame) in frames.iter().enumerate() {
             // The root node holds the placement at the sample: the pelvis
             // at its offset in the placed figure frame, turned with it.
-            let place = root_of(&frame["root"]);
+            let place = support::root_of(&frame["root"]);
             let at = place * Point3::from(offset);
             for c in 0..3 {
                 f32_close(translation[s][c], at[c], &format!("{animation} root translation {s}"));
@@ -309,7 +299,7 @@ fn a_placed_moving_figure_is_exported_where_it_stands() {
     }
     // The via-point marker is at the placed hand of the inserted keyframe.
     let inserted = answer["keyframes"].as_array().unwrap().iter().find(|k| k["inserted"] == true).unwrap();
-    let want = forward_placed(&sk, &pose_vector(&sk, &inserted["pose"]), root_of(&inserted["root"]))
+    let want = forward_placed(&sk, &pose_vector(&sk, &inserted["pose"]), support::root_of(&inserted["root"]))
         .point(hand.joint, &hand.end);
     let marker =
         glb.doc["nodes"].as_array().unwrap().iter().find(|n| n["name"].as_str().unwrap().starts_with("via 0")).unwrap();

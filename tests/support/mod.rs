@@ -159,3 +159,13 @@ pub fn rss_and_peak() -> (u64, u64) {
     };
     (field("VmRSS:"), field("VmHWM:"))
 }
+
+/// `root: {position, rotation}` of the JSON answer as an isometry.
+pub fn root_of(r: &Value) -> nalgebra::Isometry3<f64> {
+    let p = |i: usize| r["position"][i].as_f64().unwrap();
+    let q = |i: usize| r["rotation"][i].as_f64().unwrap();
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(p(0), p(1), p(2)),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q(3), q(0), q(1), q(2))),
+    )
+}
