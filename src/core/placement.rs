@@ -62,6 +62,16 @@ impl Placement {
         Self { times, keys }
     }
 
+    /// The same motion seen from `frame` (a world pose): every key
+    /// premultiplied by its inverse, a key equal to `frame` becoming the
+    /// identity exactly. Position and slerp interpolation commute with it,
+    /// so `relative_to(f).at(t) = f⁻¹ · at(t)` at every `t`.
+    pub fn relative_to(&self, frame: &Isometry3<f64>) -> Self {
+        let inverse = frame.inverse();
+        let keys = self.keys.iter().map(|k| if k == frame { Isometry3::identity() } else { inverse * k }).collect();
+        Self { times: self.times.clone(), keys }
+    }
+
     /// The key times, seconds.
     pub fn times(&self) -> &[f64] {
         &self.times

@@ -22,6 +22,16 @@ pub(super) enum Primitive {
 }
 
 impl Primitive {
+    /// The same primitive in another frame (see [`super::Obstacle::placed`]).
+    pub(super) fn placed(&self, by: &Isometry3<f64>) -> Primitive {
+        match *self {
+            Primitive::Round { a, b, radius } => Primitive::Round { a: by * a, b: by * b, radius },
+            Primitive::Cylinder { iso, radius, half_height } => {
+                Primitive::Cylinder { iso: by * iso, radius, half_height }
+            }
+        }
+    }
+
     /// Distance from the segment `a`–`b` to the solid shape; 0 when they meet.
     pub(super) fn segment_distance(&self, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
         match *self {

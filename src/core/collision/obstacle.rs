@@ -198,6 +198,24 @@ impl Obstacle {
         Ok(out)
     }
 
+    /// The same obstacle seen from another frame: `by` maps the frame its
+    /// coordinates are in to the new one (for the search, which runs in the
+    /// figure's own frame; docs/method.md, "Placement").
+    pub fn placed(&self, by: &Isometry3<f64>) -> Obstacle {
+        let iso = by * self.iso;
+        let hull = Capsule { a: by * self.hull.a, b: by * self.hull.b, r: self.hull.r };
+        let primitive = self.primitive.as_ref().map(|p| p.placed(by));
+        Obstacle {
+            id: self.id.clone(),
+            shape: self.shape.clone(),
+            iso,
+            aabb: self.shape.compute_aabb(&iso),
+            hull,
+            closed_mesh: self.closed_mesh,
+            primitive,
+        }
+    }
+
     /// Signed distance from a limb capsule to this obstacle.
     pub fn distance(&self, cap: &Capsule) -> f64 {
         let d = self.separation(cap);

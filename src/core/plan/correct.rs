@@ -2,7 +2,7 @@
 //! task, the candidate postures with their mobility, and the selection of
 //! the via posture.
 
-use crate::core::collision::{capsules_into, Other, Pair};
+use crate::core::collision::{capsules_into, Obstacle, Other, Pair};
 use crate::core::kinematics::forward_placed;
 use crate::core::plan::candidates::{self, Status};
 use crate::core::plan::detect::Interval;
@@ -10,6 +10,7 @@ use crate::core::plan::outcome::Correction;
 use crate::core::plan::path::{Motion, PathCheck};
 use crate::core::plan::{Planner, SAME_TIME_FRACTION};
 use crate::core::spline::Spline;
+use nalgebra::Isometry3;
 
 impl Planner<'_> {
     /// Corrects `iv` at `t_col`: the correction's record and the full pose
@@ -32,16 +33,27 @@ impl Planner<'_> {
             .copied()
             .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
             .collect();
+        // The search and its path checks run in the figure's own frame at
+        // TCol: the obstacles and the placement over time are moved into
+        // it, so the same scene placed anywhere in the world is searched on
+        // the same numbers (an unplaced figure's, bit for bit as they are).
+        let to_figure = frames.base.inverse();
+        let local: Vec<Obstacle> = if frames.base == Isometry3::identity() {
+            self.scene.obstacles.clone()
+        } else {
+            self.scene.obstacles.iter().map(|o| o.placed(&to_figure)).collect()
+        };
+        let placement = self.placement.relative_to(&frames.base);
         let setup = candidates::Setup {
             sk,
             arm,
-            obstacles: &self.scene.obstacles,
+            obstacles: &local,
             other: iv.pair.other,
             point: task.point,
             limb: task.extremity_limb,
             q_star: &q_star,
-            placement: frames.base,
-            velocity: task.velocity,
+            placement: Isometry3::identity(),
+            velocity: to_figure.rotation * task.velocity,
             pairs: &arm_pairs,
             clearance: opts.clearance,
             proximity: opts.proximity,
@@ -51,7 +63,7 @@ impl Planner<'_> {
         let mut check = PathCheck::new(
             sk,
             arm,
-            &self.scene.obstacles,
+            &local,
             &arm_pairs,
             iv.pair.other,
             opts.clearance,
@@ -59,7 +71,7 @@ impl Planner<'_> {
             &self.samples,
             t_col,
             SAME_TIME_FRACTION * self.span,
-            Motion { placement: self.placement, levers: &self.levers, root_levers: &self.root_levers },
+            Motion { placement: &placement, levers: &self.levers, root_levers: &self.root_levers },
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose, full| {
             if full {
