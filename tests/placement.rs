@@ -319,7 +319,7 @@ fn a_placed_figure_among_obstacles_moved_with_it_gets_the_same_plan() {
                     if !same_outcome {
                         c.failures.push("a different status or count of keyframes or corrections".into());
                     }
-                    if !(c.max_divergence <= TIED_THETA_DEG) {
+                    if c.max_divergence.is_nan() || c.max_divergence > TIED_THETA_DEG {
                         c.failures.push(format!("θ moved by {:.3}° (more than {TIED_THETA_DEG}°)", c.max_divergence));
                     }
                 }
