@@ -9,11 +9,19 @@
 //! One test per file: the peak is the whole process's. (Run unoptimised,
 //! reading 7 MB bodies takes seconds: three of each keeps it short.)
 
+// The process's peak RSS is this test's alone: it is a binary of its own,
+// with the shared support of `tests/it/` of which it uses a part (the main
+// binary, which uses all of it, is where unused helpers are caught).
+#[path = "memory/rss.rs"]
+mod rss;
+#[allow(dead_code, unused_imports)]
+#[path = "it/support/mod.rs"]
 mod support;
 
+use rss::{rss_and_peak, MIB};
 use serde_json::{json, Value};
 use std::time::Duration;
-use support::{example_value, expect_problem, rss_and_peak, TestServer, MIB};
+use support::{example_value, expect_problem, TestServer};
 
 /// `{"requests":[{"keyframes":[n keyframes]}]}`.
 fn hostile_batch(n: usize) -> Vec<u8> {

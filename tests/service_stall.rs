@@ -6,10 +6,18 @@
 //! One test per file: the peak RSS is the whole process's (server and
 //! client alike, as in service_memory.rs).
 
+// The process's peak RSS is this test's alone: it is a binary of its own,
+// with the shared support of `tests/it/` of which it uses a part (the main
+// binary, which uses all of it, is where unused helpers are caught).
+#[path = "memory/rss.rs"]
+mod rss;
+#[allow(dead_code, unused_imports)]
+#[path = "it/support/mod.rs"]
 mod support;
 
+use rss::{rss_and_peak, MIB};
 use std::time::{Duration, Instant};
-use support::{reference, rss_and_peak, scene, zero_elapsed, TestServer, MIB};
+use support::{reference, scene, zero_elapsed, TestServer};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use viapoint::api::Engine;
 

@@ -233,7 +233,7 @@ async function expectCode(code, call, check = () => {}) {
 
 const example = (name) => JSON.parse(readFileSync(join(examples, `${name}.json`), "utf8"));
 
-/** The issue's cylinder as a game engine sends it (tests/support/scenes.rs `engine_scene`). */
+/** The issue's cylinder as a game engine sends it (tests/it/support/scenes.rs `engine_scene`). */
 const engineScene = {
   convention: "unreal",
   keyframes: [

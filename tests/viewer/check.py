@@ -392,7 +392,7 @@ def examples_test(d, svc, out, docs):
         text = (ROOT / "examples" / f"{name}.json").read_bytes()
         status, served = svc.call(f"/viewer/examples/{name}.json")
         check(status == 200 and served == text, f"{name}: served byte for byte")
-        # The golden answer (tests/golden.rs holds it byte for byte to this build).
+        # The golden answer (tests/it/golden.rs holds it byte for byte to this build).
         answer = json.loads((ROOT / "tests" / "golden" / f"{name}.json").read_text())
         st = load_example(d, svc, name, reload=False)
         check(st == "ready" and d.current_url.endswith(f"/viewer?example={name}"),

@@ -3,11 +3,9 @@
 //! the compute deadline reaches the planner; a panic fails only its own
 //! request; batch items run in parallel.
 
-mod support;
-
+use crate::support::{expect_problem, reference, scene, slow_scene, zero_elapsed, TestServer};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
-use support::{expect_problem, reference, scene, slow_scene, zero_elapsed, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_refused_at_once_and_admitted_work_completes() {

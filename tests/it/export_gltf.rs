@@ -6,11 +6,11 @@
 //! animation samples — against the core's forward kinematics of the JSON
 //! answer's own keyframes.
 
-mod support;
+use crate::support;
 
+use crate::support::gltf::{parse, Glb};
 use nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
-use support::gltf::{parse, Glb};
 use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
 use viapoint::core::kinematics::{forward, forward_placed};

@@ -3,10 +3,10 @@
 //! their content types; unknown files are 404 problems. (The page itself
 //! is tested in a browser by `.ci/viewer-check`.)
 
-mod support;
+use crate::support;
 
+use crate::support::{example, example_names, expect_problem, TestServer};
 use serde_json::{json, Value};
-use support::{example, example_names, expect_problem, TestServer};
 
 const TOKEN: &str = "viewer-test-token-0123456789";
 

@@ -2,10 +2,8 @@
 //! request: the problem+json shape, the JSON paths of contract
 //! violations, request ids, auth on and off, CORS, metrics.
 
-mod support;
-
+use crate::support::{cylinder_scene, expect_problem, mobility_request, raw_exchange, scene, TestServer};
 use serde_json::{json, Value};
-use support::{cylinder_scene, expect_problem, mobility_request, raw_exchange, scene, TestServer};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn plan_batch_mobility_and_skeletons_answer() {

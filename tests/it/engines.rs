@@ -18,13 +18,13 @@
 //! conventions' axes themselves, from the skeleton's JSON, so they do not
 //! repeat the service's code.
 
-mod support;
+use crate::support;
 
+use crate::support::{engine_scene, example_value, TestServer};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Cylinder, Segment};
 use serde_json::{json, Value};
-use support::{engine_scene, example_value, TestServer};
 use viapoint::core::skeleton::builtin_spec;
 
 // ---------------------------------------------------------------------------

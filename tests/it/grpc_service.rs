@@ -5,15 +5,13 @@
 //! panics give the right status codes; health checking and reflection
 //! answer.
 
-mod support;
-
-use serde_json::{json, Map, Value};
-use std::collections::BTreeMap;
-use std::time::Duration;
-use support::{
+use crate::support::{
     engine_scene, example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan,
     until_busy, zero_elapsed_value, TestServer,
 };
+use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+use std::time::Duration;
 use tonic::transport::Channel;
 use tonic::{Code, Request};
 use tonic_types::StatusExt;

@@ -4,11 +4,9 @@
 //! every mistake is a problem+json with the path of its field (the BVH's
 //! with its line); the route is authenticated like `/v1/plan`.
 
-mod support;
-
+use crate::support::{expect_problem, TestServer};
 use serde_json::{json, Value};
 use std::process::Command;
-use support::{expect_problem, TestServer};
 
 fn clip_text() -> String {
     std::fs::read_to_string(format!("{}/tests/data/mixamo_reach.bvh", env!("CARGO_MANIFEST_DIR"))).unwrap()

@@ -3,10 +3,10 @@
 //! `viapoint plan --gltf/--bvh`, byte for byte; `rate_hz` sets the frame
 //! rate; an unacceptable `Accept` is a 406 and a misused query a 422.
 
-mod support;
+use crate::support;
 
+use crate::support::{expect_problem, TestServer};
 use serde_json::Value;
-use support::{expect_problem, TestServer};
 use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
 

@@ -6,7 +6,7 @@
 //! frame, for the built-in figure (one channel per DOF) and for a figure
 //! with oblique axes and joints without DOFs (Euler channels).
 
-mod support;
+use crate::support;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;

@@ -3,11 +3,9 @@
 //! number of a plan) is set to 0 on both sides: concurrency, the pool and
 //! the HTTP shell change nothing in a plan.
 
-mod support;
-
+use crate::support::{scene, zero_elapsed, zero_elapsed_value, TestServer};
 use serde_json::{json, Value};
 use std::collections::HashSet;
-use support::{scene, zero_elapsed, zero_elapsed_value, TestServer};
 
 const SCENES: usize = 64;
 

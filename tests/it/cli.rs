@@ -1,7 +1,7 @@
 //! The command line: `viapoint plan|mobility FILE` print the service's JSON,
 //! exit 0 (also for `unresolved`), and exit 2 with a problem on stderr.
 
-mod support;
+use crate::support;
 
 use std::io::Write;
 use std::process::{Command, Output, Stdio};

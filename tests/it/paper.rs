@@ -5,10 +5,8 @@
 //! checks or pins what our faithful model chooses; where the two differ the
 //! test pins ours and the docs say why. Nothing here tunes the criterion.
 
-mod support;
-
+use crate::support::{example, plan_json};
 use serde_json::Value;
-use support::{example, plan_json};
 use viapoint::core::kinematics::forward;
 use viapoint::core::skeleton::builtin;
 

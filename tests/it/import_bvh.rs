@@ -6,7 +6,7 @@
 //! own BVH export imports back to the JSON answer's
 //! angles; the CLI prints keyframes a plan request accepts.
 
-mod support;
+use crate::support;
 
 use serde_json::Value;
 use std::collections::BTreeMap;

@@ -1,11 +1,9 @@
 //! Golden answers: the plan of every request in `examples/` is kept under
 //! `tests/golden/`, and this test fails on any byte of difference. A change
 //! that alters an answer on purpose regenerates them with
-//! `VIAPOINT_BLESS=1 cargo test --test golden` and says why in its commit.
+//! `VIAPOINT_BLESS=1 cargo test --test it golden::` and says why in its commit.
 
-mod support;
-
-use support::{example_names, plan_text};
+use crate::support::{example_names, plan_text};
 
 #[test]
 fn every_example_answers_exactly_its_golden_plan() {

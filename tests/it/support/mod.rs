@@ -1,4 +1,5 @@
-//! Shared by every integration suite (`mod support;`), so no suite keeps
+//! Shared by the integration suites of `tests/it/` (and by the two memory
+//! binaries, `tests/service_memory.rs` and `tests/service_stall.rs`), so no suite keeps
 //! its own copy of a helper:
 //!
 //! - here: the requests of `examples/`, plans with their one wall-clock
@@ -9,16 +10,13 @@
 //!   helpers, waiting for a busy worker, a raw socket exchange, and the
 //!   check of a problem answer;
 //! - [`gltf`]: a reader of binary glTF written from the specification.
-#![allow(dead_code)] // each suite uses its own subset
 
 pub mod gltf;
 pub mod scenes;
 pub mod server;
 
-// Re-exported so suites name them `support::X`; each uses its own subset.
-#[allow(unused_imports)]
+// Re-exported so suites name them `support::X`.
 pub use scenes::{cylinder_scene, engine_scene, heavy_scene, mobility_request, placed_scene, scene, slow_scene};
-#[allow(unused_imports)]
 pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
 
 use serde_json::Value;
@@ -144,20 +142,6 @@ pub fn scene_taking(at_least: Duration) -> (Value, Duration) {
         took = time_to_plan(&scene);
     }
     (scene, took)
-}
-
-/// A mebibyte, for memory figures.
-pub const MIB: u64 = 1024 * 1024;
-
-/// `VmRSS` and `VmHWM` of this process, bytes.
-pub fn rss_and_peak() -> (u64, u64) {
-    let status = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
-    let field = |name: &str| -> u64 {
-        let line = status.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no {name}"));
-        let kb: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
-        kb * 1024
-    };
-    (field("VmRSS:"), field("VmHWM:"))
 }
 
 /// `root: {position, rotation}` of the JSON answer as an isometry.

@@ -1,15 +1,13 @@
 //! Pipeline tests on the example scenes and on random scenes: what the
 //! planner promises (docs/contract.md §3), checked from the outside.
 
+use crate::support::{example, example_value, plan_json};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
-mod support;
-
 use proptest::prelude::*;
 use serde_json::Value;
 use std::time::Instant;
-use support::{example, example_value, plan_json};
 use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::kinematics::forward;
 use viapoint::core::plan::{plan, verify::VERIFY_CLEARANCE_FRACTION};

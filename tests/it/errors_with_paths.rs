@@ -14,11 +14,9 @@
 //! the test sends what protobuf can get wrong in the same place (an unset
 //! message, an unset oneof, an unknown enum value).
 
-mod support;
-
+use crate::support::{expect_problem, scene, TestServer};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
-use support::{expect_problem, scene, TestServer};
 use tonic::transport::Channel;
 use tonic::{Code, Status};
 use tonic_types::StatusExt;

@@ -2,10 +2,8 @@
 //! JSON as soon as it and every item before it are planned, then the
 //! closing — the same bytes as an answer gathered whole, sent sooner.
 
-mod support;
-
+use crate::support::{example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer};
 use std::time::{Duration, Instant};
-use support::{example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer};
 use viapoint::api::Engine;
 
 /// The batch answer as one buffer, built from each item planned alone:

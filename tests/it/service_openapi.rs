@@ -3,13 +3,11 @@
 //! against its schema, and real responses — successes and every error —
 //! validate against the schema the document gives for their status.
 
-mod support;
-
-use serde_json::{json, Value};
-use support::{
+use crate::support::{
     all_example_names, engine_scene, example_value, expect_problem, mobility_request, raw_exchange, scene, slow_scene,
     until_busy, TestServer,
 };
+use serde_json::{json, Value};
 use viapoint::service::app::ROUTES;
 use viapoint::service::handlers::OPENAPI_YAML;
 

@@ -3,10 +3,8 @@
 //! an `x-request-id` outside its schema a 400, and the protocol-level
 //! errors hyper answers by itself sent as problems.
 
-mod support;
-
+use crate::support::{expect_problem, raw_exchange, scene, TestServer};
 use serde_json::{json, Value};
-use support::{expect_problem, raw_exchange, scene, TestServer};
 
 /// POSTs raw JSON text.
 async fn post(s: &TestServer, path: &str, body: &str) -> reqwest::Response {

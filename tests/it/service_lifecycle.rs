@@ -5,15 +5,15 @@
 //! grace period ends, whatever its length; slow clients cannot hold a
 //! connection; long plans are not mistaken for idleness.
 
-mod support;
+use crate::support;
 
-use serde_json::Value;
-use std::io::BufRead;
-use std::time::{Duration, Instant};
-use support::{
+use crate::support::{
     raw_exchange, reference, scene_taking, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient,
     TestServer,
 };
+use serde_json::Value;
+use std::io::BufRead;
+use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tower::ServiceExt;
