@@ -1523,7 +1523,7 @@ components:
           $ref: '#/components/schemas/Pose'
         status:
           enum: [valid, collides, joint_limit, too_far, path_collides]
-          description: "`valid`: within limits, clear, within proximity, and — for it and every candidate more stable than the chosen one — its insertion keeps the path clear; `path_collides`: valid by itself, but inserted it leaves the arm touching the obstacle between its neighbouring keyframes or makes a new collision (the reason gives limb, distance and time)."
+          description: "`valid`: within limits, clear, within proximity, and — for it and every candidate more stable than the chosen one — its insertion keeps the path clear; `path_collides`: valid by itself, but inserted it leaves the arm touching the obstacle between its neighbouring keyframes, makes a new collision, or swings the interpolated arm further outside a DOF's limits than before (the reason gives limb, distance and time, or the DOF and how far)."
         reason: { type: string, description: Why it was discarded. }
         divergence_deg:
           description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless the posture is valid by itself (`valid` or `path_collides`).

@@ -414,3 +414,64 @@ proptest! {
         let _ = Engine::default().mobility_bytes(&bytes);
     }
 }
+
+/// Lowering a strongly abducted arm past a short cylinder in front of the
+/// upper arm (tests/data/completeness_lowering_elbow.json): the via points
+/// the planner inserts must not swing the re-interpolated arm outside its
+/// DOF limits — before that was part of a path's validity, the answer's
+/// motion reached −117° on the shoulder's rotation (limits −90..70). Held
+/// here by sampling the answer's own spline densely, not by the planner's
+/// closed form; the input motion is checked the same way, so the limits are
+/// the via points' doing.
+#[test]
+fn inserted_via_points_keep_the_interpolated_arm_within_its_limits() {
+    let body =
+        std::fs::read_to_string(format!("{}/tests/data/completeness_lowering_elbow.json", env!("CARGO_MANIFEST_DIR")))
+            .unwrap();
+    let sk = builtin("adult-50th").unwrap();
+    let spline_of = |keys: &[Value]| -> Spline {
+        let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
+        let poses: Vec<Vec<f64>> = keys
+            .iter()
+            .map(|k| {
+                let mut q = vec![0.0; sk.dof_count];
+                for (name, angles) in k["pose"].as_object().unwrap() {
+                    let j = sk.joint_index(name).unwrap();
+                    for (i, a) in angles.as_array().unwrap().iter().enumerate() {
+                        q[sk.joints[j].first_dof + i] = a.as_f64().unwrap();
+                    }
+                }
+                q
+            })
+            .collect();
+        let values: Vec<&[f64]> = poses.iter().map(Vec::as_slice).collect();
+        Spline::interpolate(&times, &values)
+    };
+    // The worst excursion outside any DOF's limits, degrees, over 4001 samples.
+    let worst = |spline: &Spline| -> f64 {
+        let (t0, t1) = spline.span();
+        let mut worst: f64 = 0.0;
+        for i in 0..=4000 {
+            let q = spline.eval(t0 + (t1 - t0) * i as f64 / 4000.0);
+            for j in &sk.joints {
+                for (k, d) in j.dofs.iter().enumerate() {
+                    let v = q[j.first_dof + k];
+                    worst = worst.max(v - d.max_deg).max(d.min_deg - v);
+                }
+            }
+        }
+        worst
+    };
+    let input: Value = serde_json::from_str(&body).unwrap();
+    assert!(worst(&spline_of(input["keyframes"].as_array().unwrap())) <= 1e-9, "the input motion is within limits");
+    let p = plan_json(&body);
+    let keys = p["keyframes"].as_array().unwrap();
+    assert!(keys.iter().any(|k| k["inserted"] == true), "the planner corrects the scene: {p}");
+    let over = worst(&spline_of(keys));
+    assert!(over <= 1e-6, "the answer's motion leaves a DOF's limits by {over:.3}°");
+    assert!(
+        p["warnings"].as_array().unwrap().iter().all(|w| w["kind"] != "limit_overshoot"),
+        "no limit_overshoot warning: {}",
+        p["warnings"]
+    );
+}

@@ -1,7 +1,10 @@
 //! The path a via point makes (paper section 4.2; docs/method.md,
 //! "Validity"): a candidate is valid only if, inserted as a keyframe at
 //! TCol, the re-interpolated arm clears the obstacle between the
-//! neighbouring keyframes and meets nothing it did not meet before.
+//! neighbouring keyframes, meets nothing it did not meet before, and keeps
+//! the arm within its DOF limits (no further outside them than before: a
+//! via point that swings the arm past its limits is no way round the
+//! obstacle).
 //!
 //! Inserting a keyframe whose value lies on the old spline leaves every
 //! other DOF's spline exactly as it was (the clamped cubic interpolant is
@@ -34,6 +37,27 @@ pub const PATH_MARGIN_FRACTION: f64 = 0.1;
 /// Halvings of a time step the continuous certificate may make before it
 /// calls the path uncertain (1/256 of a grid step).
 const CERTIFY_DEPTH: usize = 8;
+
+/// An interpolated motion may leave a DOF's limits by this much more than
+/// before the correction (degrees): rounding of an extreme at a limit.
+const LIMIT_OVERSHOOT_DEG: f64 = 1e-6;
+
+/// How far DOF `d` of `spline` leaves `[min, max]`, degrees (0 when it
+/// stays inside), and between which keyframes it leaves them most: the
+/// cubic's extremes inside each interval (its keyframes are in limits).
+fn overshoot(spline: &Spline, d: usize, min: f64, max: f64) -> (f64, [f64; 2]) {
+    let times = spline.times();
+    let mut worst: (f64, [f64; 2]) = (0.0, [times[0], times[times.len() - 1]]);
+    for seg in 0..spline.segments() {
+        for (_, v) in spline.interior_extremes(seg, d) {
+            let over = (v - max).max(min - v);
+            if over > worst.0 {
+                worst = (over, [times[seg], times[seg + 1]]);
+            }
+        }
+    }
+    worst
+}
 
 /// Largest |velocity| of DOF `d` of `spline` over `[ta, tb]`, degrees per second.
 fn max_speed(spline: &Spline, d: usize, ta: f64, tb: f64) -> f64 {
@@ -121,6 +145,9 @@ pub struct PathCheck<'a> {
     /// The same from the placement's motion (zero when it stands still):
     /// it moves limbs towards obstacles, never towards each other.
     root_speeds: Vec<Vec<f64>>,
+    /// Per model DOF of the arm: its limits, and how far (degrees) the
+    /// motion before the correction already leaves them.
+    limits: Vec<(f64, f64, f64)>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// Scratch.
@@ -201,6 +228,15 @@ impl<'a> PathCheck<'a> {
             levers,
             other_speeds: Vec::new(),
             root_speeds: Vec::new(),
+            limits: arm
+                .dofs
+                .iter()
+                .map(|&d| {
+                    let (j, k) = sk.dof_owner(d);
+                    let dof = &sk.joints[j].dofs[k];
+                    (dof.min_deg, dof.max_deg, overshoot(spline, d, dof.min_deg, dof.max_deg).0)
+                })
+                .collect(),
             queries: 0,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
@@ -247,6 +283,29 @@ impl<'a> PathCheck<'a> {
         this
     }
 
+    /// Whether the arm's motion `trial` (its model DOFs re-interpolated with
+    /// the via point) leaves a DOF's limits by more than the motion before
+    /// the correction did — anywhere: the spline is C2, so a keyframe bends
+    /// the intervals beyond its neighbours too. A via point that swings the
+    /// arm past its limits is no way round the obstacle, even where it
+    /// clears it.
+    fn leaves_limits(&self, trial: &Spline) -> Option<PathVerdict> {
+        for (k, &(min, max, before)) in self.limits.iter().enumerate() {
+            let (over, [lo, hi]) = overshoot(trial, k, min, max);
+            if over > before + LIMIT_OVERSHOOT_DEG {
+                let (j, i) = self.sk.dof_owner(self.arm.dofs[k]);
+                return Some(PathVerdict::Collides {
+                    reason: format!(
+                        "on the path: {}.{} leaves [{}, {}] by {:.1}° between t = {:.4} and {:.4}",
+                        self.sk.joints[j].name, self.sk.joints[j].dofs[i].name, min, max, over, lo, hi
+                    ),
+                    reduces: false,
+                });
+            }
+        }
+        None
+    }
+
     /// The arm's model DOFs re-interpolated with `pose` (a full pose) at the
     /// via point.
     fn trial(&mut self, pose: &[f64]) -> Spline {
@@ -261,6 +320,9 @@ impl<'a> PathCheck<'a> {
     /// `Collides` of the full check; a `Clear` still needs it.
     pub fn quick(&mut self, pose: &[f64]) -> PathVerdict {
         let trial = self.trial(pose);
+        if let Some(verdict) = self.leaves_limits(&trial) {
+            return verdict;
+        }
         for i in 0..self.times.len() {
             let (t, between) = self.times[i];
             if !between || t == self.t_slot {
@@ -291,6 +353,9 @@ impl<'a> PathCheck<'a> {
     pub fn check(&mut self, pose: &[f64]) -> PathVerdict {
         let arm = self.arm;
         let trial = self.trial(pose);
+        if let Some(verdict) = self.leaves_limits(&trial) {
+            return verdict;
+        }
         let (mut corrected_before, mut corrected_after) = (0usize, 0usize);
         let mut first: Option<String> = None;
         let mut new_collision = false;
@@ -455,5 +520,30 @@ impl<'a> PathCheck<'a> {
             Other::Obstacle(o) => &self.obstacles[*o].id,
             Other::Limb(l) => &self.sk.limbs[*l].name,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overshoot_is_the_cubic_s_interior_extreme_past_the_limit() {
+        // Keyframes 0, 90, 80 at t = 0, 1, 2, zero end velocities: the C2
+        // spline's velocity at t = 1 is 3(80 − 0)/4 = 60°/s, so the second
+        // piece is the Hermite cubic from 90 (slope 60) to 80 (slope 0), whose
+        // velocity 240u² − 300u + 60 vanishes at u = 1/4, where it reaches
+        // 0.84375·90 + 0.140625·60 + 0.15625·80 = 96.875°.
+        let values: [&[f64]; 3] = [&[0.0], &[90.0], &[80.0]];
+        let spline = Spline::interpolate(&[0.0, 1.0, 2.0], &values);
+        let (over, between) = overshoot(&spline, 0, -10.0, 90.0);
+        assert!((over - 6.875).abs() < 1e-9, "{over}");
+        assert_eq!(between, [1.0, 2.0]);
+        // Within limits it is 0.
+        assert_eq!(overshoot(&spline, 0, -10.0, 100.0).0, 0.0);
+        // Below the lower limit alike (the mirrored motion).
+        let values: [&[f64]; 3] = [&[0.0], &[-90.0], &[-80.0]];
+        let spline = Spline::interpolate(&[0.0, 1.0, 2.0], &values);
+        assert!((overshoot(&spline, 0, -90.0, 10.0).0 - 6.875).abs() < 1e-9);
     }
 }
