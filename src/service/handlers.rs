@@ -17,7 +17,7 @@ use crate::service::batch;
 use crate::service::body::JsonBody;
 use crate::service::budget::{to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
-use crate::service::hooks::{DelayAt, PanicAt};
+use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{self, PlanFormat};
 use crate::service::observe::StreamedAnswer;
@@ -108,7 +108,8 @@ fn to_json<T: serde::Serialize>(v: &T) -> Vec<u8> {
 }
 
 /// Admits a request (503 when the pool is full) and runs `job` on a worker
-/// with the engine, arming the test panic hook when enabled.
+/// with the engine, arming the test panic hook when enabled. (The test
+/// delay hook is the job's to apply, where its computing begins: [`Delay`].)
 async fn on_pool<T: Send + 'static>(
     s: &AppState,
     headers: &HeaderMap,
@@ -180,11 +181,12 @@ pub const X_VIAPOINT_STATUS: HeaderName = HeaderName::from_static("x-viapoint-st
 /// memory budget.
 async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes, mut hold: Hold) -> Result<Response, ApiError> {
     let (budget, cap, max_frames) = (s.budget.clone(), s.max_answer_bytes, s.max_answer_frames);
+    let delay = Delay::from_headers(s.test_hooks, &headers);
     let work = on_pool(&s, &headers, move |engine| -> Result<Answer, ApiError> {
         let started = std::time::Instant::now();
         let (request, scanned) = parse_json_within::<PlanRequest>(&body, engine.limits())?;
         check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
-        let plan = engine.plan_request(request, started)?;
+        let plan = delay.plan(engine, request, started)?;
         let (body, hold) = to_json_within(&plan, &AnswerCap::new(cap), &budget).map_err(refused)?;
         Ok(Answer { body, hold, outcome: Outcome::of_plan(&plan) })
     });
@@ -278,8 +280,7 @@ fn stream_batch(
     let shared = Arc::new((body_hold, computing));
     let job = move |i: usize, item: Bytes| {
         let _shared = &shared;
-        delay.trigger(i);
-        let answer = engine.plan_item(&item);
+        let answer = delay.item(i).plan_item(&engine, &item);
         drop(item);
         let outcome = match &answer {
             BatchItem::Plan(p) => Outcome::of_plan(p),
@@ -369,7 +370,13 @@ pub async fn mobility(
     headers: HeaderMap,
     JsonBody(body, _hold): JsonBody,
 ) -> Result<Response, ApiError> {
-    let work = on_pool(&s, &headers, move |engine| engine.mobility_bytes(&body).map(|m| to_json(&m)));
+    let delay = Delay::from_headers(s.test_hooks, &headers);
+    let work = on_pool(&s, &headers, move |engine| {
+        let request = engine.parse(&body)?;
+        // Mobility has no compute deadline: the test hook holds its full time.
+        delay.hold(None);
+        engine.mobility(request).map(|m| to_json(&m))
+    });
     let answer = s.shutdown.in_time(work).await????;
     Ok(json(StatusCode::OK, answer))
 }

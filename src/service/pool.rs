@@ -150,7 +150,7 @@ impl Ticket {
         let (tx, rx) = oneshot::channel();
         let work: Job = Box::new(move || {
             // Held until the job returns or unwinds, whoever awaits it.
-            let _admission = admission;
+            let admission = admission;
             drop(waiting);
             let busy_gauge = GaugeGuard::inc(&metrics.busy_workers);
             busy.fetch_add(1, Ordering::SeqCst);
@@ -159,6 +159,9 @@ impl Ticket {
             // Before the answer leaves: whoever reads the gauge after the
             // answer sees this worker idle again.
             drop(busy_gauge);
+            // The place too: a client that sends its next request the
+            // moment this answer reaches it must find it free.
+            drop(admission);
             // The caller may have gone away; its answer is then dropped.
             let _ = tx.send(result.map_err(|p| Panicked(panic_message(p))));
         });

@@ -3,15 +3,16 @@
 //! JSON; `Export` answers the HTTP export's bytes; a stream of 100 scenes
 //! is answered completely; invalid input, overload, auth, deadlines and
 //! panics give the right status codes; health checking and reflection
-//! answer.
+//! answer. What must be slow (a busy worker, a plan computing past its
+//! deadline) is held on its worker by the delay test hook, not computed.
 
 use crate::support::{
-    engine_scene, example_names, example_value, expect_problem, mobility_request, scene, slow_scene, time_to_plan,
-    until_busy, zero_elapsed_value, TestServer,
+    engine_scene, example_names, example_value, expect_problem, mobility_request, scene, until_busy,
+    zero_elapsed_value, TestServer, DELAY_HEADER, HOLD,
 };
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tonic::transport::Channel;
 use tonic::{Code, Request};
 use tonic_types::StatusExt;
@@ -24,6 +25,14 @@ async fn channel(s: &TestServer) -> Channel {
 
 async fn client(s: &TestServer) -> PlannerClient<Channel> {
     PlannerClient::new(channel(s).await)
+}
+
+/// `msg` with the delay test hook's metadata: its plan is held `hold` on
+/// its worker (the server needs `--test-hooks`), as computing.
+fn held<T>(msg: T, hold: Duration) -> Request<T> {
+    let mut req = Request::new(msg);
+    req.metadata_mut().insert(DELAY_HEADER, hold.as_millis().to_string().parse().unwrap());
+    req
 }
 
 // ---------------------------------------------------------------------------
@@ -725,16 +734,15 @@ async fn the_batch_envelope_refuses_alike_over_grpc_and_json() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_resource_exhausted_at_once() {
-    let s = TestServer::start(&["--workers", "1", "--queue", "0"]).await;
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;
     let mut grpc = client(&s).await;
-    // The one worker computes a slow plan sent over gRPC.
+    // The one worker holds a plan sent over gRPC.
     let mut busy_client = grpc.clone();
-    let slow = tokio::spawn(async move { busy_client.plan(plan_request(&slow_scene())).await });
+    let sent = Instant::now();
+    let admitted = tokio::spawn(async move { busy_client.plan(held(plan_request(&scene(0)), HOLD)).await });
     until_busy(&s).await;
-    let started = std::time::Instant::now();
     let err = grpc.plan(plan_request(&scene(0))).await.unwrap_err();
     assert_eq!(err.code(), Code::ResourceExhausted, "{err:?}");
-    assert!(started.elapsed() < Duration::from_secs(1), "refused at once");
     assert_eq!(err.get_error_details().retry_info().and_then(|r| r.retry_delay), Some(Duration::from_secs(1)));
     // The HTTP side sees the same full pool, and batches are refused alike.
     assert_eq!(s.post_json("/v1/plan", &scene(0)).await.status(), 503);
@@ -752,10 +760,13 @@ async fn overload_is_resource_exhausted_at_once() {
     let a = inbound.message().await.unwrap().unwrap();
     assert!(matches!(&a.result, Some(proto::plan_stream_response::Result::Error(p)) if p.status == 503), "{a:?}");
     assert!(inbound.message().await.unwrap().is_none());
+    // At once: all refused before the held plan could be done.
+    assert!(sent.elapsed() < HOLD, "refused only {:?} after the held plan was sent", sent.elapsed());
     // The admitted plan completes.
-    let plan = slow.await.unwrap().expect("the admitted plan completes").into_inner();
+    let plan = admitted.await.unwrap().expect("the admitted plan completes").into_inner();
     assert!(plan.keyframes.len() >= 2);
-    // Free again.
+    // Free again, at once: the pool gives the place back before the answer
+    // leaves the worker, so a call the moment it arrives is admitted.
     grpc.plan(plan_request(&scene(0))).await.expect("admitted once the worker is free");
     s.shutdown().await;
 }
@@ -866,14 +877,15 @@ async fn health_and_reflection_answer() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_grpc_deadline_reaches_the_planner() {
-    // How long the scene takes on this build, so the test holds in release too.
-    let slow = slow_scene();
-    let full = time_to_plan(&slow);
-    let s = TestServer::start(&[]).await;
+    let s = TestServer::start(&["--test-hooks"]).await;
     let mut grpc = client(&s).await;
-    // No options.deadline_ms and a 10 s server cap: only the call's deadline can stop it.
-    let mut req = Request::new(plan_request(&slow));
-    req.set_timeout((full / 2).max(Duration::from_millis(100)));
+    // A plan held on its worker far past the call's deadline, as a plan
+    // still computing: no options.deadline_ms, and the server's 10 s cap is
+    // past the call's, so only the call's deadline can end the hold in
+    // time. It becomes the planner's (a share of what is left of it), the
+    // hold ends there, and the planner stops and answers in time.
+    let mut req = held(plan_request(&scene(1)), Duration::from_secs(600));
+    req.set_timeout(Duration::from_secs(4));
     let plan = grpc.plan(req).await.expect("answered within the call's deadline").into_inner();
     assert_eq!(plan.status, proto::PlanStatus::Unresolved as i32);
     assert!(

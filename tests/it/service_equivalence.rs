@@ -2,6 +2,11 @@
 //! for each, byte for byte, once `stats.elapsed_ms` (the one wall-clock
 //! number of a plan) is set to 0 on both sides: concurrency, the pool and
 //! the HTTP shell change nothing in a plan.
+//!
+//! Nothing here may depend on the machine's speed: the CLI plans without a
+//! deadline, so the service is given one no plan can reach, however loaded
+//! the machine, and two workers, so that plans compute side by side on any
+//! machine.
 
 use crate::support::{scene, zero_elapsed, zero_elapsed_value, TestServer};
 use serde_json::{json, Value};
@@ -25,12 +30,13 @@ async fn concurrent_answers_equal_the_cli_byte_for_byte() {
     let distinct: HashSet<String> = scenes.iter().map(|s| s.to_string()).collect();
     assert_eq!(distinct.len(), SCENES, "every scene differs");
 
-    // All at once; the default queue (64) admits them all.
-    let s = TestServer::start(&[]).await;
+    // All at once; two workers and the default queue (64) admit them all.
+    let s = TestServer::start(&["--workers", "2", "--deadline-ms", "3600000"]).await;
     let posts: Vec<_> = scenes
         .iter()
         .map(|sc| {
-            let post = s.json_request("/v1/plan", sc);
+            // However long the 64 take to plan, no client timeout cuts them short.
+            let post = s.json_request("/v1/plan", sc).timeout(std::time::Duration::from_secs(3600));
             tokio::spawn(async move {
                 let res = post.send().await.unwrap();
                 assert_eq!(res.status(), 200);

@@ -4,12 +4,16 @@
 //! listener still serves; every admitted request is answered before the
 //! grace period ends, whatever its length; slow clients cannot hold a
 //! connection; long plans are not mistaken for idleness.
+//!
+//! A plan in flight is one held on its worker by the delay test hook
+//! (`--test-hooks`): it computes for as long as the test needs, whatever
+//! the machine's speed or load.
 
 use crate::support;
 
 use crate::support::{
-    raw_exchange, reference, scene_taking, slow_scene, time_to_plan, until_busy, zero_elapsed, ServiceClient,
-    TestServer,
+    raw_exchange, reference, scene, until_busy, until_queued, until_refused, zero_elapsed, ServiceClient, TestServer,
+    DELAY_HEADER, HOLD,
 };
 use serde_json::Value;
 use std::io::BufRead;
@@ -18,6 +22,19 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tower::ServiceExt;
 use viapoint::service::{app, Settings};
+
+/// Polls `/readyz` until it is not 200 — as soon as the service has seen
+/// the shutdown signal, which depends on the machine's load — and returns
+/// that answer. Only during a drain: the listener must still be open.
+async fn until_not_ready(s: &ServiceClient) -> reqwest::Response {
+    loop {
+        let res = s.get("/readyz").await;
+        if res.status() != 200 {
+            return res;
+        }
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
 
 /// Reads until the peer closes (Ok(0) or a reset); panics after `within`.
 async fn closed_within(stream: &mut TcpStream, within: Duration) -> Duration {
@@ -34,21 +51,31 @@ async fn closed_within(stream: &mut TcpStream, within: Duration) -> Duration {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn graceful_shutdown_finishes_the_plan_in_flight() {
-    // Deadline and grace far beyond the plan, so a loaded machine cannot trip them.
-    let mut s =
-        TestServer::start(&["--workers", "1", "--deadline-ms", "300000", "--shutdown-grace-ms", "300000"]).await;
-    let slow = slow_scene();
-    let expected = reference(&slow);
-    let post = s.json_request("/v1/plan", &slow);
+    // Deadline and grace far beyond the plan's hold, so that neither ends it.
+    let mut s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "1",
+        "--deadline-ms",
+        "300000",
+        "--shutdown-grace-ms",
+        "300000",
+    ])
+    .await;
+    let req = scene(2);
+    let expected = reference(&req);
+    let sent = Instant::now();
+    let post = s.held_request("/v1/plan", &req, HOLD);
     let in_flight = tokio::spawn(async move {
         let res = post.send().await.unwrap();
         (res.status().as_u16(), res.text().await.unwrap())
     });
     until_busy(&s).await;
     let stopped = s.begin_shutdown();
-    // New connections are refused once shutdown began.
-    tokio::time::sleep(Duration::from_millis(50)).await;
-    assert!(TcpStream::connect(s.addr).await.is_err(), "the listener is closed");
+    // New connections are refused once shutdown began (no drain)...
+    until_refused(s.addr).await;
+    // ... while the plan was still held: it was in flight throughout.
+    assert!(sent.elapsed() < HOLD, "the listener closed only {:?} after the plan was sent", sent.elapsed());
     let (status, text) = in_flight.await.unwrap();
     assert_eq!(status, 200);
     assert!(zero_elapsed(&text) == expected, "the in-flight plan completed with the CLI's answer");
@@ -60,15 +87,19 @@ async fn graceful_shutdown_finishes_the_plan_in_flight() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_grace_period_bounds_shutdown() {
-    let mut s = TestServer::start(&["--workers", "1", "--shutdown-grace-ms", "100"]).await;
-    let _in_flight = tokio::spawn(s.json_request("/v1/plan", &slow_scene()).send());
+    // A plan held (its deadline far off) four times longer than the test
+    // waits for shutdown, which the 100 ms grace bounds: run returns long
+    // before the plan could be done. (Its worker sleeps on in the
+    // background; threads cannot be cancelled.)
+    let mut s =
+        TestServer::start(&["--test-hooks", "--workers", "1", "--deadline-ms", "300000", "--shutdown-grace-ms", "100"])
+            .await;
+    let _in_flight = tokio::spawn(s.held_request("/v1/plan", &scene(3), Duration::from_secs(120)).send());
     until_busy(&s).await;
-    let started = Instant::now();
-    tokio::time::timeout(Duration::from_secs(5), s.begin_shutdown())
+    tokio::time::timeout(Duration::from_secs(30), s.begin_shutdown())
         .await
-        .expect("run returns after the grace period")
+        .expect("run returns after the grace period, not after the plan")
         .unwrap();
-    assert!(started.elapsed() < Duration::from_secs(1), "{:?}", started.elapsed());
 }
 
 #[tokio::test]
@@ -131,13 +162,11 @@ async fn a_trickling_body_is_408() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn long_plans_outlive_the_connection_timeouts() {
     // A plan computing longer than the header and idle timeouts is not
-    // idle. The timeouts are a quarter of what the plan takes on this
-    // build, so the test holds in debug and release alike.
-    let body = serde_json::to_vec(&slow_scene()).unwrap();
-    let quarter = (time_to_plan(&slow_scene()) / 4).max(Duration::from_millis(10)).as_millis().to_string();
-    let s = TestServer::start(&["--header-timeout-ms", &quarter, "--idle-timeout-ms", &quarter]).await;
+    // idle: held on its worker four times as long as they are.
+    let body = serde_json::to_vec(&scene(6)).unwrap();
+    let s = TestServer::start(&["--test-hooks", "--header-timeout-ms", "1000", "--idle-timeout-ms", "1000"]).await;
     let mut request = format!(
-        "POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n",
+        "POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: {}\r\n{DELAY_HEADER}: 4000\r\nconnection: close\r\n\r\n",
         body.len()
     )
     .into_bytes();
@@ -148,7 +177,8 @@ async fn long_plans_outlive_the_connection_timeouts() {
 }
 
 /// The binary with no arguments: settings from the environment twins only.
-/// SIGTERM with a plan in flight: the plan completes, the process exits 0.
+/// SIGTERM with a plan in flight (held on its worker by the delay test
+/// hook): the plan completes, the process exits 0.
 #[test]
 fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_viapoint"))
@@ -156,7 +186,8 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
         .env("VIAPOINT_LOG_FORMAT", "json")
         .env("VIAPOINT_WORKERS", "1")
         .env("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")
-        // Far beyond the plan, so a loaded machine cannot trip them.
+        .env("VIAPOINT_TEST_HOOKS", "true")
+        // Far beyond the plan's hold, so that neither ends it.
         .env("VIAPOINT_DEADLINE_MS", "300000")
         .env("VIAPOINT_SHUTDOWN_GRACE_MS", "300000")
         .stderr(std::process::Stdio::piped())
@@ -182,19 +213,21 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (status, text) = runtime.block_on(async {
         let service = ServiceClient::at(addr);
-        let post = service.json_request("/v1/plan", &slow_scene());
+        let sent = Instant::now();
+        let post = service.held_request("/v1/plan", &scene(4), HOLD);
         let plan = tokio::spawn(async move {
             let res = post.send().await.unwrap();
             (res.status().as_u16(), res.text().await.unwrap())
         });
-        // Wait for the plan to be on the worker, then SIGTERM.
+        // Wait for the plan to be on the worker, then SIGTERM while it is held.
         until_busy(&service).await;
         let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
         assert!(killed.success());
+        assert!(sent.elapsed() < HOLD, "SIGTERM only {:?} after the plan was sent", sent.elapsed());
         plan.await.unwrap()
     });
     assert_eq!(status, 200, "the plan in flight completes");
-    assert!(zero_elapsed(&text) == reference(&slow_scene()));
+    assert!(zero_elapsed(&text) == reference(&scene(4)));
     let exit = child.wait().unwrap();
     assert_eq!(exit.code(), Some(0), "graceful shutdown exits 0");
 }
@@ -205,9 +238,8 @@ async fn readiness_fails_first_while_the_listener_still_serves() {
     assert_eq!(s.get("/readyz").await.status(), 200);
     let signalled = Instant::now();
     let stopped = s.begin_shutdown();
-    tokio::time::sleep(Duration::from_millis(50)).await;
-    let res = s.get("/readyz").await;
-    assert_eq!(res.status(), 503, "not ready at once");
+    let res = until_not_ready(&s).await;
+    assert_eq!(res.status(), 503, "not ready once shutdown began");
     assert_eq!(res.headers()["content-type"], "application/problem+json");
     // New connections are still accepted and served during the drain.
     let text = raw_exchange(s.addr, b"GET /healthz HTTP/1.1\r\nhost: t\r\nconnection: close\r\n\r\n").await;
@@ -215,115 +247,103 @@ async fn readiness_fails_first_while_the_listener_still_serves() {
     // (A mobility request: work on the pool, quick even on a loaded machine.)
     let res = s.post_json("/v1/mobility", &support::mobility_request()).await;
     assert_eq!(res.status(), 200, "work is still served during the drain");
-    assert!(signalled.elapsed() < Duration::from_millis(3000), "the checks ran within the drain");
-    // Then the listener closes.
-    tokio::time::sleep(Duration::from_millis(3000).saturating_sub(signalled.elapsed()) + Duration::from_millis(300))
-        .await;
-    assert!(TcpStream::connect(s.addr).await.is_err(), "the listener is closed after the drain");
-    tokio::time::timeout(Duration::from_secs(5), stopped).await.expect("run returns").unwrap();
+    // Then the listener closes, not before the drain is over.
+    until_refused(s.addr).await;
+    assert!(signalled.elapsed() >= Duration::from_millis(3000), "closed {:?} after the signal", signalled.elapsed());
+    tokio::time::timeout(Duration::from_secs(10), stopped).await.expect("run returns").unwrap();
 }
 
-/// One worker, three queued: four plans of `scene` admitted, then shutdown with
-/// grace `grace_ms`. Returns each request's status and when it was
-/// answered, from the signal.
-async fn shutdown_with_four_admitted(grace_ms: u64, scene: &Value) -> Vec<(u16, Value, Duration)> {
+/// One worker, three queued: four plans admitted in order — the first
+/// computing (held `holds[0]`), then three queued behind it, each held its
+/// own time once it has the worker — then shutdown with grace `grace_ms`.
+/// Returns each request's status and answer, in the order sent.
+async fn shutdown_with_four_admitted(grace_ms: u64, holds: [Duration; 4]) -> Vec<(u16, String)> {
     let grace = grace_ms.to_string();
-    let mut s = TestServer::start(&["--workers", "1", "--queue", "3", "--shutdown-grace-ms", &grace]).await;
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    for _ in 0..4 {
-        let post = s.json_request("/v1/plan", scene);
-        let tx = tx.clone();
-        tokio::spawn(async move {
-            let answer = match post.send().await {
-                Ok(res) => {
-                    let status = res.status().as_u16();
-                    let at = Instant::now();
-                    let body: Value = res.json().await.unwrap_or(Value::Null);
-                    Ok((status, body, at))
-                }
-                Err(e) => Err(e.to_string()),
-            };
-            let _ = tx.send(answer);
-        });
-    }
-    drop(tx);
-    until_busy(&s).await;
-    // The other three are admitted (queued) once the queue gauge says so.
-    let started = Instant::now();
-    loop {
-        let m = s.get("/metrics").await.text().await.unwrap();
-        if m.contains("viapoint_pool_queue_depth 3") {
-            break;
+    let mut s =
+        TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "3", "--shutdown-grace-ms", &grace]).await;
+    let mut sent = Vec::new();
+    for (i, hold) in holds.into_iter().enumerate() {
+        let post = s.held_request("/v1/plan", &scene(20 + i), hold);
+        sent.push(tokio::spawn(async move {
+            let res = post.send().await.map_err(|e| e.to_string())?;
+            let status = res.status().as_u16();
+            Ok::<_, String>((status, res.text().await.map_err(|e| e.to_string())?))
+        }));
+        // In order: the first on the worker, the others queued behind it.
+        if i == 0 {
+            until_busy(&s).await;
+        } else {
+            until_queued(&s, i as u64).await;
         }
-        assert!(started.elapsed() < Duration::from_secs(30), "three requests never queued:\n{m}");
-        tokio::time::sleep(Duration::from_millis(5)).await;
     }
-    let signalled = Instant::now();
     let stopped = s.begin_shutdown();
     let mut answers = Vec::new();
-    while let Some(a) = rx.recv().await {
-        let (status, body, at) =
-            a.unwrap_or_else(|e| panic!("grace {grace_ms} ms: an admitted request got no answer: {e}"));
-        answers.push((status, body, at - signalled));
+    for (i, a) in sent.into_iter().enumerate() {
+        // An answer at all is one sent before the grace period's end, when
+        // the connections still open are closed.
+        let answer = a.await.unwrap();
+        answers.push(answer.unwrap_or_else(|e| panic!("grace {grace_ms} ms: admitted request {i} got no answer: {e}")));
     }
     tokio::time::timeout(Duration::from_secs(10), stopped).await.expect("run returns").unwrap();
     answers
 }
 
+/// Whether an answer is a plan cut short by its deadline.
+fn cut_short((status, text): &(u16, String)) -> bool {
+    let Ok(plan) = serde_json::from_str::<Value>(text) else { return false };
+    let deadline = plan["unresolved"].as_array().is_some_and(|u| u.iter().any(|u| u["reason"] == "deadline"));
+    *status == 200 && plan["status"] == "unresolved" && deadline
+}
+
+/// Whether an answer is the 503 of a request the shutdown could not wait for.
+fn shut_out((status, text): &(u16, String)) -> bool {
+    let problem: Value = serde_json::from_str(text).unwrap_or(Value::Null);
+    *status == 503 && problem["type"] == "https://viapoint.dev/problems/shutting-down"
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_admitted_request_is_answered_before_the_grace_ends() {
-    // A plan long enough that 50 ms is far less than one in any build.
-    let (work, full) = scene_taking(Duration::from_millis(150));
-    // Four plans, one plan, far less than one (capped, so a loaded machine
-    // does not make the test long).
-    let full_ms = full.as_millis() as u64;
-    // Longest first: a shorter one leaves its abandoned plan computing.
-    let graces = [(full_ms * 4).clamp(1000, 8000), full_ms.clamp(300, 3000), 50];
-    for grace_ms in graces {
-        let answers = shutdown_with_four_admitted(grace_ms, &work).await;
-        let summary: Vec<(u16, Duration)> = answers.iter().map(|a| (a.0, a.2)).collect();
-        eprintln!("grace {grace_ms} ms, one plan {full:?}: (status, answered after the signal) {summary:?}");
-        assert_eq!(answers.len(), 4, "grace {grace_ms} ms");
-        for (status, body, at) in &answers {
-            match status {
-                200 => assert!(body["status"] == "collision_free" || body["status"] == "unresolved", "{body}"),
-                503 => assert_eq!(body["type"], "https://viapoint.dev/problems/shutting-down", "{body}"),
-                other => panic!("grace {grace_ms} ms: status {other}: {body}"),
-            }
-            // An answer at all proves it left before the connections were
-            // closed; the bound allows for the client's own delivery delay.
-            assert!(
-                *at <= Duration::from_millis(grace_ms + 500),
-                "grace {grace_ms} ms: answered {at:?} after the signal, past the grace period"
-            );
-        }
-        let ok = answers.iter().filter(|a| a.0 == 200).count();
-        if grace_ms < full_ms / 2 {
-            assert_eq!(ok, 0, "no plan fits in {grace_ms} ms on this build ({full:?})");
-        } else if grace_ms >= 3 * full_ms {
-            assert!(ok >= 1, "grace {grace_ms} ms: the plan in flight ({full:?}) finished: {answers:?}");
-        }
+    // The first plan is held HOLD, so that the other three queue behind it.
+    let (short, long) = (Duration::from_millis(300), Duration::from_secs(600));
+    // A grace far longer than the four plans' holds: every one is planned.
+    let answers = shutdown_with_four_admitted(20_000, [HOLD, short, short, short]).await;
+    for (i, (status, text)) in answers.iter().enumerate() {
+        assert_eq!(*status, 200, "grace 20 s, plan {i}: {text}");
+        assert!(zero_elapsed(text) == reference(&scene(20 + i)), "plan {i} differs from the CLI's answer");
     }
+    // A grace the plan in flight fits in (8 s: its cutoff is 6 s after the
+    // signal, its answer-by moment 7 s), the next ones held far past it:
+    // the first is planned; the second, started after the signal, has the
+    // cutoff as its deadline, so its hold ends there and it is cut short
+    // (or, had it started before the signal, it is a 503); the last two
+    // start after the cutoff, or never, and are 503s.
+    let answers = shutdown_with_four_admitted(8000, [HOLD, long, long, long]).await;
+    assert_eq!(answers[0].0, 200, "grace 8 s: {}", answers[0].1);
+    assert!(zero_elapsed(&answers[0].1) == reference(&scene(20)), "the plan in flight differs from the CLI's");
+    assert!(cut_short(&answers[1]) || shut_out(&answers[1]), "grace 8 s: {answers:?}");
+    assert!(shut_out(&answers[2]) && shut_out(&answers[3]), "grace 8 s: {answers:?}");
+    // A grace far shorter than the plan in flight: nothing is planned, every
+    // request is answered 503 in time.
+    let answers = shutdown_with_four_admitted(1000, [long; 4]).await;
+    assert!(answers.iter().all(shut_out), "grace 1 s: {answers:?}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_plan_started_during_the_drain_answers_deadline_within_the_grace() {
-    let (work, full) = scene_taking(Duration::from_millis(1200));
-    // The plan's deadline becomes the cutoff, drain + grace - 2 margins =
-    // drain + 0.6 grace: a third of what it needs, at least 150 ms of grace.
-    let drain_ms = 100u64;
-    let grace_ms = ((full.as_millis() as u64 / 3).saturating_sub(drain_ms) * 5 / 3).max(150);
-    let (drain, grace) = (drain_ms.to_string(), grace_ms.to_string());
-    let mut s = TestServer::start(&["--shutdown-drain-ms", &drain, "--shutdown-grace-ms", &grace]).await;
-    let post = s.json_request("/v1/plan", &work);
-    let signalled = Instant::now();
+    // Drain 2 s (time enough to send the plan in), grace 3 s: the margin is
+    // 0.6 s, the plans' cutoff 3.8 s after the signal, the answer-by moment
+    // 4.4 s, the end 5 s.
+    let mut s =
+        TestServer::start(&["--test-hooks", "--shutdown-drain-ms", "2000", "--shutdown-grace-ms", "3000"]).await;
+    // Held far past the grace, and the default 10 s deadline too: only the
+    // cutoff, its deadline since shutdown began, ends the hold in time; a
+    // plan still held at the answer-by moment would be a 503.
     let stopped = s.begin_shutdown();
-    let res = post.send().await.unwrap();
-    let at = signalled.elapsed();
-    assert_eq!(res.status(), 200);
-    let plan: Value = res.json().await.unwrap();
-    assert_eq!(plan["status"], "unresolved", "{}", plan["unresolved"]);
-    assert!(plan["unresolved"].as_array().unwrap().iter().any(|u| u["reason"] == "deadline"), "{}", plan["unresolved"]);
-    assert!(at < Duration::from_millis(drain_ms + grace_ms), "answered {at:?} after the signal ({full:?} to plan)");
+    // Sent once the service has seen the signal, so that the plan starts
+    // after it.
+    assert_eq!(until_not_ready(&s).await.status(), 503);
+    let res = s.held_request("/v1/plan", &scene(8), Duration::from_secs(600)).send().await.unwrap();
+    let answer = (res.status().as_u16(), res.text().await.unwrap());
+    assert!(cut_short(&answer), "{answer:?}");
     tokio::time::timeout(Duration::from_secs(10), stopped).await.expect("run returns").unwrap();
 }

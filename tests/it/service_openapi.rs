@@ -4,8 +4,8 @@
 //! validate against the schema the document gives for their status.
 
 use crate::support::{
-    all_example_names, engine_scene, example_value, expect_problem, mobility_request, raw_exchange, scene, slow_scene,
-    until_busy, TestServer,
+    all_example_names, engine_scene, example_value, expect_problem, mobility_request, raw_exchange, scene, until_busy,
+    TestServer, HOLD,
 };
 use serde_json::{json, Value};
 use viapoint::service::app::ROUTES;
@@ -307,9 +307,9 @@ async fn real_responses_validate_against_the_schemas() {
     spec.check_response("/v1/plan", "post", 408, "application/problem+json", body);
     s.shutdown().await;
 
-    // 503: one worker, no queue, one slow plan in flight.
-    let s = TestServer::start(&["--workers", "1", "--queue", "0"]).await;
-    let post = s.json_request("/v1/plan", &slow_scene());
+    // 503: one worker, no queue, its plan held on it by the delay test hook.
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;
+    let post = s.held_request("/v1/plan", &scene(17), HOLD);
     let busy = tokio::spawn(async move { post.send().await.unwrap().status() });
     until_busy(&s).await;
     assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &scene(16))).await, 503);

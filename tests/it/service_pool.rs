@@ -2,54 +2,63 @@
 //! Retry-After while every admitted request is still answered correctly;
 //! the compute deadline reaches the planner; a panic fails only its own
 //! request; batch items run in parallel.
+//!
+//! What must be slow is held on its worker by the delay test hook
+//! (`--test-hooks`), not computed, so no verdict depends on how fast or
+//! loaded the machine is.
 
-use crate::support::{expect_problem, reference, scene, slow_scene, zero_elapsed, TestServer};
+use crate::support::{
+    expect_problem, mobility_request, reference, scene, until_busy, until_queued, zero_elapsed, TestServer,
+    DELAY_HEADER, HOLD,
+};
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
 
+/// Sends `post` from a task; its status and body.
+fn answer(post: reqwest::RequestBuilder) -> tokio::task::JoinHandle<(u16, String)> {
+    tokio::spawn(async move {
+        let res = post.send().await.unwrap();
+        (res.status().as_u16(), res.text().await.unwrap())
+    })
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_refused_at_once_and_admitted_work_completes() {
-    // A generous deadline: on a loaded machine the queued plan of a debug
-    // build must still finish, so that both admitted answers equal the CLI's.
-    let s = TestServer::start(&["--workers", "1", "--queue", "1", "--deadline-ms", "120000"]).await;
-    let slow = slow_scene();
-    let expected = reference(&slow);
-    let burst: Vec<_> = (0..6)
+    // A generous deadline, so that the held plan is not cut short by it.
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "1", "--deadline-ms", "120000"]).await;
+    let req = scene(3);
+    let expected = reference(&req);
+    // The pool full: one plan held on the worker, one queued behind it.
+    let sent = Instant::now();
+    let computing = answer(s.held_request("/v1/plan", &req, HOLD));
+    until_busy(&s).await;
+    let queued = answer(s.json_request("/v1/plan", &req));
+    until_queued(&s, 1).await;
+    // A burst beyond it: every request refused.
+    let burst: Vec<_> = (0..4)
         .map(|_| {
-            let post = s.json_request("/v1/plan", &slow);
+            let post = s.json_request("/v1/plan", &req);
             tokio::spawn(async move {
-                let started = Instant::now();
                 let res = post.send().await.unwrap();
-                let status = res.status().as_u16();
                 let retry_after = res.headers().get("retry-after").map(|v| v.to_str().unwrap().to_string());
-                let text = res.text().await.unwrap();
-                (status, retry_after, text, started.elapsed())
+                (res.status().as_u16(), retry_after, res.text().await.unwrap())
             })
         })
         .collect();
-    let mut answers = Vec::new();
     for t in burst {
-        answers.push(t.await.unwrap());
-    }
-    let admitted: Vec<_> = answers.iter().filter(|a| a.0 == 200).collect();
-    let refused: Vec<_> = answers.iter().filter(|a| a.0 == 503).collect();
-    assert_eq!(
-        admitted.len() + refused.len(),
-        6,
-        "only 200s and 503s: {:?}",
-        answers.iter().map(|a| a.0).collect::<Vec<_>>()
-    );
-    assert_eq!(admitted.len(), 2, "one computing, one queued");
-    for (_, retry_after, text, elapsed) in &refused {
+        let (status, retry_after, text) = t.await.unwrap();
+        assert_eq!(status, 503, "{text}");
         assert_eq!(retry_after.as_deref(), Some("1"));
-        let p: Value = serde_json::from_str(text).unwrap();
+        let p: Value = serde_json::from_str(&text).unwrap();
         assert_eq!(p["type"], json!("https://viapoint.dev/problems/overloaded"));
-        // At once: well before the admitted plans (each ~1 s or more) finish.
-        let slowest = admitted.iter().map(|a| a.3).max().unwrap();
-        assert!(*elapsed < slowest, "refused after {elapsed:?}, the plans took {slowest:?}");
     }
-    for (_, _, text, _) in &admitted {
-        assert!(zero_elapsed(text) == expected, "an admitted plan differs from the CLI's answer");
+    // At once: the refusals came before the held plan could be done (it
+    // is held HOLD from after it was sent), let alone the queued one.
+    assert!(sent.elapsed() < HOLD, "refused only {:?} after the held plan was sent", sent.elapsed());
+    for admitted in [computing, queued] {
+        let (status, text) = admitted.await.unwrap();
+        assert_eq!(status, 200, "{text}");
+        assert!(zero_elapsed(&text) == expected, "an admitted plan differs from the CLI's answer");
     }
     let metrics = s.get("/metrics").await.text().await.unwrap();
     assert!(metrics.contains("viapoint_pool_rejected_total 4"), "{metrics}");
@@ -67,11 +76,15 @@ async fn the_deadline_reaches_the_planner() {
     fn deadline_reasons(plan: &Value) -> usize {
         plan["unresolved"].as_array().unwrap().iter().filter(|u| u["reason"] == "deadline").count()
     }
-    // The request's own deadline.
-    let s = TestServer::start(&[]).await;
-    let mut req = slow_scene();
-    req["options"]["deadline_ms"] = json!(1);
-    let res = s.post_json("/v1/plan", &req).await;
+    // A plan held on its worker past its deadline is a plan still computing
+    // when the deadline passes; the hold ends then, and the planner must
+    // stop and say why. Held half the server's 10 s cap: only the request's
+    // own deadline can stop it (else it plans in full after the hold).
+    let hold = Duration::from_secs(5);
+    let s = TestServer::start(&["--test-hooks"]).await;
+    let mut req = scene(4);
+    req["options"]["deadline_ms"] = json!(50);
+    let res = s.held_request("/v1/plan", &req, hold).send().await.unwrap();
     assert_eq!(res.status(), 200, "a deadline is an answer, not an error");
     let plan: Value = res.json().await.unwrap();
     assert_eq!(plan["status"], json!("unresolved"), "{plan}");
@@ -81,11 +94,43 @@ async fn the_deadline_reaches_the_planner() {
     s.shutdown().await;
 
     // The server's cap, which a request cannot raise.
-    let s = TestServer::start(&["--deadline-ms", "1"]).await;
-    let mut req = slow_scene();
+    let s = TestServer::start(&["--test-hooks", "--deadline-ms", "50"]).await;
     req["options"]["deadline_ms"] = json!(60_000);
-    let plan: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    let plan: Value = s.held_request("/v1/plan", &req, hold).send().await.unwrap().json().await.unwrap();
     assert!(deadline_reasons(&plan) > 0, "{}", plan["unresolved"]);
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_delay_hook_holds_a_plan_only_with_hooks_on() {
+    let hold = Duration::from_millis(300);
+    let s = TestServer::start(&["--test-hooks"]).await;
+    // Held at least its time, which counts as the plan's computing time;
+    // the plan itself is the CLI's.
+    let started = Instant::now();
+    let (status, text) = answer(s.held_request("/v1/plan", &scene(2), hold)).await.unwrap();
+    assert!(started.elapsed() >= hold, "answered after {:?}", started.elapsed());
+    assert_eq!(status, 200, "{text}");
+    let plan: Value = serde_json::from_str(&text).unwrap();
+    assert!(plan["stats"]["elapsed_ms"].as_f64().unwrap() >= 300.0, "{}", plan["stats"]);
+    assert!(zero_elapsed(&text) == reference(&scene(2)), "a held plan differs from the CLI's answer");
+    // A mobility request too.
+    let started = Instant::now();
+    assert_eq!(s.held_request("/v1/mobility", &mobility_request(), hold).send().await.unwrap().status(), 200);
+    assert!(started.elapsed() >= hold, "answered after {:?}", started.elapsed());
+    // A value not in the form holds nothing (a batch's I:MS on a plan).
+    let res = s.json_request("/v1/plan", &scene(2)).header(DELAY_HEADER, "0:600000").send().await.unwrap();
+    assert_eq!(res.status(), 200);
+    s.shutdown().await;
+
+    // Without --test-hooks the header is ignored: a ten-minute hold would
+    // outlast the client's two-minute timeout.
+    let s = TestServer::start(&[]).await;
+    let long = Duration::from_secs(600);
+    let plan: Value = s.held_request("/v1/plan", &scene(2), long).send().await.unwrap().json().await.unwrap();
+    assert!(plan["stats"]["elapsed_ms"].as_f64().unwrap() < 600_000.0, "{}", plan["stats"]);
+    let res = s.held_request("/v1/mobility", &mobility_request(), long).send().await.unwrap();
+    assert_eq!(res.status(), 200);
     s.shutdown().await;
 }
 
@@ -136,24 +181,19 @@ async fn a_panic_fails_only_its_own_request() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn batch_items_run_in_parallel_and_answer_in_order() {
-    // A generous deadline, as above: on a loaded machine the slow items of
-    // a debug build must not stop at the 10 s default and differ from the
-    // CLI's answers.
-    let s = TestServer::start(&["--workers", "2", "--deadline-ms", "120000"]).await;
-    let requests: Vec<Value> = (10..16)
-        .map(|i| {
-            let mut r = slow_scene();
-            r["obstacles"][0]["position"][0] = json!(-0.30 + 0.005 * i as f64);
-            r["options"]["frames"] = json!(200);
-            r
-        })
-        .collect();
+    // A generous deadline, so that no item is cut short by it and each is
+    // the CLI's answer.
+    let s = TestServer::start(&["--test-hooks", "--workers", "2", "--deadline-ms", "120000"]).await;
+    let requests: Vec<Value> = (10..16).map(scene).collect();
     let expected: Vec<String> = requests.iter().map(reference).collect();
-    let post = s.json_request("/v1/plan/batch", &json!({ "requests": requests }));
+    // Items 0 and 1 held on the two workers at once (item 1 starts while
+    // item 0 is held, whatever ran before it), item 0 the longest: every
+    // later item is done before it.
+    let post = s.json_request("/v1/plan/batch", &json!({ "requests": requests })).header(DELAY_HEADER, "0:4000,1:2000");
     let call = tokio::spawn(async move { post.send().await.unwrap().text().await.unwrap() });
     // While it runs, both workers are seen busy at once.
     let mut peak = 0;
-    while !call.is_finished() {
+    while peak < 2 && !call.is_finished() {
         peak = peak.max(s.busy().await);
         tokio::time::sleep(Duration::from_millis(2)).await;
     }

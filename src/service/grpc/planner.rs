@@ -15,7 +15,7 @@ use crate::api::problem::Problem;
 use crate::api::Engine;
 use crate::service::app::AppState;
 use crate::service::batch;
-use crate::service::hooks::PanicAt;
+use crate::service::hooks::{Delay, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::pool::{Panicked, Ticket};
 use std::collections::BTreeMap;
@@ -74,18 +74,21 @@ fn cap_deadline(options: &mut Option<crate::api::OptionsSpec>, deadline: Option<
     Ok(())
 }
 
-/// One plan on a worker: protobuf in, protobuf out, the JSON side's engine between.
+/// One plan on a worker: protobuf in, protobuf out, the JSON side's engine
+/// between; `delay` is the test hook's hold (none outside the tests),
+/// within the compute deadline `cap_deadline` sets.
 fn plan_job(
     engine: &Engine,
     msg: proto::PlanRequest,
     deadline: Option<Instant>,
     panic: bool,
+    delay: Delay,
 ) -> Result<(proto::Plan, Outcome), Failure> {
     PanicAt::trigger(panic);
     let started = Instant::now();
     let mut req = convert::plan_request(msg)?;
     cap_deadline(&mut req.options, deadline)?;
-    let plan = engine.plan_request(req, started)?;
+    let plan = delay.plan(engine, req, started)?;
     Ok((convert::plan(&plan), Outcome::of_plan(&plan)))
 }
 
@@ -117,9 +120,10 @@ async fn run_plan(
     msg: proto::PlanRequest,
     deadline: Option<Instant>,
     panic: bool,
+    delay: Delay,
 ) -> Result<proto::Plan, Failure> {
     let engine = state.engine.clone();
-    settle_plan(state, ticket.run(move || plan_job(&engine, msg, deadline, panic)).await)
+    settle_plan(state, ticket.run(move || plan_job(&engine, msg, deadline, panic, delay)).await)
 }
 
 /// What became of a plan job (or an export) on the pool: its answer, or
@@ -154,10 +158,12 @@ type PlanStreamOut = Pin<Box<dyn tokio_stream::Stream<Item = Result<proto::PlanS
 impl Planner for PlannerService {
     async fn plan(&self, req: Request<proto::PlanRequest>) -> Result<Response<proto::Plan>, Status> {
         let call = Call::begin(&self.state, &req, "Plan");
+        // The test hook's hold, from the metadata as from an HTTP header.
+        let delay = Delay::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
             let ticket = self.state.pool.admit()?;
-            run_plan(&self.state, &ticket, req.into_inner(), call.deadline, call.panic.job()).await
+            run_plan(&self.state, &ticket, req.into_inner(), call.deadline, call.panic.job(), delay).await
         };
         let result = work.instrument(call.span.clone()).await;
         call.finish(&self.state, result)
@@ -172,7 +178,7 @@ impl Planner for PlannerService {
             batch::check_envelope(requests.len(), self.state.engine.limits())?;
             let (engine, deadline) = (self.state.engine.clone(), call.deadline);
             // The hook is armed by the fan-out, per item.
-            let job = move |_, msg| plan_job(&engine, msg, deadline, false);
+            let job = move |_, msg| plan_job(&engine, msg, deadline, false, Delay::default());
             let state = self.state.clone();
             let settle = move |_: usize, ran| {
                 let result = Some(match settle_plan(&state, ran) {
@@ -363,7 +369,7 @@ async fn scene_answer(
         let msg =
             scene.request.ok_or_else(|| Failure::from(Problem::field("request", "required: the scene to plan")))?;
         let ticket = state.pool.admit()?;
-        run_plan(state, &ticket, msg, deadline, panic).await
+        run_plan(state, &ticket, msg, deadline, panic, Delay::default()).await
     }
     .await;
     let result = match result {

@@ -5,10 +5,12 @@
 //! - here: the requests of `examples/`, plans with their one wall-clock
 //!   number (`stats.elapsed_ms`) zeroed, as JSON values and as text;
 //! - [`scenes`]: scenes built inline (a reach past a ball, the issue's
-//!   cylinder, a placed and walking figure, a slow scene, a mobility request);
+//!   cylinder, a placed and walking figure, a mobility request);
 //! - [`server`]: the real service on port 0 with a client and its request
-//!   helpers, waiting for a busy worker, a raw socket exchange, and the
-//!   check of a problem answer;
+//!   helpers (a plan held on its worker by the delay test hook, for as long
+//!   as a test needs a worker busy), waiting for a busy worker, a queued
+//!   job or a closed listener, a raw socket exchange, and the check of a
+//!   problem answer;
 //! - [`gltf`]: a reader of binary glTF written from the specification.
 
 pub mod gltf;
@@ -16,8 +18,11 @@ pub mod scenes;
 pub mod server;
 
 // Re-exported so suites name them `support::X`.
-pub use scenes::{cylinder_scene, engine_scene, heavy_scene, mobility_request, placed_scene, scene, slow_scene};
-pub use server::{expect_problem, raw_exchange, until_busy, ServiceClient, TestServer};
+pub use scenes::{cylinder_scene, engine_scene, mobility_request, placed_scene, scene};
+pub use server::{
+    expect_problem, raw_exchange, until_busy, until_queued, until_refused, ServiceClient, TestServer, DELAY_HEADER,
+    HOLD,
+};
 
 use serde_json::Value;
 use std::time::{Duration, Instant};
@@ -125,23 +130,6 @@ pub fn time_to_plan(req: &Value) -> Duration {
     let started = Instant::now();
     Engine::default().plan_bytes(&body).unwrap();
     started.elapsed()
-}
-
-/// A scene whose plan takes at least `at_least` in this build, and how long
-/// it takes: the slow scene, then ever more swings of the heavy one (the
-/// tests' timings must not depend on how far the build is optimised). The
-/// heaviest tried when none is that slow.
-pub fn scene_taking(at_least: Duration) -> (Value, Duration) {
-    let mut scene = slow_scene();
-    let mut took = time_to_plan(&scene);
-    for swings in [2, 4, 8] {
-        if took >= at_least {
-            break;
-        }
-        scene = heavy_scene(swings);
-        took = time_to_plan(&scene);
-    }
-    (scene, took)
 }
 
 /// `root: {position, rotation}` of the JSON answer as an isometry.

@@ -55,22 +55,6 @@ pub fn engine_scene() -> Value {
     })
 }
 
-/// A scene that keeps a worker busy for a while (about 2 s unoptimised):
-/// a ball in the path, 63 more spheres to query, 600 samples.
-pub fn slow_scene() -> Value {
-    let mut s = scene(0);
-    let obstacles = s["obstacles"].as_array_mut().unwrap();
-    for i in 0..63 {
-        obstacles.push(json!({
-            "id": format!("s{i}"),
-            "shape": { "type": "sphere", "radius": 0.03 },
-            "position": [0.6 + 0.1 * (i % 8) as f64, 0.5 + 0.15 * (i / 8) as f64, -0.5]
-        }));
-    }
-    s["options"]["frames"] = json!(600);
-    s
-}
-
 /// A figure placed away from the origin and moving, in glTF terms: the arm
 /// held still and forward while the root walks 0.7 m to the figure's right
 /// and turns 15°, which carries the hand into a ball (one correction); the
@@ -106,21 +90,4 @@ pub fn placed_scene() -> Value {
 /// A mobility request for the right hand.
 pub fn mobility_request() -> Value {
     json!({ "pose": { "r_shoulder": [40, 20, 10], "r_elbow": [70, 0] }, "arm": "right", "point": "hand" })
-}
-
-/// The slow scene swung back and forth `swings` times past its ball at
-/// every detection sample the limits allow: one correction a swing, each a
-/// whole candidate search, so the work grows with `swings`.
-pub fn heavy_scene(swings: usize) -> Value {
-    let mut s = slow_scene();
-    let keyframes: Vec<Value> = (0..=swings)
-        .map(|k| {
-            let flex = if k % 2 == 0 { 0 } else { 70 };
-            json!({ "time": k, "pose": { "r_shoulder": [flex, 10, 0], "r_elbow": [20 + k % 2 * 10, 0] } })
-        })
-        .collect();
-    s["keyframes"] = Value::Array(keyframes);
-    s["options"]["frames"] = json!(2000);
-    s["options"]["max_keyframes_inserted"] = json!(8);
-    s
 }

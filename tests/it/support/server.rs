@@ -62,12 +62,41 @@ impl ServiceClient {
         self.client.get(self.url(path)).send().await.expect("request sent")
     }
 
+    /// A POST of a JSON body whose plan (or mobility request) the delay
+    /// test hook holds `hold` on its worker before computing it; the server
+    /// needs `--test-hooks`. The hold counts as computing: a plan's deadline
+    /// ends it early, and the plan is then cut short by its deadline.
+    pub fn held_request(&self, path: &str, body: &Value, hold: Duration) -> reqwest::RequestBuilder {
+        self.json_request(path, body).header(DELAY_HEADER, hold.as_millis().to_string())
+    }
+
     /// Workers computing right now, as `/readyz` reports them.
     pub async fn busy(&self) -> u64 {
         let ready: Value = self.get("/readyz").await.json().await.expect("readiness JSON");
         ready["busy"].as_u64().expect("readiness reports busy workers")
     }
+
+    /// Jobs admitted and waiting for a worker, as `/metrics` reports them.
+    pub async fn queued(&self) -> u64 {
+        let metrics = self.get("/metrics").await.text().await.expect("metrics text");
+        metrics
+            .lines()
+            .find_map(|l| l.strip_prefix("viapoint_pool_queue_depth "))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no queue depth in the metrics:\n{metrics}"))
+    }
 }
+
+/// The delay test hook's header (`--test-hooks`, src/service/hooks.rs):
+/// `MS` holds a plan, `I:MS,J:MS` items of a batch.
+pub const DELAY_HEADER: &str = "x-viapoint-test-delay";
+
+/// How long a test holds a worker while it checks what a busy pool or a
+/// shutdown does with other requests: those checks are a few requests,
+/// done in far less even on a loaded machine, so they all happen while it
+/// is held. A test can tell they did: the held plan cannot be done before
+/// `HOLD` has passed since it was sent.
+pub const HOLD: Duration = Duration::from_secs(5);
 
 /// A service running on 127.0.0.1 on a free port; its [`ServiceClient`]
 /// methods and fields (`addr`, `client`) are reached through it.
@@ -126,6 +155,25 @@ pub async fn until_busy(s: &ServiceClient) {
     while s.busy().await == 0 {
         assert!(started.elapsed() < Duration::from_secs(30), "the worker never got busy");
         tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Waits until `n` admitted jobs wait for a worker (those sent after the
+/// busy ones are queued); panics after 30 s.
+pub async fn until_queued(s: &ServiceClient, n: u64) {
+    let started = Instant::now();
+    while s.queued().await != n {
+        assert!(started.elapsed() < Duration::from_secs(30), "{n} jobs never queued");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Waits until the listener at `addr` refuses connections; panics after 30 s.
+pub async fn until_refused(addr: SocketAddr) {
+    let started = Instant::now();
+    while tokio::net::TcpStream::connect(addr).await.is_ok() {
+        assert!(started.elapsed() < Duration::from_secs(30), "the listener still accepts after 30 s");
+        tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
 
