@@ -6,11 +6,7 @@
 //! (shapes, NaN, sizes) was checked by [`super::request`] when parsing.
 
 use super::*;
-
-/// Joint angles in an input keyframe may exceed a limit by this much
-/// (degrees) and still count as within it: exact limit values survive
-/// decimal round trips in client code.
-const KEYFRAME_LIMIT_SLACK_DEG: f64 = 1e-6;
+use crate::core::skeleton::LIMIT_SLACK_DEG;
 
 /// Default `options.clamp_to_limits`: off, so an angle beyond a limit is a
 /// mistake the client hears about (422) unless it asks for clamping.
@@ -370,7 +366,7 @@ pub(super) fn pose_vector(
             let mut a = a;
             if !a.is_finite() {
                 e.push(format!("{p}[{k}]"), "must be a finite number of degrees");
-            } else if a < dof.min_deg - KEYFRAME_LIMIT_SLACK_DEG || a > dof.max_deg + KEYFRAME_LIMIT_SLACK_DEG {
+            } else if a < dof.min_deg - LIMIT_SLACK_DEG || a > dof.max_deg + LIMIT_SLACK_DEG {
                 match clamp.as_mut() {
                     Some((keyframe, warnings)) => {
                         let limit = a.clamp(dof.min_deg, dof.max_deg);

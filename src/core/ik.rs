@@ -20,7 +20,7 @@
 
 use crate::core::kinematics::{forward_subtree, point_jacobian_column, Frames};
 use crate::core::mobility::{task_point, TaskPoint};
-use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Isometry3, Matrix3x4, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
 use std::f64::consts::{PI, TAU};
 
@@ -313,10 +313,6 @@ fn nearest_within(deg: f64, (lo, hi): (f64, f64), near: f64) -> Option<f64> {
         .min_by(|a, b| (a - near).abs().total_cmp(&(b - near).abs()))
         .map(|v| v.clamp(lo, hi))
 }
-
-/// Angles this close outside a limit (degrees) count as on it: rounding of
-/// a posture exactly at a limit.
-pub const LIMIT_SLACK_DEG: f64 = 1e-9;
 
 /// A unit vector perpendicular to `n`.
 pub fn any_perpendicular(n: &Vector3<f64>) -> Vector3<f64> {

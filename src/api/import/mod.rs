@@ -51,7 +51,7 @@ use crate::api::response::{quaternion, RootOut, WarningOut};
 use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::forward;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
 use parse::BvhClip;
 use serde::de::{self, value::MapAccessDeserializer, Deserializer, MapAccess, Visitor};
@@ -61,10 +61,6 @@ use std::fmt;
 
 /// Names of the built-in bone maps (onto `adult-50th`).
 pub const BUILTIN_MAPS: [&str; 2] = ["cmu", "mixamo"];
-
-/// Angles may leave a DOF's limits by this much (degrees) without being
-/// reported: the same slack as input keyframes (docs/contract.md §2.4).
-const LIMIT_SLACK_DEG: f64 = 1e-6;
 
 /// How a clip's bones drive a skeleton's joints (the JSON form of a custom
 /// map).

@@ -19,7 +19,7 @@ use crate::core::collision::{
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
-use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
 /// Grid steps on each side of the via point, between it and its
@@ -37,10 +37,6 @@ pub const PATH_MARGIN_FRACTION: f64 = 0.1;
 /// Halvings of a time step the continuous certificate may make before it
 /// calls the path uncertain (1/256 of a grid step).
 const CERTIFY_DEPTH: usize = 8;
-
-/// An interpolated motion may leave a DOF's limits by this much more than
-/// before the correction (degrees): rounding of an extreme at a limit.
-const LIMIT_OVERSHOOT_DEG: f64 = 1e-6;
 
 /// How far DOF `d` of `spline` leaves `[min, max]`, degrees (0 when it
 /// stays inside), and between which keyframes it leaves them most: the
@@ -292,7 +288,7 @@ impl<'a> PathCheck<'a> {
     fn leaves_limits(&self, trial: &Spline) -> Option<PathVerdict> {
         for (k, &(min, max, before)) in self.limits.iter().enumerate() {
             let (over, [lo, hi]) = overshoot(trial, k, min, max);
-            if over > before + LIMIT_OVERSHOOT_DEG {
+            if over > before + LIMIT_SLACK_DEG {
                 let (j, i) = self.sk.dof_owner(self.arm.dofs[k]);
                 return Some(PathVerdict::Collides {
                     reason: format!(

@@ -4,12 +4,8 @@
 //! keyframe interval where it happens is reported with its worst angle.
 
 use crate::core::plan::outcome::Warning;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
-
-/// An excess below this (degrees) is rounding of a limit-touching extreme,
-/// not an overshoot anyone could see.
-const OVERSHOOT_EPS_DEG: f64 = 1e-9;
 
 /// How far `v` lies outside `[lo, hi]`, degrees (0 inside).
 fn excess(v: f64, lo: f64, hi: f64) -> f64 {
@@ -33,7 +29,7 @@ pub fn limit_overshoots(sk: &Skeleton, spline: &Spline) -> Vec<Warning> {
                 let mut worst: Option<f64> = None;
                 for (_, v) in spline.interior_extremes(seg, d) {
                     let over = excess(v, dof.min_deg, dof.max_deg);
-                    if over > OVERSHOOT_EPS_DEG && worst.is_none_or(|w| over > excess(w, dof.min_deg, dof.max_deg)) {
+                    if over > LIMIT_SLACK_DEG && worst.is_none_or(|w| over > excess(w, dof.min_deg, dof.max_deg)) {
                         worst = Some(v);
                     }
                 }
@@ -79,7 +75,7 @@ mod tests {
         for x in &w {
             let Warning::LimitOvershoot { joint, dof, angle, .. } = *x else { panic!("{x:?}") };
             let dof = &sk.joints[joint].dofs[dof];
-            assert!(angle > dof.max_deg + OVERSHOOT_EPS_DEG || angle < dof.min_deg - OVERSHOOT_EPS_DEG);
+            assert!(angle > dof.max_deg + LIMIT_SLACK_DEG || angle < dof.min_deg - LIMIT_SLACK_DEG);
         }
         assert!(
             w.iter().any(|x| matches!(x, Warning::LimitOvershoot { joint, .. } if *joint == sk.dof_owner(d).0)),

@@ -57,6 +57,13 @@ pub const MAX_DOFS_PER_JOINT: usize = 3;
 /// value in tenths of a degree, a missing decimal point), not a joint.
 pub const DOF_LIMIT_BOUND_DEG: f64 = 360.0;
 
+/// How far outside a DOF's limits an angle may be (degrees) and still count
+/// as within them, everywhere: input keyframes, imported clips, the closed
+/// forms' postures, interpolated motions. Far below anything a viewer or
+/// the model can tell; far above the rounding of decimal round trips in
+/// client code and of the closed forms' trigonometry at a limit.
+pub const LIMIT_SLACK_DEG: f64 = 1e-6;
+
 /// Largest limb capsule radius, metres: far beyond any human limb (a trunk
 /// is about 0.15 m) yet room for larger figures, while a millimetre-for-metre
 /// slip (40 for 0.04) lands well above it.

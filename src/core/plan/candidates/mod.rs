@@ -39,12 +39,12 @@ mod search;
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair, Target,
 };
-use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk, LIMIT_SLACK_DEG};
+use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward_placed, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::PathVerdict;
 use crate::core::plan::select::WORST_DIVERGENCE_DEG;
-use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
