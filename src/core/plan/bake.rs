@@ -29,8 +29,8 @@
 use crate::core::collision::{capsules_into, Capsule, Other, Pair};
 use crate::core::kinematics::{forward_placed_into, forward_rotations_into, local_rotation, Frames};
 use crate::core::placement::{interpolate, rotation_angle, slerp};
-use crate::core::plan::outcome::{Interpolation, Warning};
 use crate::core::plan::verify::{advance, certified_between, Advance, SpeedBounds, SPEED_PIECES};
+use crate::core::plan::warnings::{Interpolation, Warning};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};

@@ -41,10 +41,9 @@ use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 use candidates::Counters;
 use detect::Interval;
-pub use outcome::{
-    Correction, Interpolation, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict, Warning, WarningKind,
-};
+pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict};
 use std::time::Instant;
+pub use warnings::{Interpolation, Warning, WarningKind};
 
 /// Two keyframes closer than this fraction of the animation's span are the
 /// same instant for insertion: a correction there replaces, not adds. A

@@ -3,9 +3,10 @@
 //! wire shapes (names, JSON) are built from these in `crate::api::response`;
 //! the core never spells a status as a string.
 
-use crate::core::collision::{Other, Pair};
+use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
+use crate::core::plan::warnings::Warning;
 use serde::Serialize;
 
 /// Whether the final animation is clear (docs/contract.md §4).
@@ -115,73 +116,6 @@ pub enum Reason {
     LimitReached,
     /// The compute deadline passed.
     Deadline,
-}
-
-/// Kinds of warning (docs/contract.md §4).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WarningKind {
-    /// The spline leaves a DOF's limits between two keyframes.
-    #[default]
-    LimitOvershoot,
-    /// An input angle beyond its DOF's limits was clamped to the limit
-    /// (`clamp_to_limits`; raised by the request layer).
-    ClampedToLimits,
-    /// The scene looks like it is in another unit than the convention's
-    /// (raised by the request layer).
-    UnitsSuspect,
-    /// Baked frames played back with an interpolation come closer than
-    /// `clearance` between two frames, even with extra frames inserted.
-    PlaybackClearance,
-}
-
-/// How an engine plays baked frames between two of them (docs/contract.md §8).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Interpolation {
-    /// Every DOF angle, and the root's position, linearly; the root's
-    /// rotation by slerp (as BVH channels or Euler curves are played).
-    Linear,
-    /// Every joint's local rotation quaternion by slerp, the root's
-    /// position linearly (glTF `LINEAR` on rotations).
-    Slerp,
-}
-
-/// A warning the planner raises (the request layer adds its own kinds).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Warning {
-    /// The spline leaves a DOF's limits between two keyframes.
-    LimitOvershoot {
-        /// Joint index.
-        joint: usize,
-        /// DOF index within the joint.
-        dof: usize,
-        /// Keyframe interval concerned, seconds.
-        interval: [f64; 2],
-        /// Worst angle reached, degrees.
-        angle: f64,
-    },
-    /// Baked frames played back with `interpolation` are not certified to
-    /// keep `clearance` over `interval` (docs/contract.md §8).
-    PlaybackClearance {
-        /// How the frames are played.
-        interpolation: Interpolation,
-        /// Between these two frames, seconds.
-        interval: [f64; 2],
-        /// The pair, and the smallest distance found (metres); `None` when
-        /// the deadline stopped the check first.
-        pair: Option<(Pair, f64)>,
-    },
-}
-
-impl Warning {
-    /// Its kind.
-    pub fn kind(&self) -> WarningKind {
-        match self {
-            Warning::LimitOvershoot { .. } => WarningKind::LimitOvershoot,
-            Warning::PlaybackClearance { .. } => WarningKind::PlaybackClearance,
-        }
-    }
 }
 
 /// Work counters.

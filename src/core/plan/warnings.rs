@@ -1,11 +1,80 @@
-//! Limit overshoots (docs/contract.md §3 step 9): a cubic spline through
-//! keyframes within the DOF limits can still leave them between keyframes.
-//! The animator must know, even when no collision is involved: each DOF and
+//! The warnings the planner raises (docs/contract.md §4), and the limit
+//! overshoots among them (§3 step 9): a cubic spline through keyframes
+//! within the DOF limits can still leave them between keyframes. The
+//! animator must know, even when no collision is involved: each DOF and
 //! keyframe interval where it happens is reported with its worst angle.
 
-use crate::core::plan::outcome::Warning;
+use crate::core::collision::Pair;
 use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
+use serde::Serialize;
+
+/// Kinds of warning (docs/contract.md §4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarningKind {
+    /// The spline leaves a DOF's limits between two keyframes.
+    #[default]
+    LimitOvershoot,
+    /// An input angle beyond its DOF's limits was clamped to the limit
+    /// (`clamp_to_limits`; raised by the request layer).
+    ClampedToLimits,
+    /// The scene looks like it is in another unit than the convention's
+    /// (raised by the request layer).
+    UnitsSuspect,
+    /// Baked frames played back with an interpolation come closer than
+    /// `clearance` between two frames, even with extra frames inserted.
+    PlaybackClearance,
+}
+
+/// How an engine plays baked frames between two of them (docs/contract.md §8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interpolation {
+    /// Every DOF angle, and the root's position, linearly; the root's
+    /// rotation by slerp (as BVH channels or Euler curves are played).
+    Linear,
+    /// Every joint's local rotation quaternion by slerp, the root's
+    /// position linearly (glTF `LINEAR` on rotations).
+    Slerp,
+}
+
+/// A warning the planner raises (the request layer adds its own kinds).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Warning {
+    /// The spline leaves a DOF's limits between two keyframes.
+    LimitOvershoot {
+        /// Joint index.
+        joint: usize,
+        /// DOF index within the joint.
+        dof: usize,
+        /// Keyframe interval concerned, seconds.
+        interval: [f64; 2],
+        /// Worst angle reached, degrees.
+        angle: f64,
+    },
+    /// Baked frames played back with `interpolation` are not certified to
+    /// keep `clearance` over `interval` (docs/contract.md §8).
+    PlaybackClearance {
+        /// How the frames are played.
+        interpolation: Interpolation,
+        /// Between these two frames, seconds.
+        interval: [f64; 2],
+        /// The pair, and the smallest distance found (metres); `None` when
+        /// the deadline stopped the check first.
+        pair: Option<(Pair, f64)>,
+    },
+}
+
+impl Warning {
+    /// Its kind.
+    pub fn kind(&self) -> WarningKind {
+        match self {
+            Warning::LimitOvershoot { .. } => WarningKind::LimitOvershoot,
+            Warning::PlaybackClearance { .. } => WarningKind::PlaybackClearance,
+        }
+    }
+}
 
 /// How far `v` lies outside `[lo, hi]`, degrees (0 inside).
 fn excess(v: f64, lo: f64, hi: f64) -> f64 {
