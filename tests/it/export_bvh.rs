@@ -7,6 +7,7 @@
 //! with oblique axes and joints without DOFs (Euler channels).
 
 use crate::support;
+use crate::support::{pose_vector, spline_of};
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
@@ -119,17 +120,6 @@ fn worst_error(parsed: &Parsed, sk: &Skeleton, spline: &Spline, times: &[f64]) -
     worst
 }
 
-fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
-    let mut q = vec![0.0; sk.dof_count];
-    for (name, angles) in pose.as_object().unwrap() {
-        let j = &sk.joints[sk.joint_index(name).unwrap()];
-        for (k, a) in angles.as_array().unwrap().iter().enumerate() {
-            q[j.first_dof + k] = a.as_f64().unwrap();
-        }
-    }
-    q
-}
-
 #[test]
 fn the_built_in_figure_reads_back_to_its_forward_kinematics() {
     let sk = builtin("adult-50th").unwrap();
@@ -141,10 +131,7 @@ fn the_built_in_figure_reads_back_to_its_forward_kinematics() {
         assert_eq!(parsed.joints.len(), sk.joints.len());
         assert!((parsed.frame_time - 1.0 / rate).abs() < 1e-15);
         let plan = serde_json::to_value(plan).unwrap();
-        let keys = plan["keyframes"].as_array().unwrap();
-        let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
-        let poses: Vec<Vec<f64>> = keys.iter().map(|k| pose_vector(&sk, &k["pose"])).collect();
-        let spline = Spline::interpolate(&times, &poses.iter().map(Vec::as_slice).collect::<Vec<_>>());
+        let spline = spline_of(&sk, &plan["keyframes"]);
         let t = uniform_times(0.0, 1.0, rate);
         assert_eq!(parsed.frames.len(), t.len(), "{name}: 1 s at {rate} Hz");
         let e = worst_error(&parsed, &sk, &spline, &t);

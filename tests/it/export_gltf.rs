@@ -9,6 +9,7 @@
 use crate::support;
 
 use crate::support::gltf::{parse, Glb};
+use crate::support::{pose_vector, spline_of};
 use nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
 use viapoint::api::export::ExportFormat;
@@ -16,28 +17,6 @@ use viapoint::api::Engine;
 use viapoint::core::kinematics::{forward, forward_placed};
 use viapoint::core::skeleton::{builtin, Skeleton};
 use viapoint::core::spline::Spline;
-
-/// A keyframe of the JSON answer as a full pose vector (joints it does not
-/// name at 0, as the contract says).
-fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
-    let mut q = vec![0.0; sk.dof_count];
-    for (name, angles) in pose.as_object().unwrap() {
-        let j = &sk.joints[sk.joint_index(name).unwrap()];
-        for (k, a) in angles.as_array().unwrap().iter().enumerate() {
-            q[j.first_dof + k] = a.as_f64().unwrap();
-        }
-    }
-    q
-}
-
-/// The spline of an answer's (or a request's) keyframes.
-fn spline_of(sk: &Skeleton, keyframes: &Value) -> Spline {
-    let keys = keyframes.as_array().unwrap();
-    let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
-    let poses: Vec<Vec<f64>> = keys.iter().map(|k| pose_vector(sk, &k["pose"])).collect();
-    let refs: Vec<&[f64]> = poses.iter().map(Vec::as_slice).collect();
-    Spline::interpolate(&times, &refs)
-}
 
 /// The export of every example at the default rate, made once for all
 /// tests and in parallel (planning is the slow part).

@@ -1,7 +1,7 @@
 //! Pipeline tests on the example scenes and on random scenes: what the
 //! planner promises (docs/contract.md §3), checked from the outside.
 
-use crate::support::{example, example_value, plan_json};
+use crate::support::{example, example_value, plan_json, spline_of};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
@@ -429,24 +429,6 @@ fn inserted_via_points_keep_the_interpolated_arm_within_its_limits() {
         std::fs::read_to_string(format!("{}/tests/data/completeness_lowering_elbow.json", env!("CARGO_MANIFEST_DIR")))
             .unwrap();
     let sk = builtin("adult-50th").unwrap();
-    let spline_of = |keys: &[Value]| -> Spline {
-        let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
-        let poses: Vec<Vec<f64>> = keys
-            .iter()
-            .map(|k| {
-                let mut q = vec![0.0; sk.dof_count];
-                for (name, angles) in k["pose"].as_object().unwrap() {
-                    let j = sk.joint_index(name).unwrap();
-                    for (i, a) in angles.as_array().unwrap().iter().enumerate() {
-                        q[sk.joints[j].first_dof + i] = a.as_f64().unwrap();
-                    }
-                }
-                q
-            })
-            .collect();
-        let values: Vec<&[f64]> = poses.iter().map(Vec::as_slice).collect();
-        Spline::interpolate(&times, &values)
-    };
     // The worst excursion outside any DOF's limits, degrees, over 4001 samples.
     let worst = |spline: &Spline| -> f64 {
         let (t0, t1) = spline.span();
@@ -463,11 +445,13 @@ fn inserted_via_points_keep_the_interpolated_arm_within_its_limits() {
         worst
     };
     let input: Value = serde_json::from_str(&body).unwrap();
-    assert!(worst(&spline_of(input["keyframes"].as_array().unwrap())) <= 1e-9, "the input motion is within limits");
+    assert!(worst(&spline_of(&sk, &input["keyframes"])) <= 1e-9, "the input motion is within limits");
     let p = plan_json(&body);
-    let keys = p["keyframes"].as_array().unwrap();
-    assert!(keys.iter().any(|k| k["inserted"] == true), "the planner corrects the scene: {p}");
-    let over = worst(&spline_of(keys));
+    assert!(
+        p["keyframes"].as_array().unwrap().iter().any(|k| k["inserted"] == true),
+        "the planner corrects the scene: {p}"
+    );
+    let over = worst(&spline_of(&sk, &p["keyframes"]));
     assert!(over <= 1e-6, "the answer's motion leaves a DOF's limits by {over:.3}°");
     assert!(
         p["warnings"].as_array().unwrap().iter().all(|w| w["kind"] != "limit_overshoot"),

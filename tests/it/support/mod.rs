@@ -27,6 +27,8 @@ pub use server::{
 use serde_json::Value;
 use std::time::{Duration, Instant};
 use viapoint::api::Engine;
+use viapoint::core::skeleton::Skeleton;
+use viapoint::core::spline::Spline;
 
 // ---------------------------------------------------------------------------
 // examples/
@@ -130,6 +132,28 @@ pub fn time_to_plan(req: &Value) -> Duration {
     let started = Instant::now();
     Engine::default().plan_bytes(&body).unwrap();
     started.elapsed()
+}
+
+/// A keyframe's (or frame's) pose object of the JSON answer as a full pose
+/// vector (joints it does not name at 0, as the contract says).
+pub fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
+    let mut q = vec![0.0; sk.dof_count];
+    for (name, angles) in pose.as_object().unwrap() {
+        let j = &sk.joints[sk.joint_index(name).unwrap()];
+        for (k, a) in angles.as_array().unwrap().iter().enumerate() {
+            q[j.first_dof + k] = a.as_f64().unwrap();
+        }
+    }
+    q
+}
+
+/// The spline of an answer's (or a request's) keyframes.
+pub fn spline_of(sk: &Skeleton, keyframes: &Value) -> Spline {
+    let keys = keyframes.as_array().unwrap();
+    let times: Vec<f64> = keys.iter().map(|k| k["time"].as_f64().unwrap()).collect();
+    let poses: Vec<Vec<f64>> = keys.iter().map(|k| pose_vector(sk, &k["pose"])).collect();
+    let refs: Vec<&[f64]> = poses.iter().map(Vec::as_slice).collect();
+    Spline::interpolate(&times, &refs)
 }
 
 /// `root: {position, rotation}` of the JSON answer as an isometry.
