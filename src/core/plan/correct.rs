@@ -11,6 +11,7 @@ use crate::core::plan::path::{Motion, PathCheck};
 use crate::core::plan::{Planner, SAME_TIME_FRACTION};
 use crate::core::spline::Spline;
 use nalgebra::Isometry3;
+use std::borrow::Cow;
 
 impl Planner<'_> {
     /// Corrects `iv` at `t_col`: the correction's record and the full pose
@@ -38,10 +39,10 @@ impl Planner<'_> {
         // it, so the same scene placed anywhere in the world is searched on
         // the same numbers (an unplaced figure's, bit for bit as they are).
         let to_figure = frames.base.inverse();
-        let local: Vec<Obstacle> = if frames.base == Isometry3::identity() {
-            self.scene.obstacles.clone()
+        let local: Cow<[Obstacle]> = if frames.base == Isometry3::identity() {
+            Cow::Borrowed(&self.scene.obstacles)
         } else {
-            self.scene.obstacles.iter().map(|o| o.placed(&to_figure)).collect()
+            Cow::Owned(self.scene.obstacles.iter().map(|o| o.placed(&to_figure)).collect())
         };
         let placement = self.placement.relative_to(&frames.base);
         let setup = candidates::Setup {
@@ -52,7 +53,6 @@ impl Planner<'_> {
             point: task.point,
             limb: task.extremity_limb,
             q_star: &q_star,
-            placement: Isometry3::identity(),
             velocity: to_figure.rotation * task.velocity,
             pairs: &arm_pairs,
             clearance: opts.clearance,

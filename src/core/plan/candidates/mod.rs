@@ -40,12 +40,12 @@ use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair, Target,
 };
 use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
-use crate::core::kinematics::{forward_placed, forward_subtree, Frames};
+use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::PathVerdict;
 use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::f64::consts::{PI, TAU};
@@ -192,8 +192,6 @@ pub struct Setup<'a> {
     pub limb: usize,
     /// Interpolated pose at TCol, degrees.
     pub q_star: &'a [f64],
-    /// The figure's placement in the world at TCol.
-    pub placement: Isometry3<f64>,
     /// World velocity of the task extremity at TCol, m/s.
     pub velocity: Vector3<f64>,
     /// Pairs that involve this arm (obstacles and, optionally, the body).
@@ -331,7 +329,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
         path: &'p mut dyn FnMut(&[f64], bool) -> PathVerdict,
     ) -> Self {
         let sk = setup.sk;
-        let frames = forward_placed(sk, setup.q_star, setup.placement);
+        let frames = forward(sk, setup.q_star);
         let mut base_caps = Vec::with_capacity(sk.limbs.len());
         capsules_into(sk, &frames, &mut base_caps);
         let target = setup.target(&base_caps);
