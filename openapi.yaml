@@ -67,6 +67,13 @@ info:
     grace's remainder as their deadline, and a request that cannot start
     or finish in time is a 503 `shutting-down`.
 
+    **Connections.** A kept-alive connection waiting for its next request
+    stays open for `--keep-alive-timeout-ms` (120 s by default) without a
+    byte, which HTTP/1.1 answers state as `Keep-Alive: timeout=<seconds>`;
+    a client pool should drop idle connections before that. A request head
+    must arrive in full within `--header-timeout-ms` (10 s) of its first
+    byte, or the connection is closed without an answer.
+
     **Authentication** is off by default. With `--api-token`, every `/v1/*`
     route needs `Authorization: Bearer <token>`; `/healthz`, `/readyz`,
     `/metrics` and `/openapi.yaml` stay open.

@@ -125,8 +125,11 @@ pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Futur
         auth = settings.api_token.is_some(),
         "listening"
     );
-    let limits =
-        server::ConnectionLimits { header_timeout: settings.header_timeout(), idle_timeout: settings.idle_timeout() };
+    let limits = server::ConnectionLimits {
+        header_timeout: settings.header_timeout(),
+        idle_timeout: settings.idle_timeout(),
+        keep_alive_timeout: settings.keep_alive_timeout(),
+    };
     let mut grpc = grpc::Grpc::new(&state, &settings).await;
     // Browsers call gRPC-Web across origins too: the same CORS answers.
     let grpc_router = match app::cors(&settings.cors_origins) {

@@ -2,31 +2,48 @@
 //! shutdown.
 //!
 //! axum's own `serve` has no header-read or idle timeouts, so connections
-//! are served here with hyper directly (as mini-redis serves its own):
+//! are served here with hyper directly (as mini-redis serves its own). Each
+//! connection is in one of three states, each with its own timeout, all
+//! kept by the connection's own timer ([`Activity::deadline`]):
 //!
-//! - **header timeout** (hyper): a request head must arrive in full within
-//!   `--header-timeout-ms` of the connection being ready for it, which
-//!   closes slowloris connections and idle keep-alive ones alike;
-//! - **body timeout** (the JSON body extractor): 408 when a body trickles;
-//! - **idle timeout** (here): a connection that moves no byte for
+//! - **waiting for a request** (accepted, or the previous answer sent):
+//!   closed after `--keep-alive-timeout-ms` without a byte, so client pools
+//!   can reuse an idle connection far longer than the header timeout; HTTP/1.1
+//!   answers say so in `Keep-Alive: timeout=…`. A connection that never sent a
+//!   byte is closed at `--header-timeout-ms` instead (a connect flood holds
+//!   nothing);
+//! - **reading a request head** (its first byte arrived): the head must be
+//!   complete within `--header-timeout-ms` of that byte, which closes
+//!   slowloris connections however slowly they trickle. hyper's own header
+//!   timeout is off: it runs from the moment hyper is ready for a head, so
+//!   it would close idle kept-alive connections too;
+//! - **answering**: the body timeout (the JSON body extractor) answers 408
+//!   when a body trickles; a connection that moves no byte for
 //!   `--idle-timeout-ms` while none of its requests is being computed is
-//!   closed, e.g. a client that stopped reading a large answer. A
-//!   streamed batch answer counts as computing while its items do
+//!   closed, e.g. a client that stopped reading a large answer. A streamed
+//!   batch answer counts as computing while its items do
 //!   ([`ConnectionActivity`]), not while it only waits for the client.
 //!
 //! Each connection speaks HTTP/1.1 or HTTP/2 (h2c with prior knowledge,
 //! as gRPC clients do), told apart by the first bytes; a request whose
 //! `content-type` is `application/grpc…` goes to the gRPC router, every
-//! other one to the JSON router. An HTTP/2 connection has no head to time
-//! out: one that sends no byte within `--header-timeout-ms` of being
-//! accepted is closed like a silent HTTP/1.1 one, and a gRPC answer counts
-//! as in flight until its last byte (an open `PlanStream` is not idle).
+//! other one to the JSON router. HTTP/2 has no head to time out: its frames
+//! between requests (pings, settings) keep an idle connection open like a
+//! request would, up to the keep-alive timeout after the last one; a gRPC
+//! answer counts as in flight until its last byte (an open `PlanStream` is
+//! not idle).
+//!
+//! HTTP/1.1 pipelining is served but not timed apart: a head that arrives
+//! while the previous answer is still being written is bounded by the idle
+//! and keep-alive timeouts, not by the header timeout.
 //!
 //! On shutdown the listener is dropped (no new connections), every
 //! connection is asked to finish its in-flight request and close, and the
 //! loop waits for them up to the grace period.
 
 use axum::body::Body;
+use axum::http::header::CONNECTION;
+use axum::http::{HeaderMap, HeaderName, HeaderValue, Version};
 use axum::Router;
 use hyper::body::Incoming;
 use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
@@ -41,7 +58,7 @@ use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{mpsc, watch, Notify};
 use tower::ServiceExt;
 use tracing::{debug, info, warn};
 
@@ -52,6 +69,19 @@ pub struct ConnectionLimits {
     pub header_timeout: Duration,
     /// See `--idle-timeout-ms`.
     pub idle_timeout: Duration,
+    /// See `--keep-alive-timeout-ms`.
+    pub keep_alive_timeout: Duration,
+}
+
+impl ConnectionLimits {
+    /// The `Keep-Alive` header of HTTP/1.1 answers: the keep-alive timeout
+    /// in whole seconds, rounded down so that a client that honours it
+    /// gives up on the connection no later than the service does.
+    fn keep_alive_header(&self) -> HeaderValue {
+        let secs = self.keep_alive_timeout.as_secs();
+        // Digits and ASCII only: always a valid header value.
+        HeaderValue::from_str(&format!("timeout={secs}")).expect("ASCII digits make a header value")
+    }
 }
 
 /// The routers requests are handed to.
@@ -121,37 +151,44 @@ async fn connection(
     let activity = Arc::new(Activity::new());
     let io = TokioIo::new(Tracked::new(stream, activity.clone()));
     let in_flight = activity.clone();
+    let keep_alive = limits.keep_alive_header();
     let service = hyper::service::service_fn(move |mut req: hyper::Request<Incoming>| {
+        let open = Open::begin(&in_flight);
         let busy = Busy::begin(&in_flight);
         req.extensions_mut().insert(ConnectionActivity(in_flight.clone()));
         let grpc = routers.grpc.as_ref().filter(|_| crate::service::grpc::is_grpc(req.headers()));
         let streamed = grpc.is_some();
+        let advertise = req.version() == Version::HTTP_11 && !says_close(req.headers());
+        let keep_alive = keep_alive.clone();
         let answer = grpc.unwrap_or(&routers.http).clone().oneshot(req.map(Body::new));
         async move {
-            let res = answer.await;
-            if streamed {
-                // A gRPC answer may stream for long (PlanStream): in flight until its body ends.
-                return res.map(|r| r.map(|body| Body::new(InFlightBody { body, _busy: busy })));
+            let mut res = answer.await;
+            if let Ok(r) = res.as_mut() {
+                if advertise && !says_close(r.headers()) {
+                    r.headers_mut().insert(KEEP_ALIVE, keep_alive);
+                }
             }
-            drop(busy);
-            res
+            // A gRPC answer may stream for long (PlanStream): computing
+            // until its body ends. Any other answer computed once its head
+            // is ready; writing it is bounded by the idle timeout.
+            let busy = if streamed { Some(busy) } else { None };
+            res.map(|r| r.map(|body| Body::new(Answer { body, _open: open, _busy: busy })))
         }
     });
     let mut builder = auto::Builder::new(TokioExecutor::new());
-    builder.http1().timer(TokioTimer::new()).header_read_timeout(limits.header_timeout).keep_alive(true);
+    // hyper's header timeout is off (None): it would run from the previous
+    // answer on, closing idle kept-alive connections; ours runs from the
+    // head's first byte (see the module's documentation).
+    builder.http1().timer(TokioTimer::new()).header_read_timeout(None).keep_alive(true);
     builder.http2().timer(TokioTimer::new());
     let conn = builder.serve_connection(io, service);
     tokio::pin!(conn);
-    // hyper's header timeout starts once the protocol is known, i.e. after
-    // the first bytes: a connection that sends none is closed here.
-    let first_byte = tokio::time::sleep(limits.header_timeout);
-    tokio::pin!(first_byte);
-    let mut awaiting_first_byte = true;
-
-    let mut tick = tokio::time::interval((limits.idle_timeout / 4).max(Duration::from_millis(10)));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut closing = false;
     loop {
+        // Created before the deadline is read, so that no change between
+        // the two is missed (a stored permit wakes it at once).
+        let moved = activity.changed.notified();
+        let deadline = activity.deadline(&limits);
         tokio::select! {
             res = conn.as_mut() => {
                 if let Err(e) = res {
@@ -166,25 +203,45 @@ async fn connection(
                     conn.as_mut().graceful_shutdown();
                 }
             }
-            () = &mut first_byte, if awaiting_first_byte => {
-                if !activity.has_read() {
-                    debug!(%peer, "no request within the header timeout: closing the connection");
-                    return;
-                }
-                awaiting_first_byte = false;
-            }
-            _ = tick.tick() => {
-                if activity.idle() >= limits.idle_timeout {
-                    debug!(%peer, "idle timeout: closing the connection");
-                    return;
+            // A deadline may have come sooner (a head began, an answer was
+            // sent, a computation ended): read it again.
+            () = moved => {}
+            () = until(deadline.map(|(at, _)| at)) => {
+                // Bytes that moved meanwhile put the deadline later: only a
+                // deadline still passed closes the connection.
+                if let Some((at, timeout)) = activity.deadline(&limits) {
+                    if at <= Instant::now() {
+                        debug!(%peer, timeout, "connection timed out: closing it");
+                        return;
+                    }
                 }
             }
         }
     }
 }
 
-/// When a connection last moved a byte, and how many of its requests are
-/// being computed.
+/// `Keep-Alive` (RFC 2068 §19.7.1.1), which the `http` crate has no constant for.
+const KEEP_ALIVE: HeaderName = HeaderName::from_static("keep-alive");
+
+/// Resolves at `at`; never without one.
+async fn until(at: Option<Instant>) {
+    match at {
+        Some(at) => tokio::time::sleep_until(at.into()).await,
+        None => std::future::pending().await,
+    }
+}
+
+/// Whether headers ask for the connection to close after this exchange.
+fn says_close(headers: &HeaderMap) -> bool {
+    headers
+        .get_all(CONNECTION)
+        .iter()
+        .any(|v| v.to_str().is_ok_and(|v| v.split(',').any(|token| token.trim().eq_ignore_ascii_case("close"))))
+}
+
+/// What a connection is doing, for its timeouts: when it last moved a
+/// byte, which of its requests are open or computing, whether a request
+/// head is being read.
 #[derive(Debug)]
 struct Activity {
     epoch: Instant,
@@ -192,9 +249,27 @@ struct Activity {
     last_ms: AtomicU64,
     /// Requests whose answer is being computed.
     in_flight: AtomicUsize,
+    /// Requests whose head was read and whose answer is not yet all handed
+    /// to the connection; none: the connection waits for a request.
+    open: AtomicUsize,
     /// Whether any byte arrived.
     read_any: AtomicBool,
+    /// Whether the last write found the socket full: the client is not
+    /// reading what was sent, whatever is left of it in hyper's buffers.
+    write_blocked: AtomicBool,
+    /// Milliseconds since `epoch` of the first byte of a request head not
+    /// yet complete, or [`NO_HEAD`].
+    head_since_ms: AtomicU64,
+    /// Whether the connection speaks HTTP/2: its bytes between requests are
+    /// frames, not the start of a head.
+    http2: AtomicBool,
+    /// Told whenever a deadline may have come sooner, so that the
+    /// connection's timer reads it again.
+    changed: Notify,
 }
+
+/// [`Activity::head_since_ms`] when no head is being read.
+const NO_HEAD: u64 = u64::MAX;
 
 impl Activity {
     fn new() -> Self {
@@ -202,26 +277,102 @@ impl Activity {
             epoch: Instant::now(),
             last_ms: AtomicU64::new(0),
             in_flight: AtomicUsize::new(0),
+            open: AtomicUsize::new(0),
             read_any: AtomicBool::new(false),
+            write_blocked: AtomicBool::new(false),
+            head_since_ms: AtomicU64::new(NO_HEAD),
+            http2: AtomicBool::new(false),
+            changed: Notify::new(),
         }
+    }
+
+    fn now_ms(&self) -> u64 {
+        self.epoch.elapsed().as_millis() as u64
     }
 
     fn touch(&self) {
-        let now = self.epoch.elapsed().as_millis() as u64;
-        self.last_ms.store(now, Ordering::Relaxed);
+        self.last_ms.store(self.now_ms(), Ordering::Relaxed);
     }
 
-    fn has_read(&self) -> bool {
-        self.read_any.load(Ordering::Relaxed)
-    }
-
-    /// How long the connection has been idle; zero while a request computes.
-    fn idle(&self) -> Duration {
-        if self.in_flight.load(Ordering::SeqCst) > 0 {
-            return Duration::ZERO;
+    /// A write went out (`true`), or found the socket full (`false`).
+    fn on_write(&self, sent: bool) {
+        if sent {
+            self.touch();
         }
-        let last = Duration::from_millis(self.last_ms.load(Ordering::Relaxed));
-        self.epoch.elapsed().saturating_sub(last)
+        // Blocked: the idle timeout may come sooner than the keep-alive one.
+        let was_blocked = self.write_blocked.swap(!sent, Ordering::Relaxed);
+        if !sent && !was_blocked {
+            self.changed.notify_one();
+        }
+    }
+
+    fn at(&self, ms: u64) -> Instant {
+        self.epoch + Duration::from_millis(ms)
+    }
+
+    /// Bytes arrived. On an HTTP/1 connection waiting for a request, they
+    /// are the first of a head: the header timeout starts.
+    fn on_read(&self) {
+        self.read_any.store(true, Ordering::Relaxed);
+        let now = self.now_ms();
+        self.last_ms.store(now, Ordering::Relaxed);
+        let waiting = self.open.load(Ordering::SeqCst) == 0 && !self.http2.load(Ordering::Relaxed);
+        if waiting && self.head_since_ms.compare_exchange(NO_HEAD, now, Ordering::SeqCst, Ordering::SeqCst).is_ok() {
+            self.changed.notify_one();
+        }
+    }
+
+    /// The connection's first bytes were HTTP/2's preface: no head to time.
+    fn is_http2(&self) {
+        self.http2.store(true, Ordering::Relaxed);
+        self.head_since_ms.store(NO_HEAD, Ordering::SeqCst);
+        self.changed.notify_one();
+    }
+
+    /// When the connection is to be closed if nothing moves meanwhile, and
+    /// which timeout that is; `None` while a request computes.
+    fn deadline(&self, limits: &ConnectionLimits) -> Option<(Instant, &'static str)> {
+        if !self.read_any.load(Ordering::Relaxed) {
+            return Some((self.epoch + limits.header_timeout, "header (no request)"));
+        }
+        let head = self.head_since_ms.load(Ordering::SeqCst);
+        let head = (head != NO_HEAD).then(|| (self.at(head) + limits.header_timeout, "header"));
+        if self.in_flight.load(Ordering::SeqCst) > 0 {
+            return head;
+        }
+        let last = self.at(self.last_ms.load(Ordering::Relaxed));
+        // An answer's last bytes may wait in hyper's buffers after its body
+        // ended: a full socket still means a client not reading it.
+        let waiting = self.open.load(Ordering::SeqCst) == 0 && !self.write_blocked.load(Ordering::Relaxed);
+        let idle = if waiting {
+            (last + limits.keep_alive_timeout, "keep-alive")
+        } else {
+            (last + limits.idle_timeout, "idle")
+        };
+        Some(head.map_or(idle, |head| if head.0 <= idle.0 { head } else { idle }))
+    }
+}
+
+/// A request whose head was read, until its answer is all handed to the
+/// connection: the connection is not waiting for a request meanwhile.
+#[derive(Debug)]
+struct Open(Arc<Activity>);
+
+impl Open {
+    fn begin(a: &Arc<Activity>) -> Self {
+        a.open.fetch_add(1, Ordering::SeqCst);
+        // The head is complete: the header timeout is over.
+        a.head_since_ms.store(NO_HEAD, Ordering::SeqCst);
+        a.changed.notify_one();
+        Self(a.clone())
+    }
+}
+
+impl Drop for Open {
+    fn drop(&mut self) {
+        self.0.touch();
+        self.0.open.fetch_sub(1, Ordering::SeqCst);
+        self.0.changed.notify_one();
     }
 }
 
@@ -240,6 +391,8 @@ impl Drop for Busy {
     fn drop(&mut self) {
         self.0.touch();
         self.0.in_flight.fetch_sub(1, Ordering::SeqCst);
+        // The idle timeout applies again.
+        self.0.changed.notify_one();
     }
 }
 
@@ -263,13 +416,15 @@ pub struct Computing {
     _busy: Busy,
 }
 
-/// A response body that keeps its request in flight until it is done.
-struct InFlightBody {
+/// An answer's body, which keeps its request open until it is all sent (or
+/// dropped), and a gRPC one also computing.
+struct Answer {
     body: Body,
-    _busy: Busy,
+    _open: Open,
+    _busy: Option<Busy>,
 }
 
-impl http_body::Body for InFlightBody {
+impl http_body::Body for Answer {
     type Data = axum::body::Bytes;
     type Error = axum::Error;
 
@@ -296,11 +451,39 @@ struct Tracked {
     activity: Arc<Activity>,
     /// A rewritten answer still to be written, and how much of it was.
     pending: Option<(Vec<u8>, usize)>,
+    /// The connection's first bytes, up to [`PREFACE_START`]'s length, to
+    /// tell HTTP/2 from HTTP/1.
+    first: Vec<u8>,
 }
+
+/// How HTTP/2's connection preface begins (`PRI * HTTP/2.0…`, RFC 9113
+/// §3.4); no HTTP/1 request of ours does.
+const PREFACE_START: &[u8] = b"PRI ";
 
 impl Tracked {
     fn new(inner: TcpStream, activity: Arc<Activity>) -> Self {
-        Self { inner, activity, pending: None }
+        Self { inner, activity, pending: None, first: Vec::with_capacity(PREFACE_START.len()) }
+    }
+
+    /// Records whether a write went out or found the socket full.
+    fn record_write(&self, res: &Poll<io::Result<usize>>) {
+        match res {
+            Poll::Ready(Ok(n)) if *n > 0 => self.activity.on_write(true),
+            Poll::Pending => self.activity.on_write(false),
+            Poll::Ready(_) => {}
+        }
+    }
+
+    /// Records bytes read.
+    fn on_read(&mut self, data: &[u8]) {
+        let missing = PREFACE_START.len() - self.first.len();
+        if missing > 0 {
+            self.first.extend_from_slice(&data[..missing.min(data.len())]);
+            if self.first == PREFACE_START {
+                self.activity.is_http2();
+            }
+        }
+        self.activity.on_read();
     }
 
     /// Writes what is left of a rewritten answer; ready once none is.
@@ -314,10 +497,13 @@ impl Tracked {
                 Poll::Ready(Ok(0)) => return Poll::Ready(Err(io::ErrorKind::WriteZero.into())),
                 Poll::Ready(Ok(n)) => {
                     *done += n;
-                    self.activity.touch();
+                    self.activity.on_write(true);
                 }
                 Poll::Ready(Err(e)) => return Poll::Ready(Err(e)),
-                Poll::Pending => return Poll::Pending,
+                Poll::Pending => {
+                    self.activity.on_write(false);
+                    return Poll::Pending;
+                }
             }
         }
         Poll::Ready(Ok(()))
@@ -337,8 +523,8 @@ impl AsyncRead for Tracked {
         let before = buf.filled().len();
         let res = Pin::new(&mut self.inner).poll_read(cx, buf);
         if matches!(res, Poll::Ready(Ok(()))) && buf.filled().len() > before {
-            self.activity.read_any.store(true, Ordering::Relaxed);
-            self.activity.touch();
+            let this = &mut *self;
+            this.on_read(&buf.filled()[before..]);
         }
         res
     }
@@ -352,9 +538,7 @@ impl AsyncWrite for Tracked {
             return Poll::Ready(Ok(used));
         }
         let res = Pin::new(&mut self.inner).poll_write(cx, data);
-        if matches!(res, Poll::Ready(Ok(n)) if n > 0) {
-            self.activity.touch();
-        }
+        self.record_write(&res);
         res
     }
 
@@ -371,9 +555,7 @@ impl AsyncWrite for Tracked {
             }
         }
         let res = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
-        if matches!(res, Poll::Ready(Ok(n)) if n > 0) {
-            self.activity.touch();
-        }
+        self.record_write(&res);
         res
     }
 

@@ -83,8 +83,8 @@ pub struct Settings {
     pub shutdown_grace_ms: u64,
 
     /// A request head must arrive in full within this many milliseconds of
-    /// the connection being ready for it (accepted, or the previous answer
-    /// sent); otherwise the connection is closed.
+    /// its first byte, and a new connection must send one within it;
+    /// otherwise the connection is closed.
     #[arg(long, env = "VIAPOINT_HEADER_TIMEOUT_MS", default_value_t = 10_000, value_parser = millis(1))]
     pub header_timeout_ms: u64,
 
@@ -92,11 +92,18 @@ pub struct Settings {
     #[arg(long, env = "VIAPOINT_BODY_TIMEOUT_MS", default_value_t = 30_000, value_parser = millis(1))]
     pub body_timeout_ms: u64,
 
-    /// A connection that moves no byte for this many milliseconds while none
-    /// of its requests is being computed is closed (idle keep-alive, or a
-    /// client that stopped reading its answer).
+    /// A connection that moves no byte for this many milliseconds while an
+    /// answer is being sent and none of its requests is being computed is
+    /// closed (a client that stopped reading its answer).
     #[arg(long, env = "VIAPOINT_IDLE_TIMEOUT_MS", default_value_t = 60_000, value_parser = millis(1))]
     pub idle_timeout_ms: u64,
+
+    /// A kept-alive connection waiting for its next request is closed after
+    /// this many milliseconds without a byte; HTTP/1.1 answers tell clients
+    /// in `Keep-Alive: timeout=…` (seconds). The default is above the idle
+    /// time of common client pools (60–90 s), so that they close first.
+    #[arg(long, env = "VIAPOINT_KEEP_ALIVE_TIMEOUT_MS", default_value_t = 120_000, value_parser = millis(1))]
+    pub keep_alive_timeout_ms: u64,
 
     /// Size limits of requests (the core's `Limits`).
     #[command(flatten)]
@@ -233,6 +240,11 @@ impl Settings {
     /// See `--idle-timeout-ms`.
     pub fn idle_timeout(&self) -> Duration {
         Duration::from_millis(self.idle_timeout_ms)
+    }
+
+    /// See `--keep-alive-timeout-ms`.
+    pub fn keep_alive_timeout(&self) -> Duration {
+        Duration::from_millis(self.keep_alive_timeout_ms)
     }
 }
 

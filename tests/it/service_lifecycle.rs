@@ -3,7 +3,8 @@
 //! after finishing the plan in flight; readiness fails first while the
 //! listener still serves; every admitted request is answered before the
 //! grace period ends, whatever its length; slow clients cannot hold a
-//! connection; long plans are not mistaken for idleness.
+//! connection, while kept-alive ones waiting for their next request stay
+//! open past the header timeout; long plans are not mistaken for idleness.
 //!
 //! A plan in flight is one held on its worker by the delay test hook
 //! (`--test-hooks`): it computes for as long as the test needs, whatever
@@ -12,8 +13,8 @@
 use crate::support;
 
 use crate::support::{
-    raw_exchange, reference, scene, until_busy, until_queued, until_refused, zero_elapsed, ServiceClient, TestServer,
-    DELAY_HEADER, HOLD,
+    raw_exchange, read_answer, reference, scene, until_busy, until_queued, until_refused, zero_elapsed, ServiceClient,
+    TestServer, DELAY_HEADER, HOLD,
 };
 use serde_json::Value;
 use std::io::BufRead;
@@ -132,17 +133,110 @@ async fn a_slow_request_head_is_cut_off() {
     s.shutdown().await;
 }
 
+/// Writes a plan of `body` on a kept-alive connection and reads its answer.
+async fn plan_on(stream: &mut TcpStream, body: &[u8]) -> (String, String) {
+    let mut request = format!(
+        "POST /v1/plan HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n",
+        body.len()
+    )
+    .into_bytes();
+    request.extend_from_slice(body);
+    stream.write_all(&request).await.unwrap();
+    let (head, body) = read_answer(stream).await;
+    (head, String::from_utf8(body).unwrap())
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_idle_connection_is_closed() {
-    let s = TestServer::start(&["--idle-timeout-ms", "300", "--header-timeout-ms", "60000"]).await;
+async fn a_kept_alive_connection_serves_again_after_15_s_of_quiet() {
+    // Issue 21's case with the default settings: 15 s is past the header
+    // timeout (10 s), which used to close the waiting connection, so that
+    // the second POST found it broken. Client pools keep idle connections
+    // 60–90 s; the keep-alive timeout (120 s) outlasts them and says so.
+    let s = TestServer::start(&[]).await;
+    let req = scene(30);
+    let body = serde_json::to_vec(&req).unwrap();
+    let expected = reference(&req);
+    let mut stream = TcpStream::connect(s.addr).await.unwrap();
+    let (head, first) = plan_on(&mut stream, &body).await;
+    assert!(head.starts_with("http/1.1 200"), "{head}");
+    assert!(head.contains("\r\nkeep-alive: timeout=120\r\n"), "{head}");
+    tokio::time::sleep(Duration::from_secs(15)).await;
+    let (head, again) = plan_on(&mut stream, &body).await;
+    assert!(head.starts_with("http/1.1 200"), "{head}");
+    assert!(zero_elapsed(&first) == expected && zero_elapsed(&again) == expected, "both answers are the CLI's");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_kept_alive_connection_outlasts_the_header_and_idle_timeouts() {
+    // The long quiet of a pooled connection (issue 21: 60 s, past the
+    // default idle timeout too), scaled down: header and idle timeouts of
+    // 2 s, 5 s of quiet. Neither applies while the connection waits for
+    // its next request; only the keep-alive timeout (default 120 s) does.
+    let s = TestServer::start(&["--header-timeout-ms", "2000", "--idle-timeout-ms", "2000"]).await;
+    let mut stream = TcpStream::connect(s.addr).await.unwrap();
+    for round in 0..2 {
+        stream
+            .write_all(b"POST /v1/mobility HTTP/1.1\r\nhost: test\r\ncontent-type: application/json\r\n")
+            .await
+            .unwrap();
+        let body = serde_json::to_vec(&support::mobility_request()).unwrap();
+        stream.write_all(format!("content-length: {}\r\n\r\n", body.len()).as_bytes()).await.unwrap();
+        stream.write_all(&body).await.unwrap();
+        let (head, answer) = read_answer(&mut stream).await;
+        assert!(head.starts_with("http/1.1 200"), "round {round}: {head}");
+        assert!(serde_json::from_slice::<Value>(&answer).unwrap()["mobility"].is_array(), "round {round}");
+        if round == 0 {
+            tokio::time::sleep(Duration::from_secs(5)).await;
+        }
+    }
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_request_line_that_stalls_is_closed_at_the_header_timeout() {
+    let s = TestServer::start(&["--header-timeout-ms", "2000"]).await;
+    // On a kept-alive connection quiet for longer than the header timeout:
+    // only a timer started by the head's first bytes closes it on time.
     let mut stream = TcpStream::connect(s.addr).await.unwrap();
     stream.write_all(b"GET /healthz HTTP/1.1\r\nhost: test\r\n\r\n").await.unwrap();
-    let mut buf = vec![0u8; 4096];
-    let n = stream.read(&mut buf).await.unwrap();
-    assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 200"));
-    // Kept alive, then idle: closed by the idle timeout, long before the header timeout.
-    let after = closed_within(&mut stream, Duration::from_secs(5)).await;
-    assert!(after >= Duration::from_millis(200), "closed after {after:?}");
+    let (head, _) = read_answer(&mut stream).await;
+    assert!(head.starts_with("http/1.1 200"), "{head}");
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    stream.write_all(b"POST /v1/pl").await.unwrap();
+    let after = closed_within(&mut stream, Duration::from_secs(10)).await;
+    assert!(after >= Duration::from_millis(1900), "closed {after:?} after the first bytes");
+    // On a new connection too.
+    let mut fresh = TcpStream::connect(s.addr).await.unwrap();
+    fresh.write_all(b"POST /v1/pl").await.unwrap();
+    let after = closed_within(&mut fresh, Duration::from_secs(10)).await;
+    assert!(after >= Duration::from_millis(1900), "closed {after:?} after the first bytes");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_kept_alive_connection_is_closed_at_the_keep_alive_timeout() {
+    let s = TestServer::start(&[
+        "--keep-alive-timeout-ms",
+        "1500",
+        "--idle-timeout-ms",
+        "60000",
+        "--header-timeout-ms",
+        "60000",
+    ])
+    .await;
+    let mut stream = TcpStream::connect(s.addr).await.unwrap();
+    stream.write_all(b"GET /healthz HTTP/1.1\r\nhost: test\r\n\r\n").await.unwrap();
+    let (head, _) = read_answer(&mut stream).await;
+    assert!(head.starts_with("http/1.1 200"), "{head}");
+    // Whole seconds, rounded down: a client that honours it leaves first.
+    assert!(head.contains("\r\nkeep-alive: timeout=1\r\n"), "{head}");
+    // Kept alive, then quiet: closed by the keep-alive timeout, long before the others.
+    let after = closed_within(&mut stream, Duration::from_secs(10)).await;
+    assert!(after >= Duration::from_millis(1400), "closed after {after:?}");
+    // An exchange that closes says nothing of keeping alive.
+    let text = raw_exchange(s.addr, b"GET /healthz HTTP/1.1\r\nhost: test\r\nconnection: close\r\n\r\n").await;
+    assert!(text.starts_with("HTTP/1.1 200") && !text.to_lowercase().contains("keep-alive:"), "{text}");
     s.shutdown().await;
 }
 

@@ -9,8 +9,8 @@
 //! - [`server`]: the real service on port 0 with a client and its request
 //!   helpers (a plan held on its worker by the delay test hook, for as long
 //!   as a test needs a worker busy), waiting for a busy worker, a queued
-//!   job or a closed listener, a raw socket exchange, and the check of a
-//!   problem answer;
+//!   job or a closed listener, a raw socket exchange, one answer read off a
+//!   kept-alive raw connection, and the check of a problem answer;
 //! - [`gltf`]: a reader of binary glTF written from the specification.
 
 pub mod gltf;
@@ -20,8 +20,8 @@ pub mod server;
 // Re-exported so suites name them `support::X`.
 pub use scenes::{cylinder_scene, engine_scene, mobility_request, placed_scene, scene};
 pub use server::{
-    expect_problem, raw_exchange, until_busy, until_queued, until_refused, ServiceClient, TestServer, DELAY_HEADER,
-    HOLD,
+    expect_problem, raw_exchange, read_answer, until_busy, until_queued, until_refused, ServiceClient, TestServer,
+    DELAY_HEADER, HOLD,
 };
 
 use serde_json::Value;

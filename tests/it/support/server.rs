@@ -200,3 +200,61 @@ pub async fn raw_exchange(addr: SocketAddr, request: &[u8]) -> String {
     let _ = tokio::time::timeout(Duration::from_secs(30), stream.read_to_end(&mut out)).await;
     String::from_utf8_lossy(&out).into_owned()
 }
+
+/// Reads one HTTP/1.1 answer from `stream`, leaving the connection open
+/// for the next request: its head (status line and headers, lower-cased)
+/// and its body (by `content-length`, or chunked). Panics if the peer
+/// closes first or nothing completes within 60 s.
+pub async fn read_answer(stream: &mut tokio::net::TcpStream) -> (String, Vec<u8>) {
+    let read = async {
+        let mut buf = Vec::new();
+        let head_end = loop {
+            if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+                break i + 4;
+            }
+            read_more(stream, &mut buf).await;
+        };
+        let head = String::from_utf8_lossy(&buf[..head_end]).to_lowercase();
+        let mut rest = buf.split_off(head_end);
+        let length = head.lines().find_map(|l| l.strip_prefix("content-length:")).map(|v| v.trim().parse().unwrap());
+        if let Some(length) = length {
+            while rest.len() < length {
+                read_more(stream, &mut rest).await;
+            }
+            rest.truncate(length);
+            return (head, rest);
+        }
+        assert!(head.contains("transfer-encoding: chunked"), "neither a length nor chunks: {head}");
+        let mut body = Vec::new();
+        loop {
+            // A chunk: its size in hex, CRLF, its bytes, CRLF; the last one is empty.
+            let line_end = loop {
+                if let Some(i) = rest.windows(2).position(|w| w == b"\r\n") {
+                    break i;
+                }
+                read_more(stream, &mut rest).await;
+            };
+            let size_line = String::from_utf8_lossy(&rest[..line_end]).into_owned();
+            let size = usize::from_str_radix(size_line.split(';').next().unwrap().trim(), 16).expect("a chunk size");
+            let end = line_end + 2 + size + 2;
+            while rest.len() < end {
+                read_more(stream, &mut rest).await;
+            }
+            body.extend_from_slice(&rest[line_end + 2..line_end + 2 + size]);
+            rest.drain(..end);
+            if size == 0 {
+                return (head, body);
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(60), read).await.expect("an answer within 60 s")
+}
+
+/// Appends what the next read gives; panics if the peer closed.
+async fn read_more(stream: &mut tokio::net::TcpStream, buf: &mut Vec<u8>) {
+    use tokio::io::AsyncReadExt;
+    let mut chunk = [0u8; 16 * 1024];
+    let n = stream.read(&mut chunk).await.expect("read");
+    assert!(n > 0, "the connection closed before the answer was complete");
+    buf.extend_from_slice(&chunk[..n]);
+}
