@@ -220,7 +220,9 @@ paths:
             application/x-bvh:
               schema:
                 description: >-
-                  BVH text: HIERARCHY from the skeleton (offsets in metres),
+                  BVH text: HIERARCHY from the skeleton (offsets in metres;
+                  three rotation channels on every joint, the DOFs' first,
+                  the others 0; the root three position channels more),
                   MOTION of the corrected animation at `rate_hz` (angles in
                   degrees).
                 type: string

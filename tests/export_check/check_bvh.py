@@ -9,6 +9,9 @@ whose `options.frames` puts its samples on the BVH's frames (one every
 poses the BVH must hold. The reader's view of the file must then be the
 skeleton (names, nesting, offsets) and, frame by frame, channel by channel,
 the answer's angles to 1e-6 degrees, with the sign of each DOF's axis.
+Every joint has three rotation channels, as Blender and MotionBuilder
+require: its DOFs' axes in declared order, then the axes it has no DOF
+about, in X, Y, Z order, always 0.
 """
 
 import json
@@ -98,8 +101,15 @@ def check(skeleton, rate, plan_path, bvh_path):
                 value = clip.frame_joint_channel(f, name, axis + "rotation")
                 worst = max(worst, abs(value - sign * angle))
             rotations = [c for c in channels if c.endswith("rotation")]
-            if len(rotations) != len(dofs) and name != root:
-                errors.append(f"{name}: channels {channels} for {len(dofs)} DOFs")
+            if name != root:
+                axes = [AXES[tuple(d["axis"])][0] for d in dofs]
+                want = axes + [a for a in "XYZ" if a not in axes]
+                if rotations != [a + "rotation" for a in want]:
+                    errors.append(f"{name}: channels {channels}, not {want} for its DOFs {axes}")
+                for pad in want[len(axes):]:
+                    value = clip.frame_joint_channel(f, name, pad + "rotation")
+                    if value != 0.0:
+                        errors.append(f"frame {f}: {name}'s {pad}rotation, no DOF of it, is {value}")
     if worst > TOLERANCE_DEG:
         errors.append(f"largest angle difference {worst}° exceeds {TOLERANCE_DEG}°")
     print(f"{bvh_path}: {len(names)} joints, {clip.nframes} frames at {1 / clip.frame_time:.6g} Hz, "

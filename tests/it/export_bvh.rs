@@ -3,8 +3,9 @@
 //! coordinate axis of the joint's frame, after the joint's OFFSET; the root
 //! placed by its position channels): joint positions composed from the
 //! file match the core's forward kinematics of the plan's spline at every
-//! frame, for the built-in figure (one channel per DOF) and for a figure
-//! with oblique axes and joints without DOFs (Euler channels).
+//! frame, for the built-in figure (one channel per DOF, padded to three
+//! with zero channels) and for a figure with oblique axes and joints
+//! without DOFs (Euler channels).
 
 use crate::support;
 use crate::support::{pose_vector, spline_of};
@@ -136,6 +137,43 @@ fn the_built_in_figure_reads_back_to_its_forward_kinematics() {
         assert_eq!(parsed.frames.len(), t.len(), "{name}: 1 s at {rate} Hz");
         let e = worst_error(&parsed, &sk, &spline, &t);
         assert!(e < 1e-9, "{name}: joints {e} m from forward kinematics");
+    }
+}
+
+#[test]
+fn every_joint_has_three_rotation_channels_as_blender_requires() {
+    // Blender's importer refuses joints of 1 or 2 channels (issue 22): the
+    // elbows and wrists (2 DOFs) and knees and ankles (1) are padded with
+    // zero channels about their other axes, in X, Y, Z order.
+    let sk = builtin("adult-50th").unwrap();
+    let (bytes, _) = Engine::default()
+        .export_bytes(support::example("cy_right").as_bytes(), ExportFormat::Bvh, Some(30.0), "")
+        .unwrap();
+    let parsed = parse(std::str::from_utf8(&bytes).unwrap());
+    let rotations = |channels: &[String]| channels.iter().filter(|c| c.ends_with("rotation")).count();
+    for (name, _, _, channels) in &parsed.joints {
+        assert_eq!(rotations(channels), 3, "{name}: {channels:?}");
+    }
+    assert_eq!(parsed.joints[0].3.len(), 6, "the root: positions and rotations");
+    let channels_of = |name: &str| &parsed.joints.iter().find(|j| j.0 == name).unwrap().3;
+    // The right elbow: flexion about −X, pronation about +Y, then Z.
+    assert_eq!(channels_of("r_elbow"), &["Xrotation", "Yrotation", "Zrotation"]);
+    // The right wrist: flexion about +Z, deviation about −X, then Y.
+    assert_eq!(channels_of("r_wrist"), &["Zrotation", "Xrotation", "Yrotation"]);
+    assert_eq!(channels_of("r_knee"), &["Xrotation", "Yrotation", "Zrotation"]);
+    let knee = sk.joint_index("r_knee").unwrap();
+    let bvh::Channels::Dofs(dofs) = bvh::channels(&sk, knee, false) else { panic!("the knee's axis is X") };
+    assert_eq!(bvh::padding(&dofs).collect::<Vec<_>>(), [1, 2]);
+    // The padding is zero in every frame; the DOF channels are the answer's
+    // angles (the forward kinematics check above holds them to 1e-9 m).
+    let mut at = 0;
+    for (name, _, _, channels) in &parsed.joints {
+        let j = sk.joint_index(name).unwrap();
+        let own = if sk.joints[j].parent.is_none() { channels.len() } else { sk.joints[j].dofs.len() };
+        for frame in &parsed.frames {
+            assert!(frame[at + own..at + channels.len()].iter().all(|&v| v == 0.0), "{name}: {frame:?}");
+        }
+        at += channels.len();
     }
 }
 

@@ -13,6 +13,12 @@
 //!   order, valued `±q` (the sign of its axis): the angles of the JSON
 //!   answer, exactly. Any other joint (an oblique axis, or no DOFs) gets
 //!   `Zrotation Xrotation Yrotation`, the Euler angles of its rotation.
+//! - **Three rotation channels on every joint.** Blender's importer (and
+//!   MotionBuilder's) accepts joints of 0, 3 or 6 channels only, so a joint
+//!   of one or two DOFs is padded with a channel about each axis it has no
+//!   DOF about, in X, Y, Z order after its own, always 0: a zero turn is
+//!   the identity wherever it stands in the product, so the rotation is
+//!   unchanged and the DOF channels still hold the answer's angles.
 //! - **The root** has `Xposition Yposition Zposition` too, holding its world
 //!   position (the rest offset while the figure stands still), with
 //!   `OFFSET 0 0 0`, as CMU-style files do, so importers that add the
@@ -26,7 +32,8 @@ use std::fmt::Write;
 /// How a joint's rotation is written.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Channels {
-    /// One channel per DOF: `(axis 0/1/2 for X/Y/Z, sign)`.
+    /// One channel per DOF: `(axis 0/1/2 for X/Y/Z, sign)`, then a zero
+    /// channel about each other axis ([`padding`]).
     Dofs(Vec<(usize, f64)>),
     /// `Zrotation Xrotation Yrotation` of the joint's whole rotation.
     Zxy,
@@ -52,6 +59,12 @@ pub fn channels(sk: &Skeleton, j: usize, placed: bool) -> Channels {
 }
 
 const AXIS: [&str; 3] = ["X", "Y", "Z"];
+
+/// The axes a joint of `dofs` channels has no DOF about, in X, Y, Z order:
+/// its zero channels, which make its rotation channels three.
+pub fn padding(dofs: &[(usize, f64)]) -> impl Iterator<Item = usize> + '_ {
+    (0..3).filter(|k| !dofs.iter().any(|&(c, _)| c == *k))
+}
 
 /// Euler angles (degrees) `[z, x, y]` with `R = Rz(z)·Rx(x)·Ry(y)`.
 pub fn zxy_degrees(r: &UnitQuaternion<f64>) -> [f64; 3] {
@@ -105,7 +118,8 @@ pub fn write_bvh(sk: &Skeleton, clip: &Clip, rate_hz: f64) -> String {
             }
             match &chans[j] {
                 Channels::Dofs(c) => {
-                    line.extend(c.iter().enumerate().map(|(k, &(_, sign))| sign * pose[joint.first_dof + k]))
+                    line.extend(c.iter().enumerate().map(|(k, &(_, sign))| sign * pose[joint.first_dof + k]));
+                    line.extend(padding(c).map(|_| 0.0));
                 }
                 Channels::Zxy => {
                     let mut r = super::gltf::local_rotation(sk, j, pose);
@@ -145,7 +159,10 @@ fn hierarchy(sk: &Skeleton, j: usize, depth: usize, chans: &[Channels], children
         names.extend(["Xposition", "Yposition", "Zposition"].map(String::from));
     }
     match &chans[j] {
-        Channels::Dofs(c) => names.extend(c.iter().map(|&(k, _)| format!("{}rotation", AXIS[k]))),
+        Channels::Dofs(c) => {
+            let axes = c.iter().map(|&(k, _)| k).chain(padding(c));
+            names.extend(axes.map(|k| format!("{}rotation", AXIS[k])));
+        }
         Channels::Zxy => names.extend(["Zrotation", "Xrotation", "Yrotation"].map(String::from)),
     }
     let _ = writeln!(s, "{pad}\tCHANNELS {} {}", names.len(), names.join(" "));
