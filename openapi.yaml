@@ -67,6 +67,11 @@ info:
     grace's remainder as their deadline, and a request that cannot start
     or finish in time is a 503 `shutting-down`.
 
+    **Compression.** JSON answers of 1 KiB or more are gzip-encoded
+    (`Content-Encoding: gzip`) when `Accept-Encoding` accepts gzip; not the
+    streamed batch answer, glTF or BVH files. Limits count the answer
+    before compression.
+
     **Connections.** A kept-alive connection waiting for its next request
     stays open for `--keep-alive-timeout-ms` (120 s by default) without a
     byte, which HTTP/1.1 answers state as `Keep-Alive: timeout=<seconds>`;

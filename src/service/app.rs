@@ -4,8 +4,9 @@
 //! [`ROUTES`] is the single list of what the service serves; [`app`] builds
 //! the router from it and the OpenAPI test checks it against
 //! `openapi.yaml`, so the two cannot drift apart. Layers, from the outside
-//! in: request id, span, log line and metrics ([`observe`]); CORS (when
-//! origins are configured; it answers preflights itself); panic catching;
+//! in: request id, span, log line and metrics ([`observe`]); gzip of JSON
+//! answers ([`compress`](crate::service::compress)); CORS (when origins are
+//! configured; it answers preflights itself); panic catching;
 //! the body-size cap; and, on authenticated routes only, the token check.
 
 use crate::api::Engine;
@@ -167,7 +168,11 @@ pub fn app(state: AppState, cors_origins: &[String]) -> Router {
     if let Some(cors) = cors(cors_origins) {
         router = router.layer(cors);
     }
-    router.layer(axum::middleware::from_fn_with_state(state.clone(), observe)).with_state(state)
+    // Inside observe, so that it still sees a streamed answer's mark.
+    router
+        .layer(crate::service::compress::layer())
+        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
+        .with_state(state)
 }
 
 fn endpoint(route: &Route) -> MethodRouter<AppState> {

@@ -22,6 +22,7 @@ mod oracle;
 mod paper;
 mod pipeline;
 mod placement;
+mod service_compression;
 mod service_contract_exact;
 mod service_endpoints;
 mod service_equivalence;
