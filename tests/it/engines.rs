@@ -632,7 +632,10 @@ async fn the_engine_scene_answers_in_unreal_terms() {
     );
     assert_eq!(answer["keyframes"][0]["pose"]["r_elbow"], json!([0.0, 0.0]), "echoed clamped");
     // Frames carry Unreal roots (centimetres, Z up): the last is the last keyframe's.
-    let frames = answer["frames"].as_array().unwrap();
+    // The rate's 31 frames, and any extra frame playback checking inserted
+    // between two of them (marked `extra`).
+    let frames: Vec<&Value> =
+        answer["frames"].as_array().unwrap().iter().filter(|f| f.get("extra").is_none()).collect();
     assert_eq!(frames.len(), 31);
     let last = &frames[30]["root"];
     assert_eq!(arr3(&last["position"]), [2.0, -5.0, 0.0]);

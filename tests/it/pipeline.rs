@@ -193,12 +193,13 @@ fn a_divergence_limit_the_grid_misses_sends_the_search_on_until_it_is_met() {
     let (_, loose_count, loose_theta) = plan_with_limit(&mut req, 20.0);
     assert!(loose_theta > limit, "the grid's first acceptable posture at 20° is {loose_theta}°");
     assert!(loose_count < count);
-    // A limit just above the optimum ends at the optimum itself: a posture
-    // under it whose full path check fails is passed over (and says so),
-    // and the search walks on as it does without a limit.
-    let (tight, _, theta) = plan_with_limit(&mut req, 2.0);
-    assert_eq!(theta, optimum);
-    assert_eq!(tight["keyframes"], free["keyframes"]);
+    // A limit just above the optimum ends on the way to it: postures under
+    // it whose path fails are passed over (and say so, checked in
+    // `plan_with_limit`), and the search walks on as it does without a limit
+    // until the first that clears, no later than the optimum itself.
+    let (_, tight_count, theta) = plan_with_limit(&mut req, 2.0);
+    assert!(theta >= optimum && theta <= 2.0, "{theta}° between the optimum {optimum}° and the limit");
+    assert!(tight_count >= count && tight_count <= free_count, "{tight_count} of {free_count}, after {count}");
 }
 
 #[test]

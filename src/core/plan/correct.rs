@@ -73,13 +73,7 @@ impl Planner<'_> {
             SAME_TIME_FRACTION * self.span,
             Motion { placement: &placement, levers: &self.levers, root_levers: &self.root_levers },
         );
-        let mut search = candidates::generate(&setup, &mut self.counters, &mut |pose, full| {
-            if full {
-                check.check(pose)
-            } else {
-                check.quick(pose)
-            }
-        });
+        let mut search = candidates::generate(&setup, &mut self.counters, &mut check);
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);
         self.counters.queries += check.queries;
         let cands = search.candidates;

@@ -100,8 +100,75 @@ pub enum PathVerdict {
         /// Whether the insertion at least shortens the corrected contact
         /// without any new collision (a partial correction).
         reduces: bool,
+        /// Where it failed, for the search to keep clear of (see
+        /// [`PathCheck::watch`]).
+        at: Option<Watch>,
     },
 }
+
+/// Where a path failed: what the search watches in later postures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Watch {
+    /// A pair came too close at an instant.
+    Pair {
+        /// The pair.
+        pair: Pair,
+        /// The instant, seconds.
+        t: f64,
+    },
+    /// The arm's model DOF `k` left its limits.
+    Limit {
+        /// Index into the arm's model DOFs.
+        k: usize,
+    },
+}
+
+/// What the candidate search asks of the path a posture makes.
+pub trait PathJudge {
+    /// A quick, necessary condition of [`PathJudge::check`].
+    fn quick(&mut self, pose: &[f64]) -> PathVerdict;
+    /// The full verdict.
+    fn check(&mut self, pose: &[f64]) -> PathVerdict;
+    /// How far the path of `pose` falls short at each watched place,
+    /// appended to `out`: metres inside the path's clearance for a pair,
+    /// degrees past the limit for a DOF (negative where it holds).
+    fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>);
+    /// The places to watch for a failure at `w`: a pair at the checked
+    /// instants about its instant too (a path pushed off at one instant
+    /// comes closest at the next), a DOF as it is.
+    fn around(&self, w: Watch) -> Vec<Watch>;
+}
+
+impl PathJudge for PathCheck<'_> {
+    fn quick(&mut self, pose: &[f64]) -> PathVerdict {
+        PathCheck::quick(self, pose)
+    }
+    fn check(&mut self, pose: &[f64]) -> PathVerdict {
+        PathCheck::check(self, pose)
+    }
+    fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
+        PathCheck::watch(self, pose, watches, out)
+    }
+    fn around(&self, w: Watch) -> Vec<Watch> {
+        match w {
+            Watch::Limit { .. } => vec![w],
+            Watch::Pair { pair, t } => {
+                let at = self.times.partition_point(|x| x.0 < t);
+                let lo = at.saturating_sub(WATCHED_INSTANTS);
+                let hi = (at + WATCHED_INSTANTS).min(self.times.len());
+                let mut v: Vec<Watch> = self.times[lo..hi].iter().map(|&(t, _)| Watch::Pair { pair, t }).collect();
+                if !v.contains(&w) {
+                    v.push(w);
+                }
+                v
+            }
+        }
+    }
+}
+
+/// A pair's failure is watched at this many checked instants on each side
+/// of its own.
+const WATCHED_INSTANTS: usize = 6;
 
 /// One correction's path check: the animation before it, at the instants
 /// checked, and the keyframes a candidate is inserted among.
@@ -296,6 +363,7 @@ impl<'a> PathCheck<'a> {
                         self.sk.joints[j].name, self.sk.joints[j].dofs[i].name, min, max, over, lo, hi
                     ),
                     reduces: false,
+                    at: Some(Watch::Limit { k }),
                 });
             }
         }
@@ -333,7 +401,11 @@ impl<'a> PathCheck<'a> {
                 }
                 let d = self.lower_bound(pair, threshold);
                 if d < threshold {
-                    return PathVerdict::Collides { reason: self.hit_reason(pair, d, t), reduces: false };
+                    return PathVerdict::Collides {
+                        reason: self.hit_reason(pair, d, t),
+                        reduces: false,
+                        at: Some(Watch::Pair { pair, t }),
+                    };
                 }
             }
         }
@@ -353,7 +425,7 @@ impl<'a> PathCheck<'a> {
             return verdict;
         }
         let (mut corrected_before, mut corrected_after) = (0usize, 0usize);
-        let mut first: Option<String> = None;
+        let mut first: Option<(String, Watch)> = None;
         let mut new_collision = false;
         // Per instant and pair: a lower bound of the distance, or None where
         // the pair may collide (it did before the correction).
@@ -377,15 +449,19 @@ impl<'a> PathCheck<'a> {
                 if hit && checked {
                     new_collision |= !corrected;
                     if first.is_none() {
-                        first = Some(self.hit_reason(pair, d, t));
+                        first = Some((self.hit_reason(pair, d, t), Watch::Pair { pair, t }));
                     }
                 }
                 row.push(checked.then_some(d));
             }
             bounds.push(row);
         }
-        if let Some(reason) = first {
-            return PathVerdict::Collides { reason, reduces: !new_collision && corrected_after < corrected_before };
+        if let Some((reason, at)) = first {
+            return PathVerdict::Collides {
+                reason,
+                reduces: !new_collision && corrected_after < corrected_before,
+                at: Some(at),
+            };
         }
         // Per interval between checked instants, the limbs' speed bounds:
         // the other DOFs' part is fixed, the arm's comes from the trial.
@@ -424,11 +500,40 @@ impl<'a> PathCheck<'a> {
                             d
                         )
                     };
-                    return PathVerdict::Collides { reason, reduces: false };
+                    return PathVerdict::Collides { reason, reduces: false, at: Some(Watch::Pair { pair, t }) };
                 }
             }
         }
         PathVerdict::Clear
+    }
+
+    /// How far the path of `pose` falls short at each watched place (see
+    /// [`PathJudge::watch`]): a pair's distance below the clearance the
+    /// check asks there, a DOF's overshoot beyond what the motion before
+    /// the correction already had.
+    pub fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
+        if watches.is_empty() {
+            return;
+        }
+        let trial = self.trial(pose);
+        for w in watches {
+            match *w {
+                Watch::Pair { pair, t } => {
+                    match self.times.iter().position(|x| x.0 == t) {
+                        Some(i) => self.place(&trial, i, t),
+                        None => self.place_at(&trial, t),
+                    }
+                    let threshold =
+                        if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
+                    self.queries += 1;
+                    out.push(threshold - pair_separation(&pair, &self.work_caps, self.obstacles));
+                }
+                Watch::Limit { k } => {
+                    let (min, max, before) = self.limits[k];
+                    out.push(overshoot(&trial, k, min, max).0 - before);
+                }
+            }
+        }
     }
 
     /// Whether a pair keeps clearance between two instants (`None`), else
@@ -449,7 +554,9 @@ impl<'a> PathCheck<'a> {
         }
         let tm = 0.5 * (ta + tb);
         self.place_at(trial, tm);
-        let dm = self.lower_bound(pair, self.clearance);
+        // Exact at the midpoints: a bounding-box bound just over clearance
+        // would leave no room to certify either half.
+        let dm = self.lower_bound(pair, f64::INFINITY);
         if dm < self.clearance || depth == 0 {
             return Some((tm, dm));
         }

@@ -95,14 +95,23 @@ pub fn rank_among(
 /// Sorts candidate indices by score; near-equal scores by deviation from
 /// q*, then index.
 fn sort_by_score(cands: &[Candidate], pool: &mut [usize], score: &dyn Fn(usize) -> f64) {
-    pool.sort_by(|&a, &b| {
-        let (sa, sb) = (score(a), score(b));
-        if (sa - sb).abs() <= SCORE_TIE * (1.0 + sa.abs().max(sb.abs())) {
-            cands[a].deviation.total_cmp(&cands[b].deviation).then(a.cmp(&b))
-        } else {
-            sa.total_cmp(&sb)
+    // By score, then each run of near-equal scores (each within the tie of
+    // the run's first) by deviation and index: a total order, which a
+    // comparison with a tolerance is not.
+    pool.sort_by(|&a, &b| score(a).total_cmp(&score(b)).then(a.cmp(&b)));
+    let mut start = 0;
+    while start < pool.len() {
+        let s0 = score(pool[start]);
+        let mut end = start + 1;
+        while end < pool.len() && {
+            let s = score(pool[end]);
+            (s - s0).abs() <= SCORE_TIE * (1.0 + s.abs().max(s0.abs()))
+        } {
+            end += 1;
         }
-    });
+        pool[start..end].sort_by(|&a, &b| cands[a].deviation.total_cmp(&cands[b].deviation).then(a.cmp(&b)));
+        start = end;
+    }
 }
 
 impl Planner<'_> {
@@ -138,6 +147,7 @@ impl Planner<'_> {
             let verdict = match cands[i].path {
                 PathState::Clear => return Some(i),
                 PathState::Collides { .. } => continue,
+                // The full check: only it tells a partial correction.
                 PathState::Unchecked | PathState::Promising => check.check(&cands[i].pose),
             };
             if mark_path(&mut cands[i], verdict) {

@@ -34,6 +34,8 @@
 //! shapes) get the ring of targets reached by damped least squares, with the
 //! swivel left to the solver.
 
+mod descent;
+use descent::Descended;
 mod search;
 
 use crate::core::collision::{
@@ -42,7 +44,7 @@ use crate::core::collision::{
 use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
-use crate::core::plan::path::PathVerdict;
+use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
 use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Point3, Vector3};
@@ -275,18 +277,37 @@ struct Ring {
 /// a stage; with `true` the full one, called with a divergence limit for a
 /// candidate about to be accepted, so that the search goes on when its path
 /// does not clear after all.
-pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f64], bool) -> PathVerdict) -> Search {
+pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn PathJudge) -> Search {
     let mut g = Generator::new(setup, counters, path);
     match ArmIk::new(setup.sk, setup.arm, &g.frames, setup.q_star) {
         Some(ik) => {
             g.coarse(&ik);
-            // With a divergence limit the later stages run too until one
-            // candidate is acceptable: a limit the coarse grid misses is
-            // still met where the arm allows it (each stage stops at the
-            // first acceptable candidate).
+            // Descents from the grid's best; the compass refinement and the
+            // joint-space polish only where they certify nothing, the
+            // polish alone where the path stopped them short. With a
+            // divergence limit they run too until one candidate is
+            // acceptable (each stage stops at the first).
             if g.accepted.is_none() {
-                g.refine(&ik);
-                g.polish();
+                // What the grid's postures were before the descents
+                // certified some of them: a fallback starts from that.
+                let grid: Vec<(Status, Option<String>, PathState)> =
+                    g.out.iter().map(|c| (c.status, c.reason.clone(), c.path)).collect();
+                match g.descend() {
+                    Descended::Optimum => {}
+                    Descended::Bisected => g.polish(),
+                    Descended::Nothing if !g.cut && g.accepted.is_none() => {
+                        // The enumeration as it would have run without the
+                        // descents, with a budget of its own.
+                        for (c, (status, reason, path)) in g.out.iter_mut().zip(grid) {
+                            (c.status, c.reason, c.path) = (status, reason, path);
+                        }
+                        g.path_checks = 0;
+                        g.budget_from = g.out.len();
+                        g.refine(&ik);
+                        g.polish();
+                    }
+                    Descended::Nothing => {}
+                }
             }
         }
         None => g.fallback(),
@@ -300,7 +321,7 @@ pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn FnMut(&[f
 struct Generator<'s, 'c, 'p> {
     setup: &'s Setup<'s>,
     counters: &'c mut Counters,
-    path: &'p mut dyn FnMut(&[f64], bool) -> PathVerdict,
+    path: &'p mut dyn PathJudge,
     path_checks: usize,
     /// Frames at q* outside the arm; the arm's joints are recomputed per candidate.
     frames: Frames,
@@ -320,14 +341,16 @@ struct Generator<'s, 'c, 'p> {
     uncertified: Vec<(usize, PathVerdict)>,
     cut: bool,
     accepted: Option<usize>,
+    /// Candidates before this index do not count against the budget: the
+    /// enumeration that follows descents which certified nothing has a
+    /// budget of its own.
+    budget_from: usize,
+    /// Where the path of a candidate failed, when the check said.
+    failed_at: HashMap<usize, Watch>,
 }
 
 impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
-    fn new(
-        setup: &'s Setup<'s>,
-        counters: &'c mut Counters,
-        path: &'p mut dyn FnMut(&[f64], bool) -> PathVerdict,
-    ) -> Self {
+    fn new(setup: &'s Setup<'s>, counters: &'c mut Counters, path: &'p mut dyn PathJudge) -> Self {
         let sk = setup.sk;
         let frames = forward(sk, setup.q_star);
         let mut base_caps = Vec::with_capacity(sk.limbs.len());
@@ -380,11 +403,13 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             uncertified: Vec::new(),
             cut: false,
             accepted: None,
+            budget_from: 0,
+            failed_at: HashMap::new(),
         }
     }
 
     fn full(&self) -> bool {
-        self.out.len() >= CANDIDATE_BUDGET || self.accepted.is_some() || self.cut
+        self.out.len() - self.budget_from >= CANDIDATE_BUDGET || self.accepted.is_some() || self.cut
     }
 
     /// Whether the search must stop: the budget is spent, the first
@@ -465,12 +490,17 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
                 // through it as it would without a limit (it only passed
                 // the quick check, as every posture the search walks
                 // through); the verdict is recorded when the search ends.
-                match (self.path)(&self.out[i].pose, true) {
+                match self.path.check(&self.out[i].pose) {
                     PathVerdict::Clear => {
                         self.out[i].path = PathState::Clear;
                         self.accepted = Some(i);
                     }
-                    verdict => self.uncertified.push((i, verdict)),
+                    verdict => {
+                        if let PathVerdict::Collides { at: Some(at), .. } = &verdict {
+                            self.failed_at.insert(i, *at);
+                        }
+                        self.uncertified.push((i, verdict))
+                    }
                 }
             }
         }
@@ -488,13 +518,22 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             return false;
         }
         self.path_checks += 1;
-        match (self.path)(&self.out[i].pose, false) {
+        match self.path.quick(&self.out[i].pose) {
             PathVerdict::Clear => {
                 self.out[i].path = PathState::Promising;
                 true
             }
-            verdict => mark_path(&mut self.out[i], verdict),
+            verdict => self.mark_failed(i, verdict),
         }
+    }
+
+    /// Records a failing path verdict on candidate `i`, and where it failed
+    /// for the descents; `false`.
+    fn mark_failed(&mut self, i: usize, verdict: PathVerdict) -> bool {
+        if let PathVerdict::Collides { at: Some(at), .. } = &verdict {
+            self.failed_at.insert(i, *at);
+        }
+        mark_path(&mut self.out[i], verdict)
     }
 
     /// The posture's verdict by itself: limits, collisions, proximity, then
@@ -588,7 +627,7 @@ pub fn mark_path(c: &mut Candidate, verdict: PathVerdict) -> bool {
             c.path = PathState::Clear;
             true
         }
-        PathVerdict::Collides { reason, reduces } => {
+        PathVerdict::Collides { reason, reduces, .. } => {
             c.path = PathState::Collides { reduces };
             c.status = Status::PathCollides;
             c.reason = Some(reason);

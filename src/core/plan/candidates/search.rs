@@ -255,7 +255,7 @@ mod tests {
             path: PathState::Unchecked,
             shortfall: 0.0,
         };
-        assert!(!mark_path(&mut c, PathVerdict::Collides { reason: "on the path: x".into(), reduces: true }));
+        assert!(!mark_path(&mut c, PathVerdict::Collides { reason: "on the path: x".into(), reduces: true, at: None }));
         assert_eq!(c.status, Status::PathCollides);
         assert_eq!(c.path, PathState::Collides { reduces: true });
         assert_eq!(c.reason.as_deref(), Some("on the path: x"));

@@ -1,0 +1,480 @@
+//! The descent stage of the candidate search (see the parent module):
+//! Levenberg–Marquardt descents over the arm's model DOFs from a few of the
+//! coarse grid's most stable valid postures, one per side of the obstacle,
+//! then lazy path certification of what they reach.
+//!
+//! The objective is a sum of squares, so that Gauss–Newton steps reach the
+//! optimum in a few iterations:
+//! - the divergence as a vector residual that vanishes where θ does: for a
+//!   preferred axis v₁ the cross product v₁ × d (its norm is sin θ, and
+//!   unlike sin θ itself it is smooth at θ = 0, where a cone would stall
+//!   the steps), for a preferred plane v₃ · d, for a sphere nothing;
+//! - the constraints as penalties that are zero where they hold: every pair
+//!   of the arm inside `clearance` (plus [`PENALTY_MARGIN`]) and the task
+//!   limb beyond `proximity` (minus it), [`PENALTY_WEIGHT`] per metre;
+//! - DOF limits exactly, by projecting every step onto them.
+//!
+//! Every iterate a descent accepts is a candidate, weighed like every other
+//! (its status, divergence, distance and reason in the answer); the
+//! finite-difference probes of the Jacobian are not postures of their own.
+//! Paths are checked only at the end, best first: a descent's last valid
+//! iterate, and when its path fails, a bisection back along the descent
+//! (and between the last iterate that clears and the first that does not)
+//! for the most stable one whose path clears.
+
+use super::*;
+use nalgebra::{Matrix4, Vector4};
+
+/// Descents start from at most this many of the grid's valid postures: the
+/// grid's basins on the paper's scenes and the generated ones number two to
+/// four (beyond the hand's two elbow branches, the sides of the obstacle).
+const DESCENT_STARTS: usize = 4;
+
+/// Two starts closer than this over the model DOFs (the largest difference,
+/// degrees) are the same basin: half the coarse grid's swivel step.
+const START_SEPARATION_DEG: f64 = 30.0;
+
+/// Most accepted steps of one descent: Gauss–Newton converges in 3–8 on the
+/// examples; the rest is margin for a start far from its optimum.
+const DESCENT_ITERATIONS: usize = 16;
+
+/// Most rejected trials (λ raised, the step's bound halved) in a row
+/// before a descent ends: the last is under a tenth of a degree.
+const DESCENT_REJECTIONS: usize = 8;
+
+/// Finite-difference step of the Jacobian, degrees: the residual's
+/// curvature over it is far below its value's rounding.
+const FD_STEP_DEG: f64 = 1e-3;
+
+/// Penalty per metre of a constraint's violation: a millimetre weighs as
+/// much as a divergence of about 3°.
+const PENALTY_WEIGHT: f64 = 50.0;
+
+/// The penalties start this far (metres) inside the constraints, so that
+/// the descent's optimum sits at least about this far within them.
+const PENALTY_MARGIN: f64 = 5e-4;
+
+/// Largest step of one iterate over the model DOFs (the norm, degrees): a
+/// step past this is beyond where the local model can be trusted.
+const MAX_STEP_DEG: f64 = 20.0;
+
+/// A descent whose step falls under this (degrees) has converged.
+const CONVERGED_STEP_DEG: f64 = 0.01;
+
+/// Levenberg–Marquardt damping at the start (relative to JᵀJ's diagonal),
+/// with its factors on rejection and acceptance.
+const LAMBDA_START: f64 = 1e-3;
+const LAMBDA_UP: f64 = 10.0;
+
+/// The damping of a DOF never falls below this fraction of JᵀJ's largest
+/// diagonal: a DOF that hardly moves the residual (the shoulder's rotation
+/// for the elbow task) gets no step it cannot justify.
+const DAMPING_FLOOR: f64 = 1e-3;
+const LAMBDA_DOWN: f64 = 3.0;
+
+/// Penalty per degree a watched DOF leaves its limits by on the path:
+/// a degree weighs as much as a divergence of about 6°.
+const LIMIT_WEIGHT: f64 = 0.1;
+
+/// Watched DOF limits are kept this far inside (degrees).
+const LIMIT_MARGIN_DEG: f64 = 0.05;
+
+/// Re-descents of one run, each watching one more place where the path
+/// of its best failed.
+const REDESCENTS: usize = 4;
+
+/// Halvings of the joint-space segment between the last iterate of a
+/// descent whose path clears and the first that does not: an eighth of a
+/// step.
+const SEGMENT_HALVINGS: usize = 3;
+
+/// What the descent stage found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Descended {
+    /// No posture whose path clears.
+    Nothing,
+    /// One at an optimum of the objective (with the places it watched).
+    Optimum,
+    /// Only one found back along a descent, short of its optimum: the
+    /// path bounds it there, which the joint-space polish walks along.
+    Bisected,
+}
+
+/// The objective at one posture, with what its residual was computed in.
+struct Probe {
+    r: Vec<f64>,
+    /// The ellipsoid class the divergence residual used.
+    class: Ellipsoid,
+    /// The preferred axis (axis) or plane normal (plane), unit.
+    axis: Vector3<f64>,
+}
+
+impl Probe {
+    fn cost(&self) -> f64 {
+        self.r.iter().map(|x| x * x).sum()
+    }
+}
+
+impl Generator<'_, '_, '_> {
+    /// The model DOFs a descent moves: all four for the hand task; for the
+    /// elbow task the shoulder's, the forearm staying at q*'s flexion.
+    fn descent_dofs(&self) -> Vec<usize> {
+        let dofs = &self.setup.arm.dofs;
+        let n = dofs.len().min(4);
+        let n = match self.setup.point {
+            TaskPoint::Hand => n,
+            TaskPoint::Elbow => n.saturating_sub(1),
+        };
+        dofs[..n].to_vec()
+    }
+
+    /// The descent stage: whether it found a posture whose path clears (the
+    /// quick check and the full one both), and whether at an optimum of the
+    /// objective with its watched places.
+    pub(super) fn descend(&mut self) -> Descended {
+        let dofs = self.descent_dofs();
+        if dofs.is_empty() {
+            return Descended::Nothing;
+        }
+        let starts = self.starts(&dofs);
+        let mut runs: Vec<Vec<usize>> = Vec::with_capacity(starts.len());
+        for s in starts {
+            if self.stop() {
+                break;
+            }
+            runs.push(self.descent(s, &dofs, &[]));
+        }
+        self.certify_runs(runs, &dofs)
+    }
+
+    /// The most stable valid postures of the grid, one per basin.
+    fn starts(&self, dofs: &[usize]) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.out.len()).filter(|&i| self.out[i].status == Status::Valid).collect();
+        order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
+        let mut starts: Vec<usize> = Vec::new();
+        for i in order {
+            if starts.len() >= DESCENT_STARTS {
+                break;
+            }
+            let far = |s: &usize| {
+                dofs.iter().any(|&d| (self.out[i].pose[d] - self.out[*s].pose[d]).abs() >= START_SEPARATION_DEG)
+            };
+            if starts.iter().all(far) {
+                starts.push(i);
+            }
+        }
+        starts
+    }
+
+    /// One descent from candidate `start`: the candidates it went through,
+    /// in order (the start first).
+    fn descent(&mut self, start: usize, dofs: &[usize], watches: &[Watch]) -> Vec<usize> {
+        let sk = self.setup.sk;
+        let limits: Vec<(f64, f64)> = dofs
+            .iter()
+            .map(|&d| {
+                let (j, k) = sk.dof_owner(d);
+                (sk.joints[j].dofs[k].min_deg, sk.joints[j].dofs[k].max_deg)
+            })
+            .collect();
+        let goal = self.out[start].target;
+        let mut pose = self.out[start].pose.clone();
+        let mut here = self.probe(&pose, None, watches);
+        let mut cost = here.cost();
+        let mut lambda = LAMBDA_START;
+        let mut run = vec![start];
+        let n = dofs.len();
+        'steps: for _ in 0..DESCENT_ITERATIONS {
+            if self.stop() {
+                break;
+            }
+            // Forward differences, inward at a limit.
+            let mut jac = vec![[0.0; 4]; here.r.len()];
+            for (k, &d) in dofs.iter().enumerate() {
+                let h = if pose[d] + FD_STEP_DEG > limits[k].1 { -FD_STEP_DEG } else { FD_STEP_DEG };
+                let mut p = pose.clone();
+                p[d] += h;
+                let probe = self.probe(&p, Some((here.class, here.axis)), watches);
+                for (row, (a, b)) in jac.iter_mut().zip(probe.r.iter().zip(&here.r)) {
+                    row[k] = (a - b) / h.to_radians();
+                }
+            }
+            let mut jtj = Matrix4::<f64>::zeros();
+            let mut jtr = Vector4::<f64>::zeros();
+            for (row, &r) in jac.iter().zip(&here.r) {
+                for a in 0..n {
+                    jtr[a] += row[a] * r;
+                    for b in 0..n {
+                        jtj[(a, b)] += row[a] * row[b];
+                    }
+                }
+            }
+            let scale = (0..n).map(|a| jtj[(a, a)]).fold(0.0, f64::max).max(1e-12);
+            let mut radius = MAX_STEP_DEG;
+            for _ in 0..DESCENT_REJECTIONS {
+                let mut m = jtj;
+                for a in 0..4 {
+                    m[(a, a)] = if a < n { m[(a, a)] + lambda * (m[(a, a)] + DAMPING_FLOOR * scale) } else { 1.0 };
+                }
+                let Some(step) = m.cholesky().map(|c| c.solve(&(-jtr))) else {
+                    lambda *= LAMBDA_UP;
+                    continue;
+                };
+                let mut step: Vec<f64> = (0..n).map(|a| step[a].to_degrees()).collect();
+                let norm = step.iter().map(|s| s * s).sum::<f64>().sqrt();
+                if norm > radius {
+                    step.iter_mut().for_each(|s| *s *= radius / norm);
+                }
+                let mut trial = pose.clone();
+                let mut moved: f64 = 0.0;
+                for (k, &d) in dofs.iter().enumerate() {
+                    trial[d] = (pose[d] + step[k]).clamp(limits[k].0, limits[k].1);
+                    moved = moved.max((trial[d] - pose[d]).abs());
+                }
+                if moved < CONVERGED_STEP_DEG {
+                    break 'steps;
+                }
+                let probe = self.probe(&trial, None, watches);
+                let c = probe.cost();
+                if c < cost {
+                    pose = trial;
+                    here = probe;
+                    cost = c;
+                    lambda = (lambda / LAMBDA_DOWN).max(1e-9);
+                    let i = self.add_pose(pose.clone(), goal, None);
+                    if run.last() != Some(&i) {
+                        run.push(i);
+                    }
+                    continue 'steps;
+                }
+                lambda *= LAMBDA_UP;
+                radius *= 0.5;
+            }
+            break;
+        }
+        run
+    }
+
+    /// The objective's residual at `pose`. `frame`: the class and the axis
+    /// sign of the posture the Jacobian is taken about, so that a probe's
+    /// residual differs from it only by the motion (an eigenvector's sign
+    /// is a convention, and a class may change across the probe).
+    fn probe(&mut self, pose: &[f64], frame: Option<(Ellipsoid, Vector3<f64>)>, watches: &[Watch]) -> Probe {
+        let setup = self.setup;
+        let sk = setup.sk;
+        let arm = setup.arm;
+        forward_subtree(sk, pose, &mut self.frames, &arm.joints);
+        for &l in &arm.limbs {
+            let limb = &sk.limbs[l];
+            self.caps[l] = Capsule::of(limb, &self.frames.joint[limb.joint]);
+        }
+        let target = setup.target(&self.caps);
+        let m = mobility(sk, arm, &self.frames, setup.point);
+        let (class, reference) = match frame {
+            Some((class, axis)) => (class, Some(axis)),
+            None => (m.ellipsoid, None),
+        };
+        let mut axis = match class {
+            Ellipsoid::Plane => m.eigenvectors[2],
+            _ => m.eigenvectors[0],
+        };
+        if reference.is_some_and(|r| r.dot(&axis) < 0.0) {
+            axis = -axis;
+        }
+        let to = target.closest_point(&m.point) - m.point;
+        let d = if to.norm() > 1e-12 { to / to.norm() } else { Vector3::zeros() };
+        let mut r = Vec::with_capacity(4 + setup.pairs.len());
+        match class {
+            Ellipsoid::Sphere => r.extend([0.0; 3]),
+            Ellipsoid::Axis => r.extend(axis.cross(&d).iter().copied()),
+            Ellipsoid::Plane => r.extend([axis.dot(&d), 0.0, 0.0]),
+        }
+        let threshold = setup.clearance + PENALTY_MARGIN;
+        for pair in setup.pairs {
+            let gap = if pair_distance_lower_bound(pair, &self.caps, setup.obstacles) >= threshold {
+                0.0
+            } else {
+                self.counters.queries += 1;
+                (threshold - pair_separation(pair, &self.caps, setup.obstacles)).max(0.0)
+            };
+            r.push(PENALTY_WEIGHT * gap);
+        }
+        self.counters.queries += 1;
+        let reach = target.separation(&self.caps[setup.limb]);
+        r.push(PENALTY_WEIGHT * (reach - (setup.proximity - PENALTY_MARGIN)).max(0.0));
+        if !watches.is_empty() {
+            let from = r.len();
+            self.path.watch(pose, watches, &mut r);
+            for (x, w) in r[from..].iter_mut().zip(watches) {
+                *x = match w {
+                    Watch::Pair { .. } => PENALTY_WEIGHT * (*x + PENALTY_MARGIN).max(0.0),
+                    Watch::Limit { .. } => LIMIT_WEIGHT * (*x + LIMIT_MARGIN_DEG).max(0.0),
+                };
+            }
+        }
+        Probe { r, class, axis }
+    }
+
+    /// Certifies the descents' results, most stable first, until none left
+    /// could beat the best certified. A run's best valid iterate is checked;
+    /// where its path fails at a pair and an instant (or a DOF limit), that
+    /// place is watched from then on, as a penalty, by a re-descent from
+    /// there ([`REDESCENTS`] at most). Where that does not clear either,
+    /// the most advanced iterate of the first descent whose path clears, by
+    /// bisection along it and then between it and the first that does not.
+    /// Whether one clears.
+    fn certify_runs(&mut self, runs: Vec<Vec<usize>>, dofs: &[usize]) -> Descended {
+        let mut runs: Vec<(f64, Vec<usize>)> = runs
+            .into_iter()
+            .map(|run| (self.best_valid(&run).map_or(f64::INFINITY, |i| objective(&self.out[i])), run))
+            .filter(|(reach, _)| reach.is_finite())
+            .collect();
+        runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best: Option<(f64, bool)> = None;
+        for (reach, run) in runs {
+            if best.is_some_and(|b| b.0 <= reach) || self.stop() {
+                break;
+            }
+            let Some((found, optimum)) = self.certify_run(&run, dofs) else { continue };
+            let t = objective(&self.out[found]);
+            if best.is_none_or(|b| t < b.0) {
+                best = Some((t, optimum));
+            }
+        }
+        match best {
+            None => Descended::Nothing,
+            Some((_, true)) => Descended::Optimum,
+            Some((_, false)) => Descended::Bisected,
+        }
+    }
+
+    /// One run's certified posture, if any (see [`Generator::certify_runs`]).
+    fn certify_run(&mut self, run: &[usize], dofs: &[usize]) -> Option<(usize, bool)> {
+        let mut watches: Vec<Watch> = Vec::new();
+        let mut tail: Vec<usize> = run.to_vec();
+        for attempt in 0..=REDESCENTS {
+            // The descent's end, where its path is known to fail (it then
+            // goes on from there), else its most stable valid iterate.
+            let last = tail.last().copied().filter(|i| self.failed_at.contains_key(i));
+            let Some(end) = last.or_else(|| self.best_valid(&tail)) else { break };
+            let verdict = match self.out[end].status {
+                Status::Valid => self.certify(end),
+                _ => Err(self.failed_at.get(&end).copied()),
+            };
+            match verdict {
+                Ok(()) => return Some((end, true)),
+                Err(Some(w)) if attempt < REDESCENTS && !self.stop() && !watches.contains(&w) => {
+                    for x in self.path.around(w) {
+                        if !watches.contains(&x) {
+                            watches.push(x);
+                        }
+                    }
+                    tail = self.descent(end, dofs, &watches);
+                }
+                Err(_) => break,
+            }
+        }
+        if self.stop() {
+            return None;
+        }
+        // Back along the first descent.
+        let valid: Vec<usize> = run.iter().copied().filter(|&i| self.out[i].status == Status::Valid).collect();
+        let last = valid.len().checked_sub(1)?;
+        if self.certify(valid[last]).is_ok() {
+            return Some((valid[last], false));
+        }
+        if self.certify(valid[0]).is_err() {
+            return None;
+        }
+        // valid[lo] clears, valid[hi] does not.
+        let (mut lo, mut hi) = (0, last);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.certify(valid[mid]).is_ok() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some((self.bisect_segment(valid[lo], valid[hi]), false))
+    }
+
+    /// The most stable valid candidate of `run` whose path is not known to fail.
+    fn best_valid(&self, run: &[usize]) -> Option<usize> {
+        run.iter()
+            .copied()
+            .filter(|&i| self.out[i].status == Status::Valid)
+            .min_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)))
+    }
+
+    /// Between `clear` (its path certified) and `fails` (its path not):
+    /// the posture nearest `fails` on the segment whose path clears.
+    fn bisect_segment(&mut self, clear: usize, fails: usize) -> usize {
+        let (mut lo, mut hi) = (clear, fails);
+        let goal = self.out[clear].target;
+        for _ in 0..SEGMENT_HALVINGS {
+            if self.stop() {
+                break;
+            }
+            let pose: Vec<f64> = self.out[lo].pose.iter().zip(&self.out[hi].pose).map(|(a, b)| 0.5 * (a + b)).collect();
+            let mid = self.add_pose(pose, goal, None);
+            if mid == lo || mid == hi {
+                break;
+            }
+            if self.out[mid].status == Status::Valid && self.certify(mid).is_ok() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        if objective(&self.out[lo]) <= objective(&self.out[clear]) {
+            lo
+        } else {
+            clear
+        }
+    }
+
+    /// The quick path check, then the full one, of a valid candidate (each
+    /// once): `Ok` where its path clears, else where it failed if known.
+    fn certify(&mut self, i: usize) -> Result<(), Option<Watch>> {
+        match self.out[i].path {
+            PathState::Clear => return Ok(()),
+            PathState::Collides { .. } => return Err(None),
+            PathState::Promising => {}
+            PathState::Unchecked => {
+                if self.path_checks >= PATH_CHECK_BUDGET {
+                    return Err(None);
+                }
+                self.path_checks += 1;
+                match self.path.quick(&self.out[i].pose) {
+                    PathVerdict::Clear => self.out[i].path = PathState::Promising,
+                    verdict => {
+                        let at = watched(&verdict);
+                        self.mark_failed(i, verdict);
+                        return Err(at);
+                    }
+                }
+            }
+        }
+        let verdict = self.path.check(&self.out[i].pose);
+        let at = watched(&verdict);
+        match verdict {
+            PathVerdict::Clear => {
+                self.out[i].path = PathState::Clear;
+                Ok(())
+            }
+            verdict => {
+                self.mark_failed(i, verdict);
+                Err(at)
+            }
+        }
+    }
+}
+
+/// Where a verdict says the path failed.
+fn watched(verdict: &PathVerdict) -> Option<Watch> {
+    match verdict {
+        PathVerdict::Clear => None,
+        PathVerdict::Collides { at, .. } => *at,
+    }
+}
