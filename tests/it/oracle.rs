@@ -1663,7 +1663,10 @@ const KNOWN_SHORT: &[(&str, &str)] = &[
     ("l_hand_cylinder_oblique", "6.3° against 0.45°, and the path breaks at t 0.900 under the oracle's rule"),
     ("r_elbow_capsule_oblique", "20.3° against 3.4°: the oracle's basin (abduction 179°) has no valid grid posture"),
     ("r_elbow_cylinder", "32.1° against 31.0°: the path bounds the descent 1.1° short"),
-    ("r_hand_cylinder_oblique", "21.4° against 0.05°: the descents' optima fail their paths, the bisection ends far back"),
+    (
+        "r_hand_cylinder_oblique",
+        "21.4° against 0.05°: the descents' optima fail their paths, the bisection ends far back",
+    ),
     ("r_hand_three_keys_box", "35.6° against 0.10°: the oracle's basin (abduction 134°) has no valid grid posture"),
 ];
 
