@@ -221,6 +221,29 @@ pub fn mobility_matrix(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoi
     (w + w.transpose()) * 0.5
 }
 
+/// What the candidate search needs of the mobility: W's eigen-structure
+/// and the task point, without the inertia and Jacobian matrices of
+/// [`Mobility`] (the same numbers: W comes from [`mobility_matrix`] alike).
+#[derive(Debug, Clone, Copy)]
+pub struct Preference {
+    /// Eigenvalues of W, ascending.
+    pub eigenvalues: [f64; 3],
+    /// Unit eigenvectors, as in [`Mobility::eigenvectors`].
+    pub eigenvectors: [Vector3<f64>; 3],
+    /// Ellipsoid classification with τ.
+    pub ellipsoid: Ellipsoid,
+    /// The task point, world frame.
+    pub point: Point3<f64>,
+}
+
+/// The arm's [`Preference`] for a task point at the given frames.
+pub fn preference(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> Preference {
+    let (eigenvalues, eigenvectors) = sorted_eigen(&mobility_matrix(sk, arm, frames, point));
+    let ellipsoid = classify(&eigenvalues);
+    let (point, _) = task_point(sk, arm, frames, point);
+    Preference { eigenvalues, eigenvectors, ellipsoid, point }
+}
+
 /// Computes the arm's mobility for a task point at the given frames.
 pub fn mobility(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> Mobility {
     let n = arm.dofs.len();
@@ -270,17 +293,22 @@ pub fn classify(l: &[f64; 3]) -> Ellipsoid {
 /// the preferred axis (a line, so 0–90°) or plane and the direction from the
 /// task point to the obstacle. A sphere prefers every direction: 0.
 pub fn divergence(m: &Mobility, to_obstacle: &Vector3<f64>) -> f64 {
+    divergence_of(m.ellipsoid, &m.eigenvectors, to_obstacle)
+}
+
+/// [`divergence`] from an ellipsoid's class and eigenvectors.
+pub fn divergence_of(ellipsoid: Ellipsoid, eigenvectors: &[Vector3<f64>; 3], to_obstacle: &Vector3<f64>) -> f64 {
     let n = to_obstacle.norm();
     if n.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         // The point touches the obstacle: no direction; report the worst.
         return 90.0;
     }
     let d = to_obstacle / n;
-    let deg = match m.ellipsoid {
+    let deg = match ellipsoid {
         Ellipsoid::Sphere => 0.0,
-        Ellipsoid::Axis => d.dot(&m.eigenvectors[0]).abs().min(1.0).acos(),
+        Ellipsoid::Axis => d.dot(&eigenvectors[0]).abs().min(1.0).acos(),
         // Angle between a line and a plane: asin of its component along the normal v₃.
-        Ellipsoid::Plane => d.dot(&m.eigenvectors[2]).abs().min(1.0).asin(),
+        Ellipsoid::Plane => d.dot(&eigenvectors[2]).abs().min(1.0).asin(),
     }
     .to_degrees();
     deg.clamp(0.0, 90.0)
@@ -303,6 +331,28 @@ mod tests {
             }
         }
         q
+    }
+
+    #[test]
+    fn the_search_s_preference_is_the_mobility_s_eigen_structure_exactly() {
+        let sk = builtin("adult-50th").unwrap();
+        let mut rng = Rng(0x51ED_2701);
+        for _ in 0..100 {
+            let q = random_pose(&sk, &mut rng);
+            let f = forward(&sk, &q);
+            for arm in &sk.arms {
+                for point in [TaskPoint::Hand, TaskPoint::Elbow] {
+                    let (m, p) = (mobility(&sk, arm, &f, point), preference(&sk, arm, &f, point));
+                    assert_eq!(
+                        (m.eigenvalues, m.eigenvectors, m.ellipsoid),
+                        (p.eigenvalues, p.eigenvectors, p.ellipsoid)
+                    );
+                    assert_eq!(m.point, p.point);
+                    let to = Vector3::new(0.3, -0.2, 0.5);
+                    assert_eq!(divergence(&m, &to), divergence_of(p.ellipsoid, &p.eigenvectors, &to));
+                }
+            }
+        }
     }
 
     #[test]

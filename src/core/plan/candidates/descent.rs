@@ -269,7 +269,7 @@ impl Generator<'_, '_, '_> {
             self.caps[l] = Capsule::of(limb, &self.frames.joint[limb.joint]);
         }
         let target = setup.target(&self.caps);
-        let m = mobility(sk, arm, &self.frames, setup.point);
+        let m = preference(sk, arm, &self.frames, setup.point);
         let (class, reference) = match frame {
             Some((class, axis)) => (class, Some(axis)),
             None => (m.ellipsoid, None),

@@ -43,7 +43,7 @@ use crate::core::collision::{
 };
 use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
-use crate::core::mobility::{divergence, mobility, task_point, Ellipsoid, TaskPoint};
+use crate::core::mobility::{divergence_of, preference, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
 use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
@@ -611,9 +611,9 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             ));
             return cand;
         }
-        let m = mobility(sk, arm, &self.frames, setup.point);
+        let m = preference(sk, arm, &self.frames, setup.point);
         let closest = target.closest_point(&m.point);
-        cand.divergence_deg = Some(divergence(&m, &(closest - m.point)));
+        cand.divergence_deg = Some(divergence_of(m.ellipsoid, &m.eigenvectors, &(closest - m.point)));
         cand.ellipsoid = Some(m.ellipsoid);
         cand.eigenvalues = Some(m.eigenvalues);
         cand
