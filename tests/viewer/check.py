@@ -332,17 +332,26 @@ def click_candidate(d, name, answer, valid):
     left, top, w, h = canvas_rect(d)
     pts = d.execute_script("return viapointViewer.state.ghosts.map(g => viapointViewer.project(g.task))")
     # The dot farthest from any other, inside the canvas: a click on it is
-    # unambiguous (the page picks the nearest dot within 10 px).
-    chosen, room = None, 2.0
+    # unambiguous (the page picks the nearest dot within 10 px). Candidates
+    # whose task points coincide (within half a pixel: the grid's swivels and
+    # elbow branches of one target) are one dot; it counts when every one of
+    # them is of the kind wanted, and the click may show any of them.
+    def dist(a, b):
+        return math.hypot(a["x"] - b["x"], a["y"] - b["y"])
+
+    chosen, room, group = None, 2.0, []
     for i, cand in enumerate(c["candidates"]):
         if (cand["status"] == "valid") != valid or i == c["selected"]:
             continue
         s = pts[i]
         if not (s["visible"] and 20 < s["x"] < w - 20 and 20 < s["y"] < h - 20):
             continue
-        nearest = min(math.hypot(p["x"] - s["x"], p["y"] - s["y"]) for j, p in enumerate(pts) if j != i)
+        same = [j for j, p in enumerate(pts) if dist(p, s) < 0.5]
+        if c["selected"] in same or any((c["candidates"][j]["status"] == "valid") != valid for j in same):
+            continue
+        nearest = min((dist(p, s) for j, p in enumerate(pts) if j not in same), default=math.inf)
         if nearest > room:
-            chosen, room = i, nearest
+            chosen, room, group = i, nearest, same
     if chosen is None:
         return check(False, f"{name}: a {'valid' if valid else 'discarded'} candidate's dot stands apart to be clicked")
     canvas = d.find_element(By.ID, "view")
@@ -350,6 +359,9 @@ def click_candidate(d, name, answer, valid):
     ActionChains(d).move_to_element_with_offset(canvas, round(s["x"] - w / 2), round(s["y"] - h / 2)).click().perform()
     wait_state(d)
     panel = d.execute_script("const p = document.getElementById('candidate'); return {index: p.dataset.index, divergence: p.dataset.divergence, status: p.dataset.status, text: p.textContent}")
+    picked = int(panel["index"]) if panel["index"] is not None else -1
+    if picked in group:
+        chosen = picked
     cand = c["candidates"][chosen]
     check(panel["index"] == str(chosen) and panel["status"] == cand["status"],
           f"{name}: clicking {cand['status']} candidate #{chosen}'s dot shows its diagnostics")
