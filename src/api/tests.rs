@@ -234,6 +234,12 @@ fn an_output_rate_has_its_bounds_and_its_own_frame_limit() {
     assert_eq!(scene.options.output_rate_hz, Some(90.0));
     let p = problem(&body("1000", 30.0));
     assert!(p.errors[0].reason.contains("30001 frames; the limit is 20000"), "{p:?}");
+    // A rate under one frame interval over the clip: a 422 at the rate, not an empty bake.
+    for (rate, t1) in [("0.000001", 1.0), ("30", 1e-9), ("5e-324", 1.0)] {
+        let p = problem(&body(rate, t1));
+        assert_eq!(p.errors[0].path, "options.output_rate_hz", "{rate} Hz over {t1} s: {p:?}");
+        assert!(p.errors[0].reason.contains("less than one frame interval"), "{p:?}");
+    }
 }
 
 #[test]

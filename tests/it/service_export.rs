@@ -63,6 +63,9 @@ async fn unacceptable_types_and_misused_queries_are_problems() {
         ("/v1/plan?rate_hz=0", "model/gltf-binary", "rate_hz", "above 0"),
         ("/v1/plan?rate_hz=5000", "application/x-bvh", "rate_hz", "at most 1000"),
         ("/v1/plan?rate_hz=fast", "model/gltf-binary", "rate_hz", "number of Hz"),
+        // A BVH Frame Time of 1/5e-324 would be inf: under one frame interval.
+        ("/v1/plan?rate_hz=5e-324", "application/x-bvh", "rate_hz", "less than one frame interval"),
+        ("/v1/plan?rate_hz=0.5", "model/gltf-binary", "rate_hz", "less than one frame interval"),
         ("/v1/plan?fps=30", "model/gltf-binary", "fps", "unknown query parameter"),
     ];
     for (path, accept, field, reason) in cases {
@@ -71,6 +74,11 @@ async fn unacceptable_types_and_misused_queries_are_problems() {
         assert_eq!(p["errors"][0]["path"], field, "{path}: {p}");
         assert!(p["errors"][0]["reason"].as_str().unwrap().contains(reason), "{path}: {p}");
     }
+    // A baked JSON answer likewise: a rate under one frame interval is a 422, not `frames: []`.
+    let mut tiny = body.clone();
+    tiny["options"] = serde_json::json!({ "output_rate_hz": 0.000001 });
+    let p = expect_problem(s.json_request("/v1/plan", &tiny).send().await.unwrap(), 422).await;
+    assert_eq!(p["errors"][0]["path"], "options.output_rate_hz", "{p}");
     // A bad request is the same problem whatever the format asked.
     let bad =
         serde_json::json!({ "keyframes": [{ "time": 0, "pose": { "r_knuckle": [1] } }, { "time": 1, "pose": {} }] });

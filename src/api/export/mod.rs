@@ -174,6 +174,9 @@ pub fn check_rate(rate_hz: f64, first: f64, last: f64, path: &str) -> Result<(),
             format!("must be a frame rate above 0 and at most {MAX_RATE_HZ} Hz, got {rate_hz}"),
         ));
     }
+    if let Some(why) = crate::core::plan::bake::rate_refusal(last - first, rate_hz) {
+        return Err(Problem::field(path, why));
+    }
     let samples = (last - first) * rate_hz + 2.0;
     if samples > MAX_EXPORT_SAMPLES as f64 {
         return Err(Problem::field(
@@ -401,5 +404,10 @@ mod tests {
         let p = check_rate(1000.0, 0.0, 100.0, "rate_hz").unwrap_err();
         assert!(p.errors[0].reason.contains("at most 20000"), "{p:?}");
         assert!(check_rate(1000.0, 0.0, 1.0, "rate_hz").is_ok());
+        // Under one frame interval (a BVH Frame Time of 1/5e-324 = inf): refused.
+        for tiny in [5e-324, 1e-6, 0.5] {
+            let p = check_rate(tiny, 0.0, 1.0, "rate_hz").unwrap_err();
+            assert!(p.errors[0].reason.contains("less than one frame interval"), "{tiny}: {p:?}");
+        }
     }
 }

@@ -94,7 +94,22 @@ const GRID_SNAP_FRAMES: f64 = 1e-6;
 fn grid_last(span: f64, rate: f64) -> (usize, bool) {
     let whole = span * rate;
     let last = (whole + GRID_SNAP_FRAMES).floor();
-    (last as usize, (whole - last).abs() <= GRID_SNAP_FRAMES)
+    // Frame 0 is the first keyframe: it is never the end too.
+    (last as usize, last >= 1.0 && (whole - last).abs() <= GRID_SNAP_FRAMES)
+}
+
+/// Why a frame rate cannot sample an animation of `span` seconds, if it
+/// cannot: fewer than one frame interval between the first keyframe and
+/// the last would leave the ends alone (or, at a rate so small that its
+/// frame time overflows, nothing a file can state).
+pub fn rate_refusal(span: f64, rate: f64) -> Option<String> {
+    (span * rate < 1.0).then(|| {
+        format!(
+            "{rate} Hz over the animation's {span} s is less than one frame interval; the rate must be at least \
+             {} Hz (one frame per {span} s)",
+            1.0 / span
+        )
+    })
 }
 
 /// How many frames [`grid_times`] gives for an animation of `span`
@@ -482,6 +497,12 @@ mod tests {
         let t = grid_times(0.0, 1.0, 90.0);
         assert_eq!(t.len(), 91);
         assert_eq!(grid_len(1.0, 90.0), 91);
+        // A rate under one frame per span still keeps both ends.
+        assert_eq!(grid_times(0.0, 1.0, 1e-6), vec![0.0, 1.0]);
+        assert_eq!(grid_len(1e-9, 30.0), 2);
+        assert!(rate_refusal(1.0, 1e-6).is_some() && rate_refusal(1e-9, 30.0).is_some());
+        assert!(rate_refusal(1.0, 5e-324).is_some());
+        assert_eq!(rate_refusal(1.0, 1.0), None);
         assert_eq!((t[0], t[90]), (0.0, 1.0));
         assert!((t[45] - 0.5).abs() < 1e-15);
         // 1.05 s at 30 Hz: 31 whole frames up to 1.0 s, then 1.05 itself.
