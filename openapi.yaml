@@ -132,14 +132,16 @@ paths:
           in: query
           required: false
           description: >-
-            Frame rate of a glTF or BVH answer, Hz (default 30; above 0, at
-            most 1000, and at most 20 000 samples over the animation). Only
-            with a glTF or BVH `Accept`; a 422 with a JSON answer.
+            Frame rate of a glTF or BVH answer, Hz (30 when left out; above
+            0, at most 1000, at least one frame interval over the animation,
+            and at most 20 000 samples over it). Only with a glTF or BVH
+            `Accept`; a 422 with a JSON answer. (No schema `default`: a
+            generated client would send it with every request, JSON ones
+            too.)
           schema:
             type: number
             exclusiveMinimum: 0
             maximum: 1000
-            default: 30
       requestBody:
         required: true
         content:
@@ -1250,7 +1252,8 @@ components:
           default: true
         output_rate_hz:
           description: |
-            Frames per second (above 0, at most 1000) at which the answer's
+            Frames per second (above 0, at most 1000, and at least one frame
+            interval over the animation: rate × span ≥ 1) at which the answer's
             `frames` bake the final motion, each with every joint's local
             rotation, checked to keep `clearance` when played back with
             linear interpolation of the angles or slerp of the rotations
@@ -1639,8 +1642,8 @@ components:
           description: The figure's root transform, when the request placed it.
           $ref: '#/components/schemas/Root'
         extra:
-          description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames.
-          const: true
+          description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames (so never false).
+          type: boolean
     Stats:
       type: object
       additionalProperties: false
