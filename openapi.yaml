@@ -444,8 +444,10 @@ paths:
         and the times: one content type for every route, and every field
         validated with its JSON path. A clip that is not BVH is a 422 at
         `bvh` naming the line. Bodies are limited like every other
-        (`--max-body-bytes`); a clip may have at most 100 000 frames, and
-        `times` at most `--max-keyframes` entries.
+        (`--max-body-bytes`); a clip may have at most 100 000 frames, each
+        joint at most six channels (each axis's position and rotation
+        once), every number within ±1e9, and `times` at most
+        `--max-keyframes` entries.
       security:
         - {}
         - bearer: []

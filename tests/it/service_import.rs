@@ -165,6 +165,29 @@ async fn a_clip_past_the_frame_limit_is_refused_at_its_line() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_joint_with_thousands_of_channels_is_refused_at_its_line_and_a_plan_beside_it_is_answered() {
+    // One joint declaring 100,000 rotation channels and 256 times asked: the
+    // work such a clip makes grows with channels x times (450,000 channels
+    // held a worker 13.7 s); a joint has at most six.
+    let s = TestServer::start(&[]).await;
+    let n = 100_000;
+    let bvh = format!(
+        "HIERARCHY\nROOT Hips\n{{\nOFFSET 0 0 0\nCHANNELS {n}{}\n}}\nMOTION\nFrames: 1\nFrame Time: 0.01\n{}\n",
+        " Yrotation".repeat(n),
+        "0 ".repeat(n)
+    );
+    let times: Vec<f64> = (0..256).map(|k| k as f64 * 0.01 / 256.0).collect();
+    let body = json!({ "bvh": bvh, "map": { "bones": { "thorax": "Hips" } }, "times": times });
+    let cy = crate::support::example_value("cy_right");
+    let (wide, plan) = tokio::join!(s.post_json("/v1/import/bvh", &body), s.post_json("/v1/plan", &cy));
+    let p = expect_problem(wide, 422).await;
+    assert_eq!(p["errors"][0]["path"], "bvh");
+    assert!(p["errors"][0]["reason"].as_str().unwrap().contains("line 5: CHANNELS lists 100000 channels"), "{p}");
+    assert_eq!(plan.status(), 200);
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_route_needs_the_token_like_plans() {
     let s = TestServer::start(&["--api-token", "0123456789abcdef-test"]).await;
     let res = s.post_json("/v1/import/bvh", &small_clip()).await;

@@ -14,6 +14,12 @@ pub const MAX_BVH_JOINTS: usize = 1024;
 /// rows a body can make (a frame of one channel is two bytes of text).
 pub const MAX_BVH_FRAMES: usize = 100_000;
 
+/// Largest magnitude of any number in a clip (offsets, channel values,
+/// centimetres or degrees): a billion is past any stage in millimetres and
+/// any unwound angle, and keeps scaling and rotation arithmetic finite
+/// (1e308° was read, and a root at ±1e308 became NaN after scaling).
+pub const MAX_BVH_VALUE: f64 = 1.0e9;
+
 /// One channel of a BVH joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
@@ -99,10 +105,10 @@ fn bad(line: usize, why: impl std::fmt::Display) -> Problem {
 fn number(line: usize, word: Option<&str>, what: &str) -> Result<f64, Problem> {
     let w = word.ok_or_else(|| bad(line, format!("{what} is missing")))?;
     let v: f64 = w.parse().map_err(|_| bad(line, format!("{what} '{w}' is not a number")))?;
-    if v.is_finite() {
+    if v.is_finite() && v.abs() <= MAX_BVH_VALUE {
         Ok(v)
     } else {
-        Err(bad(line, format!("{what} must be finite, got {w}")))
+        Err(bad(line, format!("{what} must be finite and within ±{MAX_BVH_VALUE:e}, got {w}")))
     }
 }
 
@@ -196,8 +202,20 @@ pub fn parse_bvh_within(text: &str, max_frames: usize) -> Result<BvhClip, Proble
                 if count != names.len() as f64 {
                     return Err(bad(n, format!("CHANNELS says {count} but lists {}", names.len())));
                 }
+                // Each of the six at most once: a joint has three axes to
+                // move along and three to turn about. (A clip declaring
+                // 450,000 channels on one joint held a worker 13.7 s.)
+                if names.len() > 6 {
+                    return Err(bad(
+                        n,
+                        format!(
+                            "CHANNELS lists {} channels; a joint has at most 6 (X/Y/Z position and rotation)",
+                            names.len()
+                        ),
+                    ));
+                }
                 let mut channels = Vec::with_capacity(names.len());
-                for c in names {
+                for &c in &names {
                     let axis = match c.get(..1) {
                         Some("X" | "x") => 0,
                         Some("Y" | "y") => 1,
@@ -209,6 +227,9 @@ pub fn parse_bvh_within(text: &str, max_frames: usize) -> Result<BvhClip, Proble
                         "rotation" => Channel::Rotation(axis),
                         _ => return Err(bad(n, format!("unknown channel '{c}'"))),
                     });
+                }
+                if let Some(k) = (0..channels.len()).find(|&k| channels[..k].contains(&channels[k])) {
+                    return Err(bad(n, format!("channel '{}' appears twice: each may appear once", names[k])));
                 }
                 joints[j].first = width;
                 width += channels.len();
@@ -293,6 +314,19 @@ mod tests {
             (&CLIP.replace("Frames: 2", "Frames: 3"), "'Frames: 3' but 2 frame rows"),
             (&CLIP.replace("Frame Time: 0.5", "Frame Time: 0"), "line 18: the frame time must be positive, got 0"),
             (&CLIP.replace("OFFSET 0 10 0", "OFFSET 0 ten 0"), "line 8: OFFSET y 'ten' is not a number"),
+            (
+                &CLIP.replace("3 Zrotation Xrotation Yrotation", &format!("7{}", " Xrotation".repeat(7))),
+                "line 9: CHANNELS lists 7 channels; a joint has at most 6",
+            ),
+            (
+                &CLIP.replace("3 Zrotation Xrotation Yrotation", "3 Zrotation Xrotation Zrotation"),
+                "line 9: channel 'Zrotation' appears twice",
+            ),
+            (
+                &CLIP.replace("-10 0 45", "-10 0 1e308"),
+                "line 20: a channel value must be finite and within ±1e9, got 1e308",
+            ),
+            (&CLIP.replace("OFFSET 0 90 0", "OFFSET 0 -2e9 0"), "must be finite and within ±1e9, got -2e9"),
         ];
         for (text, want) in cases {
             let p = parse_bvh(text).unwrap_err();
