@@ -135,7 +135,8 @@ paths:
             Frame rate of a glTF or BVH answer, Hz (30 when left out; above
             0, at most 1000, at least one frame interval over the animation,
             and at most 20 000 samples over it). Only with a glTF or BVH
-            `Accept`; a 422 with a JSON answer. (No schema `default`: a
+            `Accept`; a 422 with a JSON answer, and when given twice. (No
+            schema `default`: a
             generated client would send it with every request, JSON ones
             too.)
           schema:
@@ -447,7 +448,8 @@ paths:
         (`--max-body-bytes`); a clip may have at most 100 000 frames, each
         joint at most six channels (each axis's position and rotation
         once), every number within ±1e9, and `times` at most
-        `--max-keyframes` entries.
+        `--max-keyframes` entries, each within the ±10 000 s
+        (`--max-abs-coordinate`) a plan accepts for keyframe times.
       security:
         - {}
         - bearer: []

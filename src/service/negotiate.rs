@@ -119,6 +119,10 @@ pub fn rate_hz(query: Option<&str>, format: PlanFormat) -> Result<Option<f64>, P
         }
         let v: f64 =
             value.parse().map_err(|_| Problem::field("rate_hz", format!("must be a number of Hz, got '{value}'")))?;
+        if let Some(first) = rate {
+            // Not the last one silently: which one a client meant is a guess.
+            return Err(Problem::field("rate_hz", format!("given twice ({first}, then {v}): give it once")));
+        }
         rate = Some(v);
     }
     Ok(rate)
@@ -167,6 +171,9 @@ mod tests {
         assert_eq!((p.status, p.errors[0].path.as_str()), (422, "rate_hz"));
         let p = rate_hz(Some("rate_hz=60"), PlanFormat::Json).unwrap_err();
         assert!(p.errors[0].reason.contains("glTF and BVH"), "{p:?}");
+        let p = rate_hz(Some("rate_hz=30&rate_hz=60"), gltf).unwrap_err();
+        assert_eq!((p.status, p.errors[0].path.as_str()), (422, "rate_hz"));
+        assert!(p.errors[0].reason.contains("given twice (30, then 60)"), "{p:?}");
         let p = rate_hz(Some("rate=60"), gltf).unwrap_err();
         assert_eq!(p.errors[0].path, "rate");
     }

@@ -188,6 +188,19 @@ async fn a_joint_with_thousands_of_channels_is_refused_at_its_line_and_a_plan_be
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_import_never_answers_keyframe_times_a_plan_would_refuse() {
+    // A clip of two frames 10,000 s apart, asked at 15,000 s: a plan takes
+    // keyframe times within ±10,000 s, so the import refuses the time.
+    let s = TestServer::start(&[]).await;
+    let bvh = "HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 1 Yrotation\n}\nMOTION\nFrames: 3\nFrame Time: 10000\n0\n0\n0\n";
+    let body = json!({ "bvh": bvh, "map": { "bones": { "thorax": "Hips" } }, "times": [0, 15000] });
+    let p = expect_problem(s.post_json("/v1/import/bvh", &body).await, 422).await;
+    assert_eq!(p["errors"][0]["path"], "times[1]", "{p}");
+    assert!(p["errors"][0]["reason"].as_str().unwrap().contains("past the ±10000 s a plan accepts"), "{p}");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_route_needs_the_token_like_plans() {
     let s = TestServer::start(&["--api-token", "0123456789abcdef-test"]).await;
     let res = s.post_json("/v1/import/bvh", &small_clip()).await;

@@ -225,6 +225,14 @@ impl Engine {
                 )
             })?,
         };
+        // Keyframe times a plan request would refuse are refused here.
+        let max = self.limits.max_abs_coordinate;
+        if let Some((k, t)) = req.times.iter().enumerate().find(|(_, t)| t.abs() > max) {
+            return Err(Problem::field(
+                format!("times[{k}]"),
+                format!("{t} s is past the ±{max} s a plan accepts for keyframe times; split the clip"),
+            ));
+        }
         let clip = parse::parse_bvh_within(&req.bvh, parse::MAX_BVH_FRAMES).map_err(|mut p| {
             p.errors = vec![crate::core::error::FieldError::new("bvh", p.detail.clone())];
             p
