@@ -434,47 +434,25 @@ impl Generator<'_, '_, '_> {
         }
     }
 
-    /// The quick path check, then the full one, of a valid candidate (each
-    /// once): `Ok` where its path clears, else where it failed if known.
+    /// The quick path check ([`Generator::check_path`]), then the full one,
+    /// of a valid candidate (each once): `Ok` where its path clears, else
+    /// where it failed if known.
     fn certify(&mut self, i: usize) -> Result<(), Option<Watch>> {
-        match self.out[i].path {
-            PathState::Clear => return Ok(()),
-            PathState::Collides { .. } => return Err(None),
-            PathState::Promising => {}
-            PathState::Unchecked => {
-                if self.path_checks >= PATH_CHECK_BUDGET {
-                    return Err(None);
-                }
-                self.path_checks += 1;
-                match self.path.quick(&self.out[i].pose) {
-                    PathVerdict::Clear => self.out[i].path = PathState::Promising,
-                    verdict => {
-                        let at = watched(&verdict);
-                        self.mark_failed(i, verdict);
-                        return Err(at);
-                    }
-                }
-            }
+        if self.out[i].path == PathState::Clear {
+            return Ok(());
         }
-        let verdict = self.path.check(&self.out[i].pose);
-        let at = watched(&verdict);
-        match verdict {
+        if !self.check_path(i) {
+            return Err(self.failed_at.get(&i).copied());
+        }
+        match self.path.check(&self.out[i].pose) {
             PathVerdict::Clear => {
                 self.out[i].path = PathState::Clear;
                 Ok(())
             }
             verdict => {
                 self.mark_failed(i, verdict);
-                Err(at)
+                Err(self.failed_at.get(&i).copied())
             }
         }
-    }
-}
-
-/// Where a verdict says the path failed.
-fn watched(verdict: &PathVerdict) -> Option<Watch> {
-    match verdict {
-        PathVerdict::Clear => None,
-        PathVerdict::Collides { at, .. } => *at,
     }
 }
