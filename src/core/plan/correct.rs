@@ -71,7 +71,12 @@ impl Planner<'_> {
             &self.samples,
             t_col,
             SAME_TIME_FRACTION * self.span,
-            Motion { placement: &placement, levers: &self.levers, root_levers: &self.root_levers },
+            Motion {
+                placement: &placement,
+                levers: &self.levers,
+                root_levers: &self.root_levers,
+                chains: &self.chains,
+            },
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut check);
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);

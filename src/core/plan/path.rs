@@ -16,7 +16,7 @@
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
-use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
+use crate::core::kinematics::{chain_frame, forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
@@ -85,6 +85,9 @@ pub struct Motion<'a> {
     /// Per limb: its reach from the placement origin (see
     /// [`crate::core::plan::verify::root_lever_arms`]).
     pub root_levers: &'a [f64],
+    /// Per limb: its joints from the root down (see
+    /// [`crate::core::kinematics::chain`]), to place one limb alone.
+    pub chains: &'a [Vec<usize>],
 }
 
 /// What inserting a candidate would do to the path.
@@ -202,6 +205,8 @@ pub struct PathCheck<'a> {
     placement: &'a Placement,
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
+    /// Per limb: its joints from the root down.
+    chains: &'a [Vec<usize>],
     /// Per interval between checked instants and per limb: the speed bound
     /// (m/s) its points get from the DOFs outside the arm's model.
     other_speeds: Vec<Vec<f64>>,
@@ -239,7 +244,7 @@ impl<'a> PathCheck<'a> {
         same: f64,
         motion: Motion<'a>,
     ) -> Self {
-        let Motion { placement, levers, root_levers } = motion;
+        let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
         let knots = spline.times();
         let mut key_times: Vec<f64> = knots.to_vec();
@@ -289,6 +294,7 @@ impl<'a> PathCheck<'a> {
             spline: spline.clone(),
             placement,
             levers,
+            chains,
             other_speeds: Vec::new(),
             root_speeds: Vec::new(),
             limits: arm
@@ -343,6 +349,8 @@ impl<'a> PathCheck<'a> {
             this.caps.push(c);
             this.before.push(hits);
         }
+        // Every limb's capsule, for the midpoints that place only a pair's.
+        this.work_caps.clone_from(&this.caps[0]);
         this
     }
 
@@ -521,7 +529,7 @@ impl<'a> PathCheck<'a> {
                 Watch::Pair { pair, t } => {
                     match self.times.iter().position(|x| x.0 == t) {
                         Some(i) => self.place(&trial, i, t),
-                        None => self.place_at(&trial, t),
+                        None => self.place_pair_at(&trial, t, pair),
                     }
                     let threshold =
                         if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
@@ -553,7 +561,7 @@ impl<'a> PathCheck<'a> {
             return None;
         }
         let tm = 0.5 * (ta + tb);
-        self.place_at(trial, tm);
+        self.place_pair_at(trial, tm, pair);
         // Exact at the midpoints: a bounding-box bound just over clearance
         // would leave no room to certify either half.
         let dm = self.lower_bound(pair, f64::INFINITY);
@@ -583,8 +591,11 @@ impl<'a> PathCheck<'a> {
         }
     }
 
-    /// Sets the scratch capsules to the trial at any time.
-    fn place_at(&mut self, trial: &Spline, t: f64) {
+    /// Sets the scratch capsules of `pair`'s limbs (only theirs: the pair's
+    /// distance reads no other) to the trial at any time, each limb placed
+    /// along its own chain from the placement, as forward kinematics of the
+    /// whole figure would place it.
+    fn place_pair_at(&mut self, trial: &Spline, t: f64, pair: Pair) {
         let sk = self.sk;
         let arm = self.arm;
         self.spline.eval_into(t, &mut self.work_pose);
@@ -593,8 +604,15 @@ impl<'a> PathCheck<'a> {
         for (k, &d) in arm.dofs.iter().enumerate() {
             self.work_pose[d] = arm_q[k];
         }
-        forward_placed_into(sk, &self.work_pose, self.placement.at(t), &mut self.work_frames);
-        capsules_into(sk, &self.work_frames, &mut self.work_caps);
+        let base = self.placement.at(t);
+        let other = match pair.other {
+            Other::Limb(b) => Some(b),
+            Other::Obstacle(_) => None,
+        };
+        for l in std::iter::once(pair.limb).chain(other) {
+            let iso = chain_frame(sk, &self.work_pose, &self.chains[l], base);
+            self.work_caps[l] = Capsule::of(&sk.limbs[l], &iso);
+        }
     }
 
     /// A lower bound of the pair's distance at the scratch capsules: the
