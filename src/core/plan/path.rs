@@ -528,7 +528,7 @@ impl<'a> PathCheck<'a> {
             match *w {
                 Watch::Pair { pair, t } => {
                     match self.times.iter().position(|x| x.0 == t) {
-                        Some(i) => self.place(&trial, i, t),
+                        Some(i) => self.place_pair(&trial, i, t, pair),
                         None => self.place_pair_at(&trial, t, pair),
                     }
                     let threshold =
@@ -592,6 +592,32 @@ impl<'a> PathCheck<'a> {
     }
 
     /// Sets the scratch capsules of `pair`'s limbs (only theirs: the pair's
+    /// distance reads no other) to the trial at checked instant `i`: those
+    /// the arm carries from the shoulder down, along their own chains from
+    /// the frame above it, as [`PathCheck::place`] places them.
+    fn place_pair(&mut self, trial: &Spline, i: usize, t: f64, pair: Pair) {
+        let sk = self.sk;
+        let arm = self.arm;
+        let mut arm_q = [0.0; 4];
+        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
+        self.work_pose.copy_from_slice(&self.poses[i]);
+        for (k, &d) in arm.dofs.iter().enumerate() {
+            self.work_pose[d] = arm_q[k];
+        }
+        for l in pair_limbs(pair) {
+            let chain = &self.chains[l];
+            self.work_caps[l] = match chain.iter().position(|&j| j == arm.shoulder) {
+                Some(from) => {
+                    let frames = &self.frames[i];
+                    let above = if from == 0 { frames.base } else { frames.joint[chain[from - 1]] };
+                    Capsule::of(&sk.limbs[l], &chain_frame(sk, &self.work_pose, &chain[from..], above))
+                }
+                None => self.caps[i][l],
+            };
+        }
+    }
+
+    /// Sets the scratch capsules of `pair`'s limbs (only theirs: the pair's
     /// distance reads no other) to the trial at any time, each limb placed
     /// along its own chain from the placement, as forward kinematics of the
     /// whole figure would place it.
@@ -605,11 +631,7 @@ impl<'a> PathCheck<'a> {
             self.work_pose[d] = arm_q[k];
         }
         let base = self.placement.at(t);
-        let other = match pair.other {
-            Other::Limb(b) => Some(b),
-            Other::Obstacle(_) => None,
-        };
-        for l in std::iter::once(pair.limb).chain(other) {
+        for l in pair_limbs(pair) {
             let iso = chain_frame(sk, &self.work_pose, &self.chains[l], base);
             self.work_caps[l] = Capsule::of(&sk.limbs[l], &iso);
         }
@@ -642,6 +664,15 @@ impl<'a> PathCheck<'a> {
             Other::Limb(l) => &self.sk.limbs[*l].name,
         }
     }
+}
+
+/// The limbs whose capsules a pair's distance reads.
+fn pair_limbs(pair: Pair) -> impl Iterator<Item = usize> {
+    let other = match pair.other {
+        Other::Limb(b) => Some(b),
+        Other::Obstacle(_) => None,
+    };
+    std::iter::once(pair.limb).chain(other)
 }
 
 #[cfg(test)]
