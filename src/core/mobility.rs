@@ -191,6 +191,16 @@ fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; 4], carrier: usize, p: &Po
     j
 }
 
+/// The inverse of a symmetric positive definite matrix by Cholesky, where
+/// it is provably what [`pinv_symmetric`] gives — every eigenvalue above
+/// [`PINV_RELATIVE_CUTOFF`]·λmax, since each lies between 1/‖M⁻¹‖_F and
+/// tr M — else `None`. A tenth of the eigen-decomposition's work.
+pub fn inverse_spd(m: &Matrix4<f64>) -> Option<Matrix4<f64>> {
+    let inv = m.cholesky()?.inverse();
+    let norm = inv.norm();
+    (norm.is_finite() && 1.0 / norm > PINV_RELATIVE_CUTOFF * m.trace()).then_some(inv)
+}
+
 /// Moore–Penrose pseudo-inverse of a symmetric positive semi-definite
 /// matrix, eigenvalues below [`PINV_RELATIVE_CUTOFF`]·λmax counting as zero
 /// (fixed 4×4 storage; zero padding stays zero).
@@ -217,7 +227,8 @@ pub fn mobility_matrix(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoi
     let cols = regular_columns(sk, arm, frames);
     let (p, carrier) = task_point(sk, arm, frames, point);
     let j = jacobian_in(sk, &cols, carrier, &p);
-    let w = j * pinv_symmetric(&inertia_in(sk, arm, frames, &cols)) * j.transpose();
+    let i = inertia_in(sk, arm, frames, &cols);
+    let w = j * inverse_spd(&i).unwrap_or_else(|| pinv_symmetric(&i)) * j.transpose();
     (w + w.transpose()) * 0.5
 }
 
@@ -474,6 +485,36 @@ mod tests {
             let y = pinv_symmetric(&i4);
             assert!((i4 * y * i4 - i4).abs().max() < 1e-9 * max);
         }
+    }
+
+    #[test]
+    fn the_cholesky_inverse_is_the_pseudo_inverse_where_it_answers_and_declines_the_singular() {
+        let sk = builtin("adult-50th").unwrap();
+        let mut rng = Rng(0xC401_E5C1);
+        let mut answered = 0;
+        for _ in 0..200 {
+            let q = random_pose(&sk, &mut rng);
+            let f = forward(&sk, &q);
+            for arm in &sk.arms {
+                for i4 in [inertia4(&sk, arm, &f), inertia_in(&sk, arm, &f, &regular_columns(&sk, arm, &f))] {
+                    let Some(inv) = inverse_spd(&i4) else { continue };
+                    answered += 1;
+                    let pinv = pinv_symmetric(&i4);
+                    assert!((inv - pinv).abs().max() <= 1e-9 * pinv.abs().max(), "{inv} vs {pinv}");
+                    assert!((i4 * inv - Matrix4::identity()).abs().max() < 1e-9);
+                }
+            }
+        }
+        assert!(answered > 600, "the inverse answered only {answered} of 800");
+        // Rank-deficient: the padding of a three-DOF arm, and a rank-one matrix.
+        let mut padded = Matrix4::identity();
+        padded[(3, 3)] = 0.0;
+        assert_eq!(inverse_spd(&padded), None);
+        let v = nalgebra::Vector4::new(1.0, 2.0, 3.0, 4.0);
+        assert_eq!(inverse_spd(&(v * v.transpose())), None);
+        // Definite, but past the cutoff: the pseudo-inverse would drop λ = 1e-12.
+        let tiny = Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, 1.0, 1.0, 1e-12));
+        assert_eq!(inverse_spd(&tiny), None);
     }
 
     /// W the way the paper writes it, in joint coordinates: J I⁺ Jᵀ.
