@@ -83,6 +83,16 @@ const LIMIT_MARGIN_DEG: f64 = 0.05;
 /// of its best failed.
 const REDESCENTS: usize = 4;
 
+/// A re-descent whose end still fails at a watched place weighs the
+/// watched penalties this many times more on the next: a penalty's optimum
+/// sits inside its constraint by about the divergence's gradient over the
+/// weight, so a tight one needs a heavier weight.
+const WATCH_WEIGHT_GROWTH: f64 = 10.0;
+
+/// The heaviest weight on the watched places: a millimetre then weighs as
+/// much as a divergence of about 3,000°, far past any trade.
+const MAX_WATCH_WEIGHT: f64 = 1000.0;
+
 /// Halvings of the joint-space segment between the last iterate of a
 /// descent whose path clears and the first that does not: an eighth of a
 /// step.
@@ -142,7 +152,7 @@ impl Generator<'_, '_, '_> {
             if self.stop() {
                 break;
             }
-            runs.push(self.descent(s, &dofs, &[]));
+            runs.push(self.descent(s, &dofs, &[], 1.0));
         }
         self.certify_runs(runs, &dofs)
     }
@@ -168,7 +178,7 @@ impl Generator<'_, '_, '_> {
 
     /// One descent from candidate `start`: the candidates it went through,
     /// in order (the start first).
-    fn descent(&mut self, start: usize, dofs: &[usize], watches: &[Watch]) -> Vec<usize> {
+    fn descent(&mut self, start: usize, dofs: &[usize], watches: &[Watch], weight: f64) -> Vec<usize> {
         let sk = self.setup.sk;
         let limits: Vec<(f64, f64)> = dofs
             .iter()
@@ -179,7 +189,7 @@ impl Generator<'_, '_, '_> {
             .collect();
         let goal = self.out[start].target;
         let mut pose = self.out[start].pose.clone();
-        let mut here = self.probe(&pose, None, watches);
+        let mut here = self.probe(&pose, None, watches, weight);
         let mut cost = here.cost();
         let mut lambda = LAMBDA_START;
         let mut run = vec![start];
@@ -194,7 +204,7 @@ impl Generator<'_, '_, '_> {
                 let h = if pose[d] + FD_STEP_DEG > limits[k].1 { -FD_STEP_DEG } else { FD_STEP_DEG };
                 let mut p = pose.clone();
                 p[d] += h;
-                let probe = self.probe(&p, Some((here.class, here.axis)), watches);
+                let probe = self.probe(&p, Some((here.class, here.axis)), watches, weight);
                 for (row, (a, b)) in jac.iter_mut().zip(probe.r.iter().zip(&here.r)) {
                     row[k] = (a - b) / h.to_radians();
                 }
@@ -234,7 +244,7 @@ impl Generator<'_, '_, '_> {
                 if moved < CONVERGED_STEP_DEG {
                     break 'steps;
                 }
-                let probe = self.probe(&trial, None, watches);
+                let probe = self.probe(&trial, None, watches, weight);
                 let c = probe.cost();
                 if c < cost {
                     pose = trial;
@@ -259,7 +269,13 @@ impl Generator<'_, '_, '_> {
     /// sign of the posture the Jacobian is taken about, so that a probe's
     /// residual differs from it only by the motion (an eigenvector's sign
     /// is a convention, and a class may change across the probe).
-    fn probe(&mut self, pose: &[f64], frame: Option<(Ellipsoid, Vector3<f64>)>, watches: &[Watch]) -> Probe {
+    fn probe(
+        &mut self,
+        pose: &[f64],
+        frame: Option<(Ellipsoid, Vector3<f64>)>,
+        watches: &[Watch],
+        weight: f64,
+    ) -> Probe {
         let setup = self.setup;
         let sk = setup.sk;
         let arm = setup.arm;
@@ -307,8 +323,8 @@ impl Generator<'_, '_, '_> {
             self.path.watch(pose, watches, &mut r);
             for (x, w) in r[from..].iter_mut().zip(watches) {
                 *x = match w {
-                    Watch::Pair { .. } => PENALTY_WEIGHT * (*x + PENALTY_MARGIN).max(0.0),
-                    Watch::Limit { .. } => LIMIT_WEIGHT * (*x + LIMIT_MARGIN_DEG).max(0.0),
+                    Watch::Pair { .. } => weight * PENALTY_WEIGHT * (*x + PENALTY_MARGIN).max(0.0),
+                    Watch::Limit { .. } => weight * LIMIT_WEIGHT * (*x + LIMIT_MARGIN_DEG).max(0.0),
                 };
             }
         }
@@ -351,6 +367,7 @@ impl Generator<'_, '_, '_> {
     /// One run's certified posture, if any (see [`Generator::certify_runs`]).
     fn certify_run(&mut self, run: &[usize], dofs: &[usize]) -> Option<(usize, bool)> {
         let mut watches: Vec<Watch> = Vec::new();
+        let mut weight = 1.0;
         let mut tail: Vec<usize> = run.to_vec();
         for attempt in 0..=REDESCENTS {
             // The descent's end, where its path is known to fail (it then
@@ -363,13 +380,21 @@ impl Generator<'_, '_, '_> {
             };
             match verdict {
                 Ok(()) => return Some((end, true)),
-                Err(Some(w)) if attempt < REDESCENTS && !self.stop() && !watches.contains(&w) => {
+                Err(Some(w)) if attempt < REDESCENTS && !self.stop() => {
+                    if watches.contains(&w) {
+                        // Watched and still short: the penalty's optimum
+                        // lies inside the constraint; weigh it more.
+                        if weight >= MAX_WATCH_WEIGHT {
+                            break;
+                        }
+                        weight *= WATCH_WEIGHT_GROWTH;
+                    }
                     for x in self.path.around(w) {
                         if !watches.contains(&x) {
                             watches.push(x);
                         }
                     }
-                    tail = self.descent(end, dofs, &watches);
+                    tail = self.descent(end, dofs, &watches, weight);
                 }
                 Err(_) => break,
             }
