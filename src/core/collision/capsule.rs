@@ -65,8 +65,13 @@ impl Capsule {
 
     /// Bounding box.
     pub(super) fn aabb(&self) -> Aabb {
-        let r = Vector3::repeat(self.r);
-        Aabb::new(self.a.inf(&self.b) - r, self.a.sup(&self.b) + r)
+        // Component by component: the generic `inf`/`sup` were a tenth of
+        // a plan's work, this bound being the most frequent query of all.
+        let (a, b, r) = (&self.a, &self.b, self.r);
+        Aabb::new(
+            Point3::new(a.x.min(b.x) - r, a.y.min(b.y) - r, a.z.min(b.z) - r),
+            Point3::new(a.x.max(b.x) + r, a.y.max(b.y) + r, a.z.max(b.z) + r),
+        )
     }
 
     /// A lower bound of [`Capsule::distance`] from bounding boxes.
