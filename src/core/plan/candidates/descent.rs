@@ -34,6 +34,11 @@ const DESCENT_STARTS: usize = 4;
 /// degrees) are the same basin: half the coarse grid's swivel step.
 const START_SEPARATION_DEG: f64 = 30.0;
 
+/// A certified posture this close to the preferred direction (degrees) ends
+/// the descents: no other can be more stable by more than this, a
+/// hundredth of the oracle's tolerance.
+const UNBEATABLE_DEG: f64 = 0.01;
+
 /// Most accepted steps of one descent: Gauss–Newton converges in 3–8 on the
 /// examples; the rest is margin for a start far from its optimum.
 const DESCENT_ITERATIONS: usize = 16;
@@ -148,32 +153,63 @@ impl Generator<'_, '_, '_> {
         }
         let starts = self.starts(&dofs);
         let mut runs: Vec<Vec<usize>> = Vec::with_capacity(starts.len());
+        // Runs certified already, by their start.
+        let mut known: HashMap<usize, Option<(usize, bool)>> = HashMap::new();
         for s in starts {
             if self.stop() {
                 break;
             }
-            runs.push(self.descent(s, &dofs, &[], 1.0));
+            let run = self.descent(s, &dofs, &[], 1.0);
+            // A run that reaches θ ≈ 0 is certified at once: if it clears
+            // there, no other start can be more stable by more than
+            // [`UNBEATABLE_DEG`], and the others are not run.
+            if self.best_valid(&run).is_some_and(|i| self.near_zero(i)) {
+                let result = self.certify_run(&run, &dofs);
+                if let Some((found, optimum)) = result.filter(|&(found, _)| self.near_zero(found)) {
+                    debug_assert_eq!(self.out[found].path, PathState::Clear);
+                    return if optimum { Descended::Optimum } else { Descended::Bisected };
+                }
+                known.insert(s, result);
+            }
+            runs.push(run);
         }
-        self.certify_runs(runs, &dofs)
+        self.certify_runs(runs, &dofs, &known)
+    }
+
+    /// Whether candidate `i` diverges by [`UNBEATABLE_DEG`] at most.
+    fn near_zero(&self, i: usize) -> bool {
+        self.out[i].divergence_deg.is_some_and(|t| t <= UNBEATABLE_DEG)
     }
 
     /// The most stable valid postures of the grid, one per basin.
     fn starts(&self, dofs: &[usize]) -> Vec<usize> {
         let mut order: Vec<usize> = (0..self.out.len()).filter(|&i| self.out[i].status == Status::Valid).collect();
         order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
-        let mut starts: Vec<usize> = Vec::new();
+        // For the elbow task the upper arm's direction is the basin: the
+        // grid's swivels turn the arm about it, moving neither the elbow
+        // nor the upper arm, and their descents end alike.
+        let upper_arm = |i: usize| {
+            let (sk, arm) = (self.setup.sk, self.setup.arm);
+            let f = forward(sk, &self.out[i].pose);
+            let (elbow, _) = task_point(sk, arm, &f, TaskPoint::Elbow);
+            (elbow - f.origin(arm.shoulder)).normalize()
+        };
+        let elbow_task = self.setup.point == TaskPoint::Elbow;
+        let mut starts: Vec<(usize, Option<Vector3<f64>>)> = Vec::new();
         for i in order {
             if starts.len() >= DESCENT_STARTS {
                 break;
             }
-            let far = |s: &usize| {
-                dofs.iter().any(|&d| (self.out[i].pose[d] - self.out[*s].pose[d]).abs() >= START_SEPARATION_DEG)
+            let direction = elbow_task.then(|| upper_arm(i));
+            let far = |&(s, ds): &(usize, Option<Vector3<f64>>)| match (direction, ds) {
+                (Some(a), Some(b)) => a.angle(&b).to_degrees() >= START_SEPARATION_DEG,
+                _ => dofs.iter().any(|&d| (self.out[i].pose[d] - self.out[s].pose[d]).abs() >= START_SEPARATION_DEG),
             };
             if starts.iter().all(far) {
-                starts.push(i);
+                starts.push((i, direction));
             }
         }
-        starts
+        starts.into_iter().map(|(i, _)| i).collect()
     }
 
     /// One descent from candidate `start`: the candidates it went through,
@@ -338,8 +374,14 @@ impl Generator<'_, '_, '_> {
     /// there ([`REDESCENTS`] at most). Where that does not clear either,
     /// the most advanced iterate of the first descent whose path clears, by
     /// bisection along it and then between it and the first that does not.
-    /// Whether one clears.
-    fn certify_runs(&mut self, runs: Vec<Vec<usize>>, dofs: &[usize]) -> Descended {
+    /// Whether one clears. `known`: the verdicts of runs certified already,
+    /// by their start.
+    fn certify_runs(
+        &mut self,
+        runs: Vec<Vec<usize>>,
+        dofs: &[usize],
+        known: &HashMap<usize, Option<(usize, bool)>>,
+    ) -> Descended {
         let mut runs: Vec<(f64, Vec<usize>)> = runs
             .into_iter()
             .map(|run| (self.best_valid(&run).map_or(f64::INFINITY, |i| objective(&self.out[i])), run))
@@ -351,7 +393,11 @@ impl Generator<'_, '_, '_> {
             if best.is_some_and(|b| b.0 <= reach) || self.stop() {
                 break;
             }
-            let Some((found, optimum)) = self.certify_run(&run, dofs) else { continue };
+            let result = match known.get(&run[0]) {
+                Some(&result) => result,
+                None => self.certify_run(&run, dofs),
+            };
+            let Some((found, optimum)) = result else { continue };
             let t = objective(&self.out[found]);
             if best.is_none_or(|b| t < b.0) {
                 best = Some((t, optimum));
