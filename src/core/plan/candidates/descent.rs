@@ -130,6 +130,25 @@ impl Probe {
     }
 }
 
+/// A run's certification as it goes (see [`Generator::certify_runs`]).
+struct Certifying {
+    /// The first descent.
+    run: Vec<usize>,
+    /// The latest descent: the first, then each re-descent's.
+    tail: Vec<usize>,
+    /// The places watched, and the weight of their penalties.
+    watches: Vec<Watch>,
+    weight: f64,
+    /// Re-descents so far.
+    redescents: usize,
+}
+
+impl Certifying {
+    fn new(run: Vec<usize>) -> Self {
+        Certifying { tail: run.clone(), run, watches: Vec::new(), weight: 1.0, redescents: 0 }
+    }
+}
+
 impl Generator<'_, '_, '_> {
     /// The model DOFs a descent moves: all four for the hand task; for the
     /// elbow task the shoulder's, the forearm staying at q*'s flexion.
@@ -382,25 +401,44 @@ impl Generator<'_, '_, '_> {
         dofs: &[usize],
         known: &HashMap<usize, Option<(usize, bool)>>,
     ) -> Descended {
-        let mut runs: Vec<(f64, Vec<usize>)> = runs
-            .into_iter()
-            .map(|run| (self.best_valid(&run).map_or(f64::INFINITY, |i| objective(&self.out[i])), run))
-            .filter(|(reach, _)| reach.is_finite())
-            .collect();
-        runs.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut best: Option<(f64, bool)> = None;
-        for (reach, run) in runs {
-            if best.is_some_and(|b| b.0 <= reach) || self.stop() {
+        let record = |this: &Self, best: &mut Option<(f64, bool)>, result: Option<(usize, bool)>| {
+            if let Some((found, optimum)) = result {
+                let t = objective(&this.out[found]);
+                if best.is_none_or(|b| t < b.0) {
+                    *best = Some((t, optimum));
+                }
+            }
+        };
+        let mut open: Vec<Certifying> = Vec::new();
+        for run in runs {
+            if self.best_valid(&run).is_none() {
+                continue;
+            }
+            match known.get(&run[0]) {
+                Some(&result) => record(self, &mut best, result),
+                None => open.push(Certifying::new(run)),
+            }
+        }
+        // Best first: one step of the run whose most stable posture is the
+        // most stable of all, until none left could beat the best certified.
+        // A run whose re-descents push it off its optimum waits while
+        // another's reach is better.
+        while !self.stop() {
+            let Some((k, reach)) = open
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (k, self.reach(c)))
+                .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            else {
+                break;
+            };
+            if best.is_some_and(|b| b.0 <= reach) {
                 break;
             }
-            let result = match known.get(&run[0]) {
-                Some(&result) => result,
-                None => self.certify_run(&run, dofs),
-            };
-            let Some((found, optimum)) = result else { continue };
-            let t = objective(&self.out[found]);
-            if best.is_none_or(|b| t < b.0) {
-                best = Some((t, optimum));
+            if let Some(result) = self.step(&mut open[k], dofs) {
+                open.remove(k);
+                record(self, &mut best, result);
             }
         }
         match best {
@@ -410,45 +448,67 @@ impl Generator<'_, '_, '_> {
         }
     }
 
-    /// One run's certified posture, if any (see [`Generator::certify_runs`]).
+    /// How stable a run's certified posture could be: its latest descent's
+    /// most stable valid posture, else where it ended.
+    fn reach(&self, c: &Certifying) -> f64 {
+        self.best_valid(&c.tail).or(c.tail.last().copied()).map_or(f64::INFINITY, |i| objective(&self.out[i]))
+    }
+
+    /// One run's certified posture, if any, all steps at once.
     fn certify_run(&mut self, run: &[usize], dofs: &[usize]) -> Option<(usize, bool)> {
-        let mut watches: Vec<Watch> = Vec::new();
-        let mut weight = 1.0;
-        let mut tail: Vec<usize> = run.to_vec();
-        for attempt in 0..=REDESCENTS {
-            // The descent's end, where its path is known to fail (it then
-            // goes on from there), else its most stable valid iterate.
-            let last = tail.last().copied().filter(|i| self.failed_at.contains_key(i));
-            let Some(end) = last.or_else(|| self.best_valid(&tail)) else { break };
-            let verdict = match self.out[end].status {
-                Status::Valid => self.certify(end),
-                _ => Err(self.failed_at.get(&end).copied()),
-            };
-            match verdict {
-                Ok(()) => return Some((end, true)),
-                Err(Some(w)) if attempt < REDESCENTS && !self.stop() => {
-                    if watches.contains(&w) {
-                        // Watched and still short: the penalty's optimum
-                        // lies inside the constraint; weigh it more.
-                        if weight >= MAX_WATCH_WEIGHT {
-                            break;
-                        }
-                        weight *= WATCH_WEIGHT_GROWTH;
-                    }
-                    for x in self.path.around(w) {
-                        if !watches.contains(&x) {
-                            watches.push(x);
-                        }
-                    }
-                    tail = self.descent(end, dofs, &watches, weight);
-                }
-                Err(_) => break,
+        let mut c = Certifying::new(run.to_vec());
+        loop {
+            if let Some(result) = self.step(&mut c, dofs) {
+                return result;
             }
         }
+    }
+
+    /// One step of a run's certification (see [`Generator::certify_runs`]):
+    /// the path check of its latest descent's end, and on failure a
+    /// re-descent watching where it failed; its verdict once it has one.
+    fn step(&mut self, c: &mut Certifying, dofs: &[usize]) -> Option<Option<(usize, bool)>> {
+        // The descent's end, where its path is known to fail (it then goes
+        // on from there), else its most stable valid iterate.
+        let last = c.tail.last().copied().filter(|i| self.failed_at.contains_key(i));
+        let Some(end) = last.or_else(|| self.best_valid(&c.tail)) else {
+            return Some(self.back_along(&c.run));
+        };
+        let verdict = match self.out[end].status {
+            Status::Valid => self.certify(end),
+            _ => Err(self.failed_at.get(&end).copied()),
+        };
+        match verdict {
+            Ok(()) => Some(Some((end, true))),
+            Err(Some(w)) if c.redescents < REDESCENTS && !self.stop() => {
+                if c.watches.contains(&w) {
+                    // Watched and still short: the penalty's optimum lies
+                    // inside the constraint; weigh it more.
+                    if c.weight >= MAX_WATCH_WEIGHT {
+                        return Some(self.back_along(&c.run));
+                    }
+                    c.weight *= WATCH_WEIGHT_GROWTH;
+                }
+                for x in self.path.around(w) {
+                    if !c.watches.contains(&x) {
+                        c.watches.push(x);
+                    }
+                }
+                c.tail = self.descent(end, dofs, &c.watches, c.weight);
+                c.redescents += 1;
+                None
+            }
+            Err(_) => Some(self.back_along(&c.run)),
+        }
+    }
+
+    /// Where the re-descents clear nothing: the most advanced iterate of
+    /// the first descent `run` whose path clears, by bisection along it and
+    /// then between it and the first that does not.
+    fn back_along(&mut self, run: &[usize]) -> Option<(usize, bool)> {
         if self.stop() {
             return None;
         }
-        // Back along the first descent.
         let valid: Vec<usize> = run.iter().copied().filter(|&i| self.out[i].status == Status::Valid).collect();
         let last = valid.len().checked_sub(1)?;
         if self.certify(valid[last]).is_ok() {
