@@ -179,10 +179,11 @@ impl Generator<'_, '_, '_> {
                 break;
             }
             let run = self.descent(s, &dofs, &[], 1.0);
-            // A run that reaches θ ≈ 0 is certified at once: if it clears
+            // A run that reaches θ ≈ 0 (its path checked already or not, as
+            // with a divergence limit) is certified at once: if it clears
             // there, no other start can be more stable by more than
             // [`UNBEATABLE_DEG`], and the others are not run.
-            if self.best_valid(&run).is_some_and(|i| self.near_zero(i)) {
+            if run.iter().any(|&i| self.near_zero(i)) {
                 let result = self.certify_run(&run, &dofs);
                 if let Some((found, optimum)) = result.filter(|&(found, _)| self.near_zero(found)) {
                     debug_assert_eq!(self.out[found].path, PathState::Clear);
