@@ -9,6 +9,7 @@
 mod support;
 
 mod cli;
+mod completeness;
 mod engines;
 mod errors_with_paths;
 mod export_bvh;

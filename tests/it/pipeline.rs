@@ -1,7 +1,7 @@
 //! Pipeline tests on the example scenes and on random scenes: what the
 //! planner promises (docs/contract.md §3), checked from the outside.
 
-use crate::support::{example, example_value, plan_json, spline_of};
+use crate::support::{example, example_value, plan_json};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
@@ -279,7 +279,7 @@ fn limit_overshoot_between_keyframes_is_warned() {
 /// planner's segment-based queries), is measured against every obstacle
 /// (and, with `self_collision`, every non-adjacent body limb) at ten times
 /// the planner's sampling density.
-fn dense_min_distance(
+pub(crate) fn dense_min_distance(
     sk: &Skeleton,
     plan: &Value,
     obstacles: &[(Box<dyn Shape>, Isometry3<f64>)],
@@ -414,49 +414,4 @@ proptest! {
         let _ = Engine::default().plan_bytes(&bytes);
         let _ = Engine::default().mobility_bytes(&bytes);
     }
-}
-
-/// Lowering a strongly abducted arm past a short cylinder in front of the
-/// upper arm (tests/data/completeness_lowering_elbow.json): the via points
-/// the planner inserts must not swing the re-interpolated arm outside its
-/// DOF limits — before that was part of a path's validity, the answer's
-/// motion reached −117° on the shoulder's rotation (limits −90..70). Held
-/// here by sampling the answer's own spline densely, not by the planner's
-/// closed form; the input motion is checked the same way, so the limits are
-/// the via points' doing.
-#[test]
-fn inserted_via_points_keep_the_interpolated_arm_within_its_limits() {
-    let body =
-        std::fs::read_to_string(format!("{}/tests/data/completeness_lowering_elbow.json", env!("CARGO_MANIFEST_DIR")))
-            .unwrap();
-    let sk = builtin("adult-50th").unwrap();
-    // The worst excursion outside any DOF's limits, degrees, over 4001 samples.
-    let worst = |spline: &Spline| -> f64 {
-        let (t0, t1) = spline.span();
-        let mut worst: f64 = 0.0;
-        for i in 0..=4000 {
-            let q = spline.eval(t0 + (t1 - t0) * i as f64 / 4000.0);
-            for j in &sk.joints {
-                for (k, d) in j.dofs.iter().enumerate() {
-                    let v = q[j.first_dof + k];
-                    worst = worst.max(v - d.max_deg).max(d.min_deg - v);
-                }
-            }
-        }
-        worst
-    };
-    let input: Value = serde_json::from_str(&body).unwrap();
-    assert!(worst(&spline_of(&sk, &input["keyframes"])) <= 1e-9, "the input motion is within limits");
-    let p = plan_json(&body);
-    assert!(
-        p["keyframes"].as_array().unwrap().iter().any(|k| k["inserted"] == true),
-        "the planner corrects the scene: {p}"
-    );
-    let over = worst(&spline_of(&sk, &p["keyframes"]));
-    assert!(over <= 1e-6, "the answer's motion leaves a DOF's limits by {over:.3}°");
-    assert!(
-        p["warnings"].as_array().unwrap().iter().all(|w| w["kind"] != "limit_overshoot"),
-        "no limit_overshoot warning: {}",
-        p["warnings"]
-    );
 }
