@@ -167,6 +167,10 @@ fn both_arms_meeting_obstacles_at_one_instant_share_one_keyframe() {
         assert_eq!(c["time"], key["time"], "the correction of the {} arm is at the keyframe's time", c["arm"]);
         let selected = &c["candidates"][c["selected"].as_u64().expect("selected") as usize]["pose"];
         let shoulder = if c["arm"] == "left" { "l_shoulder" } else { "r_shoulder" };
-        assert_eq!(key["pose"][shoulder], selected[shoulder], "the keyframe carries the {} arm's via posture", c["arm"]);
+        assert_eq!(
+            key["pose"][shoulder], selected[shoulder],
+            "the keyframe carries the {} arm's via posture",
+            c["arm"]
+        );
     }
 }
