@@ -953,7 +953,7 @@ components:
             candidates:
               - pose: { r_shoulder: [12.83994031598304, 11.725313833654909, -1.0051620852003575], r_elbow: [68.26007945137513, 0.0], r_wrist: [0.0, 0.0] }
                 status: collides
-                reason: r_forearm within 0.0009 m of Ball (clearance 0.005)
+                reason: r_forearm within 0.0009 m of Ball (clearance 0.005 m)
                 divergence_deg: null
                 ellipsoid: null
                 eigenvalues: null
@@ -1545,7 +1545,7 @@ components:
         status:
           enum: [valid, collides, joint_limit, too_far, path_collides]
           description: "`valid`: within limits, clear, within proximity, and — for it and every candidate more stable than the chosen one — its insertion keeps the path clear; `path_collides`: valid by itself, but inserted it leaves the arm touching the obstacle between its neighbouring keyframes, makes a new collision, or swings the interpolated arm further outside a DOF's limits than before (the reason gives limb, distance and time, or the DOF and how far)."
-        reason: { type: string, description: Why it was discarded. }
+        reason: { type: string, description: "Why it was discarded, for a person; lengths in the request's unit (metres, centimetres under `unreal`), each a number followed by `m` or `cm`." }
         divergence_deg:
           description: Angle between the preferred axis (or plane) of the mobility ellipsoid and the direction to the obstacle, degrees (0–90); `null` unless the posture is valid by itself (`valid` or `path_collides`).
           type: [number, 'null']

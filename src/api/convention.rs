@@ -310,14 +310,76 @@ impl Convention {
         for c in &mut plan.corrections {
             for cand in &mut c.candidates {
                 cand.distance = self.length_out(cand.distance);
+                if let Some(r) = &mut cand.reason {
+                    *r = self.text_out(r);
+                }
             }
         }
         for w in &mut plan.warnings {
             if let Some(d) = &mut w.distance {
                 *d = self.length_out(*d);
             }
+            w.message = self.text_out(&w.message);
         }
     }
+
+    /// `text` — a candidate's reason or a warning's message, which the
+    /// planner writes in metres, every length as a number followed by
+    /// ` m` — with each such length in this convention's unit, to as many
+    /// significant digits. Metric conventions give it back as it is.
+    pub fn text_out(self, text: &str) -> String {
+        let per_metre = self.units_per_metre();
+        if per_metre == 1.0 {
+            return text.to_string();
+        }
+        let symbol = "cm";
+        // Decimal places a length loses in the unit: 2 for centimetres.
+        let shift = per_metre.log10().round() as usize;
+        let mut out = String::with_capacity(text.len() + 8);
+        let mut rest = text;
+        while !rest.is_empty() {
+            let Some((len, decimals)) = length_at(rest) else {
+                let c = rest.chars().next().expect("non-empty");
+                out.push(c);
+                rest = &rest[c.len_utf8()..];
+                continue;
+            };
+            let (number, after) = rest.split_at(len);
+            let unit_follows = after.strip_prefix(" m").is_some_and(|a| !a.starts_with(char::is_alphanumeric));
+            let starts_word = out.chars().next_back().is_none_or(|c| c == ' ' || c == '(');
+            match number.parse::<f64>() {
+                Ok(x) if unit_follows && starts_word => {
+                    out.push_str(&format!("{:.*} {symbol}", decimals.saturating_sub(shift), x * per_metre));
+                    rest = &after[2..];
+                }
+                _ => {
+                    out.push_str(number);
+                    rest = after;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The length in bytes of the decimal number `s` starts with (an optional
+/// minus, digits, optionally a point and digits) and its decimal places.
+fn length_at(s: &str) -> Option<(usize, usize)> {
+    let b = s.as_bytes();
+    let mut i = usize::from(b.first() == Some(&b'-'));
+    let int = b[i..].iter().take_while(|c| c.is_ascii_digit()).count();
+    if int == 0 {
+        return None;
+    }
+    i += int;
+    let mut decimals = 0;
+    if b.get(i) == Some(&b'.') {
+        decimals = b[i + 1..].iter().take_while(|c| c.is_ascii_digit()).count();
+        if decimals > 0 {
+            i += 1 + decimals;
+        }
+    }
+    Some((i, decimals))
 }
 
 #[cfg(test)]
@@ -337,6 +399,36 @@ mod tests {
     }
 
     const ALL: [Convention; 3] = [Convention::Gltf, Convention::Unity, Convention::Unreal];
+
+    #[test]
+    fn lengths_in_texts_are_given_in_the_convention_s_unit() {
+        let u = Convention::Unreal;
+        assert_eq!(
+            u.text_out("r_hand within -0.0300 m of Cy (clearance 0.005 m)"),
+            "r_hand within -3.00 cm of Cy (clearance 0.5 cm)"
+        );
+        assert_eq!(
+            u.text_out("on the path: r_hand within 0.0053 m of Cy at t 0.579 s"),
+            "on the path: r_hand within 0.53 cm of Cy at t 0.579 s"
+        );
+        assert_eq!(
+            u.text_out("r_hand passes 0.0712 m from the obstacle (proximity 0.05 m)"),
+            "r_hand passes 7.12 cm from the obstacle (proximity 5 cm)"
+        );
+        assert_eq!(
+            u.text_out("on the path: r_forearm not certified clear of box2 near t 0.316 s (0.0061 m there)"),
+            "on the path: r_forearm not certified clear of box2 near t 0.316 s (0.61 cm there)"
+        );
+        // Not lengths: seconds, degrees, digits inside names, a metre word.
+        for text in ["at t 0.5 s", "leaves [-60, 180] by 0.2°", "of pole2 m", "of o1 mesh", "in metres", "1e-3 m"] {
+            let got = u.text_out(text);
+            assert!(!got.contains("cm"), "{text} became {got}");
+        }
+        assert_eq!(u.text_out("r_hand within 0 m of Cy"), "r_hand within 0 cm of Cy");
+        for c in [Convention::Gltf, Convention::Unity] {
+            assert_eq!(c.text_out("within -0.0300 m of Cy"), "within -0.0300 m of Cy");
+        }
+    }
 
     #[test]
     fn points_convert_by_the_axis_matrix_and_the_unit() {

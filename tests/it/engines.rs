@@ -239,6 +239,13 @@ impl Conv {
         }
     }
 
+    fn unit_symbol(self) -> &'static str {
+        match self {
+            Conv::Unity => "m",
+            Conv::Unreal => "cm",
+        }
+    }
+
     fn request(self, gltf: &Value) -> Value {
         let mut r = gltf.clone();
         r["convention"] = json!(self.name());
@@ -357,6 +364,17 @@ async fn one_scene_in_three_conventions_is_one_plan() {
                 assert_eq!((&a["limb"], &a["obstacle"], &a["selected"]), (&b["limb"], &b["obstacle"], &b["selected"]));
                 for (x, y) in a["candidates"].as_array().unwrap().iter().zip(b["candidates"].as_array().unwrap()) {
                     close(conv.length(f(&x["distance"])), f(&y["distance"]), 1e-9, &format!("{what} distance"));
+                    // Reasons give their lengths in the client's unit too.
+                    let (rx, ry) = (x["reason"].as_str().unwrap_or(""), y["reason"].as_str().unwrap_or(""));
+                    let (mx, my) = (lengths_in(rx, "m"), lengths_in(ry, conv.unit_symbol()));
+                    assert_eq!(mx.len(), my.len(), "{what}: the lengths of {rx:?} in {ry:?}");
+                    for (m, u) in mx.iter().zip(&my) {
+                        // Printed to 1e-4 m (0.01 cm) either way.
+                        assert!((conv.length(*m) - u).abs() <= conv.length(0.6e-4), "{what}: {rx:?} as {ry:?}");
+                    }
+                    if conv.unit_symbol() != "m" {
+                        assert!(lengths_in(ry, "m").is_empty(), "{what}: metres left in {ry:?}");
+                    }
                 }
             }
             let (fa, fb) = (reference["frames"].as_array().unwrap(), got["frames"].as_array().unwrap());
@@ -648,6 +666,12 @@ async fn the_engine_scene_answers_in_unreal_terms() {
         close(*a, b, 1e-12, "halfway root");
     }
     s.shutdown().await;
+}
+
+/// The numbers `text` gives followed by ` unit` (a word of its own).
+fn lengths_in(text: &str, unit: &str) -> Vec<f64> {
+    let words: Vec<&str> = text.split([' ', '(', ')']).collect();
+    words.windows(2).filter(|w| w[1] == unit).filter_map(|w| w[0].parse::<f64>().ok()).collect()
 }
 
 /// Two JSON values alike, numbers to `tol` relative.

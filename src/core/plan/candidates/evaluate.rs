@@ -145,7 +145,7 @@ impl Generator<'_, '_, '_> {
                     Other::Limb(b) => sk.limbs[b].name.as_str(),
                 };
                 cand.reason = Some(format!(
-                    "{} within {:.4} m of {} (clearance {})",
+                    "{} within {:.4} m of {} (clearance {} m)",
                     sk.limbs[pair.limb].name, d, other, setup.clearance
                 ));
                 return cand;
@@ -155,7 +155,7 @@ impl Generator<'_, '_, '_> {
             cand.status = Status::TooFar;
             cand.shortfall = cand.distance - setup.proximity;
             cand.reason = Some(format!(
-                "{} passes {:.4} m from the obstacle (proximity {})",
+                "{} passes {:.4} m from the obstacle (proximity {} m)",
                 sk.limbs[setup.limb].name, cand.distance, setup.proximity
             ));
             return cand;
