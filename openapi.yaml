@@ -1263,7 +1263,11 @@ components:
             linear interpolation of the angles or slerp of the rotations
             (extra frames are inserted where needed; docs/contract.md §8).
             At most `--max-output-frames` frames (20000 by default),
-            separate from `frames`. Absent — no baking.
+            separate from `frames`. Every via posture is then on this frame
+            grid, so playback at the rate passes through it exactly: TCol is
+            moved to the nearest frame strictly between the first and last
+            keyframes, by half a frame at most (a correction's `time` minus
+            the centre of its `interval`). Absent — no baking.
           type: number
           exclusiveMinimum: 0
           maximum: 1000
@@ -1518,7 +1522,7 @@ components:
       additionalProperties: false
       required: [time, arm, limb, obstacle, task, interval, selected, divergence_deg, candidates, candidates_evaluated]
       properties:
-        time: { type: number, description: 'TCol, seconds: the centre of the collision interval, where the via point goes.' }
+        time: { type: number, description: 'TCol, seconds: the centre of the collision interval, where the via point goes; with `output_rate_hz`, moved to the nearest frame of that rate (by half a frame at most).' }
         arm: { type: string }
         limb: { type: string, description: The task limb (the intersected limb whose extremity is nearest the obstacle). }
         obstacle: { type: string, description: "The obstacle's id, or the body limb's name for a self-collision." }

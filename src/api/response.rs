@@ -148,7 +148,9 @@ pub struct KeyframeOut {
 /// One correction: the dominant collision and the candidates weighed.
 #[derive(Debug, Clone, Serialize)]
 pub struct CorrectionOut {
-    /// TCol, seconds: the centre of the collision interval.
+    /// TCol, seconds: the centre of the collision interval; with
+    /// `output_rate_hz`, moved to the nearest frame of that rate (by half a
+    /// frame at most), so playback passes through the via posture.
     pub time: f64,
     /// The arm corrected.
     pub arm: String,

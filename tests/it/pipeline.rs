@@ -415,3 +415,46 @@ proptest! {
         let _ = Engine::default().mobility_bytes(&bytes);
     }
 }
+
+/// With `output_rate_hz`, every via posture sits on a frame of the bake, so
+/// playback at that rate passes through it exactly: on every example at 24,
+/// 30, 60 and 90 Hz each inserted keyframe's time × rate is a whole number
+/// (the examples start at 0), moved from its contact's centre by half a
+/// frame at most, one of the answer's frames carries it with the keyframe's
+/// own pose, and the status is the one planned without a rate.
+#[test]
+fn via_postures_land_on_the_frames_of_the_output_rate() {
+    for name in crate::support::example_names() {
+        let base = example_value(&name);
+        let status = plan_json(&base.to_string())["status"].clone();
+        for rate in [24.0, 30.0, 60.0, 90.0] {
+            let mut req = base.clone();
+            req["options"]["output_rate_hz"] = rate.into();
+            let p = plan_json(&req.to_string());
+            assert_eq!(p["status"], status, "{name} at {rate} Hz");
+            let frames = p["frames"].as_array().expect("frames");
+            for k in p["keyframes"].as_array().unwrap().iter().filter(|k| k["inserted"] == true) {
+                let t = k["time"].as_f64().unwrap();
+                let n = t * rate;
+                assert!((n - n.round()).abs() < 1e-9, "{name} at {rate} Hz: a via posture at {t} s, frame {n}");
+                let c = &p["corrections"][k["correction"].as_u64().unwrap() as usize];
+                let centre = 0.5 * (c["interval"][0].as_f64().unwrap() + c["interval"][1].as_f64().unwrap());
+                assert_eq!(c["time"], k["time"], "{name} at {rate} Hz");
+                assert!((t - centre).abs() <= 0.5 / rate + 1e-12, "{name} at {rate} Hz: moved {} s", t - centre);
+                let frame = frames
+                    .iter()
+                    .find(|f| f["time"] == k["time"])
+                    .unwrap_or_else(|| panic!("{name} at {rate} Hz: no frame at the via posture's {t} s"));
+                for (joint, angles) in k["pose"].as_object().unwrap() {
+                    for (a, b) in angles.as_array().unwrap().iter().zip(frame["pose"][joint].as_array().unwrap()) {
+                        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+                        assert!(
+                            (a - b).abs() < 1e-9,
+                            "{name} at {rate} Hz: {joint} {a} in the keyframe, {b} in the frame"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

@@ -195,8 +195,12 @@ impl<'a> Planner<'a> {
             }
             iterations += 1;
             let dominant = dominant::select_dominant(self.sk, &self.scene.obstacles, intervals);
-            let t_col = 0.5 * (dominant.start + dominant.end);
             let same = SAME_TIME_FRACTION * self.span;
+            let t_col = 0.5 * (dominant.start + dominant.end);
+            let t_col = match opts.output_rate_hz {
+                Some(rate) => on_frame_grid(t_col, rate, &keys, same),
+                None => t_col,
+            };
             let existing = keys.iter().position(|k| (k.time - t_col).abs() <= same);
             if let Some(k) = existing {
                 if keys[k].given.is_some() {
@@ -320,6 +324,26 @@ fn overlaps(a: (f64, f64), b: (f64, f64)) -> bool {
     a.0 <= b.1 && b.0 <= a.1
 }
 
+/// The contact's centre `t` moved to the nearest frame of the bake at
+/// `rate` (`t₀ + k/rate` from the first keyframe, as
+/// [`bake::grid_times`] counts them), so that playback at that rate
+/// passes through the via posture exactly: by half a frame at most, and
+/// only to a frame strictly between the first and last keyframes and not
+/// within `same` of a given keyframe that `t` itself is not that close to
+/// (else the other neighbouring frame, else `t` as it is).
+fn on_frame_grid(t: f64, rate: f64, keys: &[PlannedKey], same: f64) -> f64 {
+    let (Some(first), Some(last)) = (keys.first(), keys.last()) else { return t };
+    let (t0, t1) = (first.time, last.time);
+    let near_given = |x: f64| keys.iter().any(|k| k.given.is_some() && (k.time - x).abs() <= same);
+    if near_given(t) {
+        return t;
+    }
+    let k = (t - t0) * rate;
+    let (lo, hi) = (k.floor(), k.ceil());
+    let nearest = if k - lo <= hi - k { [lo, hi] } else { [hi, lo] };
+    nearest.into_iter().map(|k| t0 + k / rate).find(|&x| x > t0 && x < t1 && !near_given(x)).unwrap_or(t)
+}
+
 fn build_spline(keys: &[PlannedKey]) -> Spline {
     let times: Vec<f64> = keys.iter().map(|k| k.time).collect();
     let poses: Vec<&[f64]> = keys.iter().map(|k| k.pose.as_slice()).collect();
@@ -329,6 +353,28 @@ fn build_spline(keys: &[PlannedKey]) -> Spline {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn key(time: f64, given: bool) -> PlannedKey {
+        PlannedKey { time, pose: vec![], given: given.then(Vec::new), correction: None }
+    }
+
+    #[test]
+    fn a_contact_s_centre_moves_to_the_nearest_frame_inside_the_animation_and_off_given_keyframes() {
+        let keys = [key(0.0, true), key(0.5, true), key(1.0, true)];
+        let same = 1e-3;
+        // 0.4474 s at 30 Hz: frame 13 (0.4333 s), 14 ms away, not 14 (0.4667 s).
+        assert_eq!(on_frame_grid(0.4474, 30.0, &keys, same), 13.0 / 30.0);
+        // Nearest is the given keyframe at 0.5 s: the other neighbour instead.
+        assert_eq!(on_frame_grid(0.49, 10.0, &keys, same), 4.0 / 10.0);
+        // Nearest is the first keyframe: the next frame inside.
+        assert_eq!(on_frame_grid(0.01, 10.0, &keys, same), 1.0 / 10.0);
+        // At a given keyframe already (it is replaced there): unmoved.
+        assert_eq!(on_frame_grid(0.5, 7.0, &keys, same), 0.5);
+        // No frame strictly inside the animation: unmoved.
+        assert_eq!(on_frame_grid(0.3, 1.0, &[key(0.0, true), key(1.0, true)], same), 0.3);
+        // The grid counts from the first keyframe.
+        assert_eq!(on_frame_grid(2.26, 4.0, &[key(2.0, true), key(3.0, true)], same), 2.0 + 1.0 / 4.0);
+    }
 
     #[test]
     fn closed_spans_overlap_when_they_share_a_point() {
