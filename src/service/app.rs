@@ -141,9 +141,10 @@ impl AppState {
         self.draining.store(true, Ordering::SeqCst);
     }
 
-    /// Whether shutdown has begun.
+    /// Whether shutdown has begun: the drain, or the signal that starts it
+    /// already delivered (see [`crate::service::shutdown::signalled`]).
     pub fn is_draining(&self) -> bool {
-        self.draining.load(Ordering::SeqCst)
+        self.draining.load(Ordering::SeqCst) || crate::service::shutdown::signalled()
     }
 }
 

@@ -94,6 +94,7 @@ pub fn serve(settings: Settings) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    shutdown::flag_signals();
     let result = runtime.block_on(async {
         let listener = TcpListener::bind(settings.bind).await?;
         run(listener, settings, server::shutdown_signal()).await;

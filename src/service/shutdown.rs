@@ -28,9 +28,33 @@
 use crate::api::Cutoff;
 use crate::service::errors::ApiError;
 use std::future::Future;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, LazyLock};
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
+
+/// Set by the signal handler itself on SIGTERM or Ctrl-C, before any task
+/// of the runtime has seen the signal: every request handled after the
+/// signal reaches the process finds the service draining, with no window
+/// in which `/readyz` still answers 200 (the drain proper begins when the
+/// runtime's own signal future resolves, a moment later).
+static SIGNALLED: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
+
+/// Registers [`SIGNALLED`] for SIGTERM and SIGINT: once, by the binary,
+/// before it serves (an in-process server of the tests is not signalled).
+pub fn flag_signals() {
+    #[cfg(unix)]
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        if let Err(e) = signal_hook::flag::register(signal, Arc::clone(&SIGNALLED)) {
+            tracing::warn!(error = %e, signal, "cannot flag the signal for readiness; it turns when the drain begins");
+        }
+    }
+}
+
+/// Whether SIGTERM or Ctrl-C has reached the process (see [`flag_signals`]).
+pub fn signalled() -> bool {
+    SIGNALLED.load(Ordering::SeqCst)
+}
 
 /// The clock of the shutdown sequence; cheap to share.
 #[derive(Debug)]

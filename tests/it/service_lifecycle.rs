@@ -273,17 +273,15 @@ async fn long_plans_outlive_the_connection_timeouts() {
 /// The binary with no arguments: settings from the environment twins only.
 /// SIGTERM with a plan in flight (held on its worker by the delay test
 /// hook): the plan completes, the process exits 0.
-#[test]
-fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_viapoint"))
-        .env("VIAPOINT_BIND", "127.0.0.1:0")
-        .env("VIAPOINT_LOG_FORMAT", "json")
-        .env("VIAPOINT_WORKERS", "1")
-        .env("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")
-        .env("VIAPOINT_TEST_HOOKS", "true")
-        // Far beyond the plan's hold, so that neither ends it.
-        .env("VIAPOINT_DEADLINE_MS", "300000")
-        .env("VIAPOINT_SHUTDOWN_GRACE_MS", "300000")
+/// The binary started with these environment settings (and no arguments)
+/// on a free port, and the address its `listening` log line names.
+fn spawn_binary(env: &[(&str, &str)]) -> (std::process::Child, std::net::SocketAddr) {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_viapoint"));
+    command.env("VIAPOINT_BIND", "127.0.0.1:0").env("VIAPOINT_LOG_FORMAT", "json");
+    for (k, v) in env {
+        command.env(k, v);
+    }
+    let mut child = command
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -304,6 +302,24 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
             break v["fields"]["addr"].as_str().unwrap().parse().expect("a socket address");
         }
     };
+    (child, addr)
+}
+
+fn sigterm(child: &std::process::Child) {
+    let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+}
+
+#[test]
+fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
+    let (mut child, addr) = spawn_binary(&[
+        ("VIAPOINT_WORKERS", "1"),
+        ("VIAPOINT_SHUTDOWN_DRAIN_MS", "300"),
+        ("VIAPOINT_TEST_HOOKS", "true"),
+        // Far beyond the plan's hold, so that neither ends it.
+        ("VIAPOINT_DEADLINE_MS", "300000"),
+        ("VIAPOINT_SHUTDOWN_GRACE_MS", "300000"),
+    ]);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (status, text) = runtime.block_on(async {
         let service = ServiceClient::at(addr);
@@ -315,8 +331,7 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
         });
         // Wait for the plan to be on the worker, then SIGTERM while it is held.
         until_busy(&service).await;
-        let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
-        assert!(killed.success());
+        sigterm(&child);
         assert!(sent.elapsed() < HOLD, "SIGTERM only {:?} after the plan was sent", sent.elapsed());
         plan.await.unwrap()
     });
@@ -324,6 +339,30 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     assert!(zero_elapsed(&text) == reference(&scene(4)));
     let exit = child.wait().unwrap();
     assert_eq!(exit.code(), Some(0), "graceful shutdown exits 0");
+}
+
+/// `/readyz` asked at once after `kill -TERM` returns, on a connection
+/// already open: 503 every time, never the 200 that a check racing the
+/// runtime's signal task used to get (the signal handler itself marks the
+/// service draining). Ten processes, each asked once.
+#[test]
+fn readiness_is_503_for_a_check_sent_right_after_sigterm() {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    for round in 0..10 {
+        let (mut child, addr) = spawn_binary(&[("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")]);
+        let status = runtime.block_on(async {
+            let mut stream = TcpStream::connect(addr).await.unwrap();
+            let ask = b"GET /readyz HTTP/1.1\r\nhost: t\r\n\r\n";
+            stream.write_all(ask).await.unwrap();
+            let (first, _) = read_answer(&mut stream).await;
+            assert!(first.starts_with("http/1.1 200"), "ready before the signal: {first}");
+            sigterm(&child);
+            stream.write_all(ask).await.unwrap();
+            read_answer(&mut stream).await.0
+        });
+        assert!(status.starts_with("http/1.1 503"), "round {round}: /readyz right after SIGTERM answered {status}");
+        assert_eq!(child.wait().unwrap().code(), Some(0));
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
