@@ -13,10 +13,12 @@
 //! recomputes just the arm's joints, and compares each checked pair with the
 //! animation before the correction at the same instants.
 
+mod place;
+
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
-use crate::core::kinematics::{chain_frame, forward_placed_into, forward_subtree, Frames};
+use crate::core::kinematics::{forward_placed_into, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
@@ -571,108 +573,6 @@ impl<'a> PathCheck<'a> {
         self.certify(trial, pair, speed, (ta, da), (tm, dm), depth - 1)
             .or_else(|| self.certify(trial, pair, speed, (tm, dm), (tb, db), depth - 1))
     }
-
-    /// Sets the scratch capsules to the trial at checked instant `i`.
-    fn place(&mut self, trial: &Spline, i: usize, t: f64) {
-        let sk = self.sk;
-        let arm = self.arm;
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
-        self.work_pose.copy_from_slice(&self.poses[i]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
-        self.work_frames.clone_from(&self.frames[i]);
-        forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
-        self.work_caps.clone_from(&self.caps[i]);
-        for &l in &arm.limbs {
-            let limb = &sk.limbs[l];
-            self.work_caps[l] = Capsule::of(limb, &self.work_frames.joint[limb.joint]);
-        }
-    }
-
-    /// Sets the scratch capsules of `pair`'s limbs (only theirs: the pair's
-    /// distance reads no other) to the trial at checked instant `i`: those
-    /// the arm carries from the shoulder down, along their own chains from
-    /// the frame above it, as [`PathCheck::place`] places them.
-    fn place_pair(&mut self, trial: &Spline, i: usize, t: f64, pair: Pair) {
-        let sk = self.sk;
-        let arm = self.arm;
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
-        self.work_pose.copy_from_slice(&self.poses[i]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
-        for l in pair_limbs(pair) {
-            let chain = &self.chains[l];
-            self.work_caps[l] = match chain.iter().position(|&j| j == arm.shoulder) {
-                Some(from) => {
-                    let frames = &self.frames[i];
-                    let above = if from == 0 { frames.base } else { frames.joint[chain[from - 1]] };
-                    Capsule::of(&sk.limbs[l], &chain_frame(sk, &self.work_pose, &chain[from..], above))
-                }
-                None => self.caps[i][l],
-            };
-        }
-    }
-
-    /// Sets the scratch capsules of `pair`'s limbs (only theirs: the pair's
-    /// distance reads no other) to the trial at any time, each limb placed
-    /// along its own chain from the placement, as forward kinematics of the
-    /// whole figure would place it.
-    fn place_pair_at(&mut self, trial: &Spline, t: f64, pair: Pair) {
-        let sk = self.sk;
-        let arm = self.arm;
-        self.spline.eval_into(t, &mut self.work_pose);
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
-        let base = self.placement.at(t);
-        for l in pair_limbs(pair) {
-            let iso = chain_frame(sk, &self.work_pose, &self.chains[l], base);
-            self.work_caps[l] = Capsule::of(&sk.limbs[l], &iso);
-        }
-    }
-
-    /// A lower bound of the pair's distance at the scratch capsules: the
-    /// bounding-box bound when it already clears `threshold`, else exact.
-    fn lower_bound(&mut self, pair: Pair, threshold: f64) -> f64 {
-        let lb = pair_distance_lower_bound(&pair, &self.work_caps, self.obstacles);
-        if lb >= threshold {
-            return lb;
-        }
-        self.queries += 1;
-        pair_separation(&pair, &self.work_caps, self.obstacles)
-    }
-
-    fn hit_reason(&self, pair: Pair, d: f64, t: f64) -> String {
-        format!(
-            "on the path: {} within {:.4} m of {} at t {:.3} s",
-            self.sk.limbs[pair.limb].name,
-            d.max(-1.0),
-            self.name(&pair.other),
-            t
-        )
-    }
-
-    fn name(&self, other: &Other) -> &str {
-        match other {
-            Other::Obstacle(o) => &self.obstacles[*o].id,
-            Other::Limb(l) => &self.sk.limbs[*l].name,
-        }
-    }
-}
-
-/// The limbs whose capsules a pair's distance reads.
-fn pair_limbs(pair: Pair) -> impl Iterator<Item = usize> {
-    let other = match pair.other {
-        Other::Limb(b) => Some(b),
-        Other::Obstacle(_) => None,
-    };
-    std::iter::once(pair.limb).chain(other)
 }
 
 #[cfg(test)]
