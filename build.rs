@@ -36,6 +36,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .build_transport(false)
         // Pose maps in a stable order.
         .btree_map(".")
+        // Garbage for a message is INVALID_ARGUMENT, not INTERNAL.
+        .codec_path("crate::service::grpc::codec::ProtobufCodec")
         .compile_fds(compiler.file_descriptor_set())?;
     Ok(())
 }

@@ -931,3 +931,35 @@ async fn shutdown_ends_open_streams_with_unavailable_after_answering_what_was_re
         .unwrap();
     drop(tx);
 }
+
+/// A Plan whose message is not protobuf (30 bytes of 0xff, framed as
+/// gRPC-Web) is the client's mistake: `INVALID_ARGUMENT` saying so, not the
+/// `INTERNAL` that docs/grpc.md keeps for our bugs; the next call is
+/// answered as usual.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_that_is_not_protobuf_is_invalid_argument() {
+    let s = TestServer::start(&[]).await;
+    let mut body = vec![0u8];
+    body.extend_from_slice(&30u32.to_be_bytes());
+    body.extend_from_slice(&[0xff; 30]);
+    let res = s
+        .client
+        .post(s.url("/viapoint.v1.Planner/Plan"))
+        .header("content-type", "application/grpc-web+proto")
+        .body(body)
+        .send()
+        .await
+        .unwrap();
+    // A trailers-only answer carries its status in the headers.
+    let headers = res.headers().clone();
+    let (messages, trailers) = grpc_web_frames(&res.bytes().await.unwrap());
+    assert!(messages.is_empty());
+    let field =
+        |name: &str| trailers.get(name).cloned().or_else(|| headers.get(name).map(|v| v.to_str().unwrap().to_string()));
+    assert_eq!(field("grpc-status").as_deref(), Some("3"), "{headers:?} {trailers:?}");
+    let message = field("grpc-message").unwrap_or_default();
+    assert!(message.contains("protobuf"), "{message}");
+    let mut grpc = client(&s).await;
+    grpc.plan(plan_request(&example_value("cy_right"))).await.expect("the next call is fine");
+    s.shutdown().await;
+}

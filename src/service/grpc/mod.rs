@@ -19,6 +19,7 @@
 //! - [`planner`] — the Planner service.
 //! - [`status`] — request ids, auth, logs, metrics and the status codes.
 
+pub mod codec;
 pub mod convert;
 pub mod planner;
 pub mod status;
