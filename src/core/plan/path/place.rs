@@ -9,16 +9,23 @@ use crate::core::kinematics::{chain_frame, forward_subtree};
 use crate::core::spline::Spline;
 
 impl PathCheck<'_> {
+    /// Writes the trial's arm DOFs at `t` into the scratch pose (the rest of
+    /// which the caller has set).
+    fn trial_arm_into_pose(&mut self, trial: &Spline, t: f64) {
+        let arm = self.arm;
+        let mut arm_q = [0.0; 4];
+        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
+        for (k, &d) in arm.dofs.iter().enumerate() {
+            self.work_pose[d] = arm_q[k];
+        }
+    }
+
     /// Sets the scratch capsules to the trial at checked instant `i`.
     pub(super) fn place(&mut self, trial: &Spline, i: usize, t: f64) {
         let sk = self.sk;
         let arm = self.arm;
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
         self.work_pose.copy_from_slice(&self.poses[i]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
+        self.trial_arm_into_pose(trial, t);
         self.work_frames.clone_from(&self.frames[i]);
         forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
         self.work_caps.clone_from(&self.caps[i]);
@@ -35,12 +42,8 @@ impl PathCheck<'_> {
     pub(super) fn place_pair(&mut self, trial: &Spline, i: usize, t: f64, pair: Pair) {
         let sk = self.sk;
         let arm = self.arm;
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
         self.work_pose.copy_from_slice(&self.poses[i]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
+        self.trial_arm_into_pose(trial, t);
         for l in pair_limbs(pair) {
             let chain = &self.chains[l];
             self.work_caps[l] = match chain.iter().position(|&j| j == arm.shoulder) {
@@ -60,13 +63,8 @@ impl PathCheck<'_> {
     /// whole figure would place it.
     pub(super) fn place_pair_at(&mut self, trial: &Spline, t: f64, pair: Pair) {
         let sk = self.sk;
-        let arm = self.arm;
         self.spline.eval_into(t, &mut self.work_pose);
-        let mut arm_q = [0.0; 4];
-        trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
-        for (k, &d) in arm.dofs.iter().enumerate() {
-            self.work_pose[d] = arm_q[k];
-        }
+        self.trial_arm_into_pose(trial, t);
         let base = self.placement.at(t);
         for l in pair_limbs(pair) {
             let iso = chain_frame(sk, &self.work_pose, &self.chains[l], base);
