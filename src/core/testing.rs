@@ -43,3 +43,39 @@ pub fn walking_scene(seed: u64) -> crate::core::scene::Scene {
     );
     Scene { skeleton: std::sync::Arc::new(sk), keyframes, obstacles: vec![], placement, options: Options::default() }
 }
+
+/// The built-in figure moving its right arm from `from` to `to` over one
+/// second (`r_shoulder`'s three DOFs in declared order, then `r_elbow`'s
+/// first, degrees; every other DOF at 0) past `obstacles`, default options: the
+/// examples' scenes, built without the request layer.
+pub fn arm_scene(
+    from: [f64; 4],
+    to: [f64; 4],
+    obstacles: &[crate::core::collision::ObstacleSpec],
+) -> crate::core::scene::Scene {
+    use crate::core::collision::Obstacle;
+    use crate::core::placement::Placement;
+    use crate::core::scene::{Keyframe, Options, Scene};
+    let sk = crate::core::skeleton::builtin("adult-50th").expect("built in");
+    let pose = |a: [f64; 4]| -> Vec<f64> {
+        let mut q = vec![0.0; sk.dof_count];
+        let shoulder = &sk.joints[sk.joint_index("r_shoulder").expect("built in")];
+        let elbow = &sk.joints[sk.joint_index("r_elbow").expect("built in")];
+        q[shoulder.first_dof..shoulder.first_dof + 3].copy_from_slice(&a[..3]);
+        q[elbow.first_dof] = a[3];
+        q
+    };
+    let keyframes = vec![
+        Keyframe { time: 0.0, pose: pose(from), given: vec![] },
+        Keyframe { time: 1.0, pose: pose(to), given: vec![] },
+    ];
+    let obstacles =
+        Obstacle::from_specs(obstacles, &crate::core::limits::Limits::default()).expect("valid test obstacles");
+    Scene {
+        skeleton: std::sync::Arc::new(sk),
+        keyframes,
+        obstacles,
+        placement: Placement::default(),
+        options: Options::default(),
+    }
+}

@@ -7,16 +7,18 @@ use crate::core::kinematics::forward_placed;
 use crate::core::plan::candidates::{self, Status};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::outcome::Correction;
-use crate::core::plan::path::{Motion, PathCheck};
+use crate::core::plan::path::{Certificate, Motion, PathCheck};
 use crate::core::plan::{Planner, SAME_TIME_FRACTION};
+use crate::core::skeleton::Arm;
 use crate::core::spline::Spline;
 use nalgebra::Isometry3;
 use std::borrow::Cow;
 
 impl Planner<'_> {
-    /// Corrects `iv` at `t_col`: the correction's record and the full pose
-    /// of the chosen posture. `None` when no candidate is valid.
-    pub(super) fn correct(&mut self, spline: &Spline, iv: &Interval, t_col: f64) -> Option<(Correction, Vec<f64>)> {
+    /// Corrects `iv` at `t_col`: the correction's record, the full pose of
+    /// the chosen posture and what its path check proved of the motion it
+    /// makes. `None` when no candidate is valid.
+    pub(super) fn correct(&mut self, spline: &Spline, iv: &Interval, t_col: f64) -> Option<Corrected> {
         let sk = self.sk;
         let opts = &self.scene.options;
         let arm_index = sk.arm_of_limb(iv.pair.limb).expect("pair limbs are arm limbs");
@@ -28,12 +30,7 @@ impl Planner<'_> {
         let task = self.task(spline, arm, iv.pair, t_col, &frames, &caps);
 
         // Every pair that involves this arm: what a candidate must keep clear.
-        let arm_pairs: Vec<Pair> = self
-            .pairs
-            .iter()
-            .copied()
-            .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
-            .collect();
+        let arm_pairs: Vec<Pair> = self.pairs.iter().copied().filter(|p| involves(arm, p)).collect();
         // The search and its path checks run in the figure's own frame at
         // TCol: the obstacles and the placement over time are moved into
         // it, so the same scene placed anywhere in the world is searched on
@@ -92,6 +89,7 @@ impl Planner<'_> {
         );
         let selected = selected?;
         let pose = cands[selected].pose.clone();
+        let certificate = check.certificate(&pose);
         let correction = Correction {
             time: t_col,
             arm: arm_index,
@@ -104,6 +102,21 @@ impl Planner<'_> {
             evaluated: cands.len(),
             candidates: if opts.include_candidates { cands } else { Vec::new() },
         };
-        Some((correction, pose))
+        Some(Corrected { correction, pose, certificate })
     }
+}
+
+/// A correction made: what [`Planner::correct`] returns.
+pub(super) struct Corrected {
+    pub correction: Correction,
+    /// The via keyframe's full pose.
+    pub pose: Vec<f64>,
+    /// What the path check proved of the motion with that keyframe (`None`
+    /// only if the chosen posture's path was never checked clear).
+    pub certificate: Option<Certificate>,
+}
+
+/// Whether `pair` involves a limb of `arm`: a correction of the arm moves it.
+pub(super) fn involves(arm: &Arm, pair: &Pair) -> bool {
+    arm.limbs.contains(&pair.limb) || matches!(pair.other, Other::Limb(b) if arm.limbs.contains(&b))
 }

@@ -42,6 +42,7 @@ use crate::core::spline::Spline;
 use candidates::Counters;
 use detect::Interval;
 pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict};
+use path::Certificate;
 use std::time::Instant;
 pub use warnings::{Interpolation, Warning, WarningKind};
 
@@ -107,6 +108,10 @@ pub(crate) struct Planner<'a> {
     /// Lower bounds of each pair's distance at each sample of the last
     /// detection, `[sample · pairs + pair]`: verification starts from them.
     sample_distances: Vec<f64>,
+    /// `[pair][sample interval]`: whether the path check of the last
+    /// correction that moved the pair certified it clear over that interval
+    /// of the current animation (verification skips those).
+    certified: Vec<Vec<bool>>,
 }
 
 impl<'a> Planner<'a> {
@@ -120,6 +125,7 @@ impl<'a> Planner<'a> {
         let last = scene.keyframes[scene.keyframes.len() - 1].time;
         let samples = detect::sample_times(first, last, scene.options.frames);
         let sample_distances = vec![0.0; samples.len() * pairs.len()];
+        let certified = vec![vec![false; samples.len() - 1]; pairs.len()];
         Self {
             scene,
             sk,
@@ -133,6 +139,7 @@ impl<'a> Planner<'a> {
             samples,
             span: last - first,
             sample_distances,
+            certified,
         }
     }
 
@@ -212,7 +219,8 @@ impl<'a> Planner<'a> {
                 break;
             }
             let t_col = existing.map_or(t_col, |k| keys[k].time);
-            let Some((correction, pose)) = self.correct(&spline, &dominant, t_col) else {
+            let Some(correct::Corrected { correction, pose, certificate }) = self.correct(&spline, &dominant, t_col)
+            else {
                 if self.expired() {
                     stop = Some(Reason::Deadline);
                     break;
@@ -223,6 +231,7 @@ impl<'a> Planner<'a> {
             let index = corrections.len();
             let arm = correction.arm;
             corrections.push(correction);
+            self.take_certificate(arm, certificate.as_ref());
             match existing {
                 Some(k) => {
                     // Take the new arm's posture, keep the other arm's correction.
@@ -287,6 +296,21 @@ impl<'a> Planner<'a> {
                 collision_queries: self.counters.queries,
                 iterations,
             },
+        }
+    }
+
+    /// After a correction of `arm`: every pair it moves is certified where
+    /// the correction's path check certified it, and nowhere else (what an
+    /// earlier correction proved of those pairs no longer holds).
+    fn take_certificate(&mut self, arm: usize, certificate: Option<&Certificate>) {
+        let arm = &self.sk.arms[arm];
+        for (p, pair) in self.pairs.iter().enumerate() {
+            if !correct::involves(arm, pair) {
+                continue;
+            }
+            for (s, covered) in self.certified[p].iter_mut().enumerate() {
+                *covered = certificate.is_some_and(|c| c.covers(*pair, self.samples[s], self.samples[s + 1]));
+            }
         }
     }
 
@@ -374,6 +398,54 @@ mod tests {
         assert_eq!(on_frame_grid(0.3, 1.0, &[key(0.0, true), key(1.0, true)], same), 0.3);
         // The grid counts from the first keyframe.
         assert_eq!(on_frame_grid(2.26, 4.0, &[key(2.0, true), key(3.0, true)], same), 2.0 + 1.0 / 4.0);
+    }
+
+    #[test]
+    fn what_verification_skips_on_the_strength_of_a_path_certificate_a_full_verification_finds_clear() {
+        // Cy-like scenes with the pole moved about, and a ball and a box:
+        // each collision-free answer's animation is verified again by a
+        // fresh planner that has no certificate, pair by pair over every
+        // interval, and must come out clean too.
+        use crate::core::collision::{ObstacleSpec, ShapeSpec};
+        let pole = |x: f64, z: f64| ObstacleSpec {
+            id: "pole".into(),
+            shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
+            position: [x, 0.987, z],
+            rotation: None,
+        };
+        let mut scenes: Vec<Vec<ObstacleSpec>> = Vec::new();
+        for dx in [-0.02, 0.0, 0.03] {
+            for dz in [-0.03, 0.0, 0.02] {
+                scenes.push(vec![pole(-0.2 + dx, 0.4015 + dz)]);
+            }
+        }
+        scenes.push(vec![ObstacleSpec {
+            id: "ball".into(),
+            shape: ShapeSpec::Sphere { radius: 0.06 },
+            position: [-0.22, 1.0, 0.40],
+            rotation: None,
+        }]);
+        scenes.push(vec![ObstacleSpec {
+            id: "box".into(),
+            shape: ShapeSpec::Box { half_extents: [0.03, 0.2, 0.03] },
+            position: [-0.2, 0.95, 0.41],
+            rotation: None,
+        }]);
+        let mut corrected = 0;
+        for obstacles in &scenes {
+            let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], obstacles);
+            let out = plan(&scene);
+            if out.verdict != Verdict::CollisionFree || out.corrections.is_empty() {
+                continue;
+            }
+            corrected += 1;
+            let spline = build_spline(&out.keyframes);
+            let mut fresh = Planner::new(&scene);
+            assert!(fresh.detect(&spline).is_empty(), "{:?}", obstacles[0].position);
+            let found = fresh.verify_all(&spline);
+            assert!(found.is_none(), "{:?}: {found:?}", obstacles[0].position);
+        }
+        assert!(corrected >= 8, "only {corrected} of {} scenes corrected collision-free", scenes.len());
     }
 
     #[test]

@@ -8,6 +8,10 @@
 //! within the threshold before its points have travelled `d − threshold`,
 //! and per-piece speed bounds (joint speed bounds of the spline times lever
 //! arms) say how long that takes. Stepping so never skips a contact.
+//!
+//! A (pair, interval) the chosen via point's path check already certified
+//! on this animation is skipped (see [`crate::core::plan::path::Certificate`]
+//! and docs/method.md §9).
 
 use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward};
@@ -338,6 +342,9 @@ impl Planner<'_> {
             Other::Obstacle(_) => None,
         };
         for s in 0..self.samples.len() - 1 {
+            if self.certified[index][s] {
+                continue;
+            }
             let (ta, tb) = (self.samples[s], self.samples[s + 1]);
             let (da, db) = (self.sample_distances[s * n + index], self.sample_distances[(s + 1) * n + index]);
             if certified_between(da, db, speeds.travel(pair.limb, other, ta, tb), threshold) {

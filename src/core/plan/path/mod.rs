@@ -175,6 +175,36 @@ impl PathJudge for PathCheck<'_> {
 /// of its own.
 const WATCHED_INSTANTS: usize = 6;
 
+/// What a [`PathCheck::check`] that came out clear proved of a via point's
+/// motion: per checked pair, the instants between which it certified the
+/// pair clear in continuous time (both ends checked). Step 9 need not prove
+/// it again on the animation that keyframe makes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Certificate {
+    /// The instants checked, seconds, ascending.
+    pub times: Vec<f64>,
+    /// The pairs checked: every pair that involves the corrected arm.
+    pub pairs: Vec<Pair>,
+    /// `[instant][pair]`: whether the pair was held to the clearance there.
+    /// Between two instants where it was, the pair is certified.
+    pub checked: Vec<Vec<bool>>,
+}
+
+impl Certificate {
+    /// Whether `pair` is certified over all of `[ta, tb]`: it is one of the
+    /// pairs checked, `ta` and `tb` are instants checked, and so is every
+    /// instant between them.
+    pub fn covers(&self, pair: Pair, ta: f64, tb: f64) -> bool {
+        let Some(p) = self.pairs.iter().position(|&q| q == pair) else { return false };
+        let from = self.times.partition_point(|&t| t < ta);
+        let to = self.times.partition_point(|&t| t <= tb);
+        to > from + 1
+            && self.times[from] == ta
+            && self.times[to - 1] == tb
+            && self.checked[from..to].iter().all(|row| row[p])
+    }
+}
+
 /// One correction's path check: the animation before it, at the instants
 /// checked, and the keyframes a candidate is inserted among.
 pub struct PathCheck<'a> {
@@ -220,6 +250,9 @@ pub struct PathCheck<'a> {
     limits: Vec<(f64, f64, f64)>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
+    /// The arm's model DOF values of every posture whose path came out
+    /// clear, with which pairs were checked at which instants.
+    cleared: Vec<(Vec<f64>, Vec<Vec<bool>>)>,
     /// Scratch.
     work_frames: Frames,
     work_caps: Vec<Capsule>,
@@ -309,6 +342,7 @@ impl<'a> PathCheck<'a> {
                 })
                 .collect(),
             queries: 0,
+            cleared: Vec::new(),
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
@@ -514,7 +548,21 @@ impl<'a> PathCheck<'a> {
                 }
             }
         }
+        let checked = bounds.iter().map(|row| row.iter().map(Option::is_some).collect()).collect();
+        self.cleared.push((self.key_values[self.slot].clone(), checked));
         PathVerdict::Clear
+    }
+
+    /// What the check proved of `pose`'s path, if it came out clear (see
+    /// [`Certificate`]).
+    pub fn certificate(&self, pose: &[f64]) -> Option<Certificate> {
+        let values: Vec<f64> = self.arm.dofs.iter().map(|&d| pose[d]).collect();
+        let (_, checked) = self.cleared.iter().find(|(v, _)| *v == values)?;
+        Some(Certificate {
+            times: self.times.iter().map(|x| x.0).collect(),
+            pairs: self.pairs.clone(),
+            checked: checked.clone(),
+        })
     }
 
     /// How far the path of `pose` falls short at each watched place (see

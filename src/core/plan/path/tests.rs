@@ -21,3 +21,21 @@ fn overshoot_is_the_cubic_s_interior_extreme_past_the_limit() {
     let spline = Spline::interpolate(&[0.0, 1.0, 2.0], &values);
     assert!((overshoot(&spline, 0, -90.0, 10.0).0 - 6.875).abs() < 1e-9);
 }
+
+#[test]
+fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked() {
+    let (a, b) = (Pair { limb: 7, other: Other::Obstacle(0) }, Pair { limb: 8, other: Other::Limb(0) });
+    let c = Certificate {
+        times: vec![0.0, 0.25, 0.5, 0.75, 1.0],
+        pairs: vec![a, b],
+        // b was not held to the clearance at 0.75 (it collided there before).
+        checked: vec![vec![true, true], vec![true, true], vec![true, true], vec![true, false], vec![true, true]],
+    };
+    assert!(c.covers(a, 0.0, 1.0));
+    assert!(c.covers(b, 0.0, 0.5));
+    assert!(!c.covers(b, 0.5, 1.0), "an unchecked instant inside");
+    assert!(!c.covers(b, 0.75, 1.0), "an unchecked end");
+    assert!(!c.covers(a, 0.1, 0.5), "an end that is not a checked instant");
+    assert!(!c.covers(a, 0.5, 0.5), "no interval");
+    assert!(!c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, 0.0, 1.0), "a pair not checked");
+}
