@@ -347,13 +347,16 @@ impl<'a> PathCheck<'a> {
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
         };
+        // The DOFs outside the arm's model that move at all: the others add
+        // nothing to any bound (a sum over these alone is the same sum).
+        let others: Vec<usize> = (0..sk.dof_count)
+            .filter(|d| !arm.dofs.contains(d) && (0..spline.segments()).any(|seg| spline.max_speed(seg, *d) > 0.0))
+            .collect();
         this.other_speeds = (0..this.times.len().saturating_sub(1))
             .map(|i| {
                 let (ta, tb) = (this.times[i].0, this.times[i + 1].0);
-                let dof_speed: Vec<f64> = (0..sk.dof_count)
-                    .map(|d| if arm.dofs.contains(&d) { 0.0 } else { max_speed(spline, d, ta, tb).to_radians() })
-                    .collect();
-                levers.iter().map(|lev| lev.iter().zip(&dof_speed).map(|(l, v)| l * v).sum()).collect()
+                let dof_speed: Vec<f64> = others.iter().map(|&d| max_speed(spline, d, ta, tb).to_radians()).collect();
+                levers.iter().map(|lev| others.iter().zip(&dof_speed).map(|(&d, v)| lev[d] * v).sum()).collect()
             })
             .collect();
         let moving = placement.is_moving();
