@@ -308,9 +308,10 @@ impl<'a> Planner<'a> {
             if !correct::involves(arm, pair) {
                 continue;
             }
-            for (s, covered) in self.certified[p].iter_mut().enumerate() {
-                *covered = certificate.is_some_and(|c| c.covers(*pair, self.samples[s], self.samples[s + 1]));
-            }
+            self.certified[p] = match certificate {
+                Some(c) => c.covers(*pair, &self.samples),
+                None => vec![false; self.samples.len() - 1],
+            };
         }
     }
 

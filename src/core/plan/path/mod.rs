@@ -191,17 +191,27 @@ pub struct Certificate {
 }
 
 impl Certificate {
-    /// Whether `pair` is certified over all of `[ta, tb]`: it is one of the
-    /// pairs checked, `ta` and `tb` are instants checked, and so is every
-    /// instant between them.
-    pub fn covers(&self, pair: Pair, ta: f64, tb: f64) -> bool {
-        let Some(p) = self.pairs.iter().position(|&q| q == pair) else { return false };
-        let from = self.times.partition_point(|&t| t < ta);
-        let to = self.times.partition_point(|&t| t <= tb);
-        to > from + 1
-            && self.times[from] == ta
-            && self.times[to - 1] == tb
-            && self.checked[from..to].iter().all(|row| row[p])
+    /// Per interval between two consecutive `samples`: whether `pair` is
+    /// certified over all of it, i.e. it is one of the pairs checked, both
+    /// ends are instants checked, and the pair was held to the clearance
+    /// at every instant from the one to the other.
+    pub fn covers(&self, pair: Pair, samples: &[f64]) -> Vec<bool> {
+        let intervals = samples.len().saturating_sub(1);
+        let Some(p) = self.pairs.iter().position(|&q| q == pair) else { return vec![false; intervals] };
+        // unchecked[i]: instants before the i-th at which the pair was not held.
+        let mut unchecked = Vec::with_capacity(self.times.len() + 1);
+        unchecked.push(0usize);
+        for row in &self.checked {
+            unchecked.push(unchecked[unchecked.len() - 1] + usize::from(!row[p]));
+        }
+        let at = |t: f64| self.times.binary_search_by(|x| x.total_cmp(&t)).ok();
+        samples
+            .windows(2)
+            .map(|w| match (at(w[0]), at(w[1])) {
+                (Some(a), Some(b)) if a < b => unchecked[b + 1] == unchecked[a],
+                _ => false,
+            })
+            .collect()
     }
 }
 

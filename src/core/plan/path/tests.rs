@@ -31,11 +31,11 @@ fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked()
         // b was not held to the clearance at 0.75 (it collided there before).
         checked: vec![vec![true, true], vec![true, true], vec![true, true], vec![true, false], vec![true, true]],
     };
-    assert!(c.covers(a, 0.0, 1.0));
-    assert!(c.covers(b, 0.0, 0.5));
-    assert!(!c.covers(b, 0.5, 1.0), "an unchecked instant inside");
-    assert!(!c.covers(b, 0.75, 1.0), "an unchecked end");
-    assert!(!c.covers(a, 0.1, 0.5), "an end that is not a checked instant");
-    assert!(!c.covers(a, 0.5, 0.5), "no interval");
-    assert!(!c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, 0.0, 1.0), "a pair not checked");
+    let samples = [0.0, 0.5, 1.0];
+    assert_eq!(c.covers(a, &samples), [true, true]);
+    assert_eq!(c.covers(b, &samples), [true, false], "an unchecked instant inside the second");
+    assert_eq!(c.covers(b, &[0.0, 0.75, 1.0]), [false, false], "an unchecked end");
+    assert_eq!(c.covers(a, &[0.1, 0.5, 1.0]), [false, true], "an end that is not a checked instant");
+    assert_eq!(c.covers(a, &[0.0, 1.0]), [true]);
+    assert_eq!(c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, &samples), [false, false], "a pair not checked");
 }
