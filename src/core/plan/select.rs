@@ -11,7 +11,7 @@
 use crate::core::kinematics::forward;
 use crate::core::mobility::inertia;
 use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status};
-use crate::core::plan::path::PathCheck;
+use crate::core::plan::path::{PathCheck, PathVerdict};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
 use nalgebra::DVector;
@@ -140,6 +140,9 @@ impl Planner<'_> {
         let rule = Rule { caution: opts.caution, divergence_limit_deg: opts.divergence_limit_deg };
         let cands = &mut search.candidates;
         let ranked = rank(cands, rule, &mut |i| self.path_length(arm_index, &cands[i].pose, t_col, spline));
+        // Passed over on the quick check alone: whether each would be a
+        // partial correction is asked only if one is needed.
+        let mut quick_failed = Vec::new();
         for &i in ranked.iter().take(PATH_CHECKS) {
             if self.expired() {
                 return None;
@@ -147,12 +150,27 @@ impl Planner<'_> {
             let verdict = match cands[i].path {
                 PathState::Clear => return Some(i),
                 PathState::Collides { .. } => continue,
-                // The full check: only it tells a partial correction.
-                PathState::Unchecked | PathState::Promising => check.check(&cands[i].pose),
+                // A path the quick check already fails is passed over at
+                // that; the full one certifies the rest.
+                PathState::Unchecked | PathState::Promising => match check.quick(&cands[i].pose) {
+                    PathVerdict::Clear => check.check(&cands[i].pose),
+                    failed => {
+                        quick_failed.push(i);
+                        failed
+                    }
+                },
             };
             if mark_path(&mut cands[i], verdict) {
                 return Some(i);
             }
+        }
+        // No path clears: only the full check tells a partial correction.
+        for i in quick_failed {
+            if self.expired() {
+                return None;
+            }
+            let verdict = check.check(&cands[i].pose);
+            mark_path(&mut cands[i], verdict);
         }
         let partial: Vec<usize> = (0..cands.len())
             .filter(|&i| cands[i].path == PathState::Collides { reduces: true } && cands[i].divergence_deg.is_some())
