@@ -258,6 +258,11 @@ pub struct PathCheck<'a> {
     /// Per model DOF of the arm: its limits, and how far (degrees) the
     /// motion before the correction already leaves them.
     limits: Vec<(f64, f64, f64)>,
+    /// Per model DOF of the arm: its joint, and the model DOFs on joints
+    /// below it (they alone, with the DOFs outside the model, change how
+    /// far the arm's points are from that joint).
+    model_joints: Vec<usize>,
+    below: Vec<Vec<usize>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
     /// The arm's model DOF values of every posture whose path came out
@@ -341,6 +346,8 @@ impl<'a> PathCheck<'a> {
             levers,
             chains,
             other_speeds: Vec::new(),
+            model_joints: arm.dofs.iter().map(|&d| sk.dof_owner(d).0).collect(),
+            below: Vec::new(),
             root_speeds: Vec::new(),
             limits: arm
                 .dofs
@@ -357,6 +364,24 @@ impl<'a> PathCheck<'a> {
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
         };
+        this.below = this
+            .model_joints
+            .iter()
+            .map(|&j| {
+                (0..arm.dofs.len())
+                    .filter(|&k| {
+                        let mut at = sk.joints[this.model_joints[k]].parent;
+                        while let Some(a) = at {
+                            if a == j {
+                                return true;
+                            }
+                            at = sk.joints[a].parent;
+                        }
+                        false
+                    })
+                    .collect()
+            })
+            .collect();
         // The DOFs outside the arm's model that move at all: the others add
         // nothing to any bound (a sum over these alone is the same sum).
         let others: Vec<usize> = (0..sk.dof_count)
@@ -487,9 +512,13 @@ impl<'a> PathCheck<'a> {
         // Per instant and pair: a lower bound of the distance, or None where
         // the pair may collide (it did before the correction).
         let mut bounds: Vec<Vec<Option<f64>>> = Vec::with_capacity(self.times.len());
+        // Per instant, arm limb and model DOF: how far the limb's farthest
+        // point is from the DOF's joint (see `arm_speed_bound`).
+        let mut reach: Vec<f64> = Vec::with_capacity(self.times.len() * arm.limbs.len() * arm.dofs.len());
         for i in 0..self.times.len() {
             let (t, between) = self.times[i];
             self.place(&trial, i, t);
+            self.reach_into(&mut reach);
             let threshold =
                 if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
             let mut row = Vec::with_capacity(self.pairs.len());
@@ -520,21 +549,7 @@ impl<'a> PathCheck<'a> {
                 at: Some(at),
             };
         }
-        // Per interval between checked instants, the limbs' speed bounds:
-        // the other DOFs' part is fixed, the arm's comes from the trial.
-        let speeds: Vec<Vec<f64>> = (0..self.times.len() - 1)
-            .map(|i| {
-                let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
-                let arm_speed: Vec<f64> =
-                    (0..arm.dofs.len()).map(|k| max_speed(&trial, k, ta, tb).to_radians()).collect();
-                (0..self.sk.limbs.len())
-                    .map(|l| {
-                        self.other_speeds[i][l]
-                            + arm.dofs.iter().zip(&arm_speed).map(|(&d, v)| self.levers[l][d] * v).sum::<f64>()
-                    })
-                    .collect()
-            })
-            .collect();
+        let speeds = self.speeds(&trial, &reach);
         for p in 0..self.pairs.len() {
             let pair = self.pairs[p];
             for (i, w) in bounds.windows(2).enumerate() {
@@ -576,6 +591,77 @@ impl<'a> PathCheck<'a> {
             pairs: self.pairs.clone(),
             checked: checked.clone(),
         })
+    }
+
+    /// Per interval between checked instants and per limb, a bound on the
+    /// speed of the limb's points (m/s, relative to the figure's placement)
+    /// along `trial`: the other DOFs' part is fixed, the arm's comes from
+    /// the trial, and for the arm's limbs from `reach` (what
+    /// [`PathCheck::reach_into`] recorded at every instant) too.
+    fn speeds(&self, trial: &Spline, reach: &[f64]) -> Vec<Vec<f64>> {
+        let arm = self.arm;
+        let stride = arm.limbs.len() * arm.dofs.len();
+        (0..self.times.len() - 1)
+            .map(|i| {
+                let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
+                let arm_speed: Vec<f64> =
+                    (0..arm.dofs.len()).map(|k| max_speed(trial, k, ta, tb).to_radians()).collect();
+                let mut row: Vec<f64> = (0..self.sk.limbs.len())
+                    .map(|l| {
+                        self.other_speeds[i][l]
+                            + arm.dofs.iter().zip(&arm_speed).map(|(&d, v)| self.levers[l][d] * v).sum::<f64>()
+                    })
+                    .collect();
+                for (n, &l) in arm.limbs.iter().enumerate() {
+                    let at = |i: usize| &reach[i * stride + n * arm.dofs.len()..][..arm.dofs.len()];
+                    row[l] = row[l].min(self.arm_speed_bound(l, &arm_speed, (at(i), at(i + 1)), tb - ta, i));
+                }
+                row
+            })
+            .collect()
+    }
+
+    /// Appends, for the arm placed by [`PathCheck::place`], each arm limb's
+    /// reach from each model DOF's joint: the distance from the joint to
+    /// the limb's farthest point.
+    fn reach_into(&self, reach: &mut Vec<f64>) {
+        for &l in &self.arm.limbs {
+            let c = &self.work_caps[l];
+            for &j in &self.model_joints {
+                let o = self.work_frames.joint[j].translation.vector;
+                reach.push((c.a.coords - o).norm().max((c.b.coords - o).norm()) + c.r);
+            }
+        }
+    }
+
+    /// A bound on the speed of arm limb `l`'s points over checked interval
+    /// `i` (`dt` long) from where the limb is at its two ends rather than
+    /// from the longest the chain can reach: a model DOF turning at `q̇`
+    /// about its joint moves a point `R` from that joint at most `q̇·R`,
+    /// and `R` changes only as the DOFs below that joint move the point,
+    /// at most `δ = Σ lever·q̇` over them, so over the interval
+    /// `R ≤ (R(ta) + R(tb) + δ·dt) / 2` (never above the chain's reach).
+    /// `reach` holds `R` of each model DOF at the two ends.
+    fn arm_speed_bound(&self, l: usize, arm_speed: &[f64], reach: (&[f64], &[f64]), dt: f64, i: usize) -> f64 {
+        let mut v = self.other_speeds[i][l];
+        for (k, &d) in self.arm.dofs.iter().enumerate() {
+            let lever = self.levers[l][d];
+            if lever == 0.0 {
+                continue;
+            }
+            v += lever.min(self.reach_bound(l, k, arm_speed, (reach.0[k], reach.1[k]), dt, i)) * arm_speed[k];
+        }
+        v
+    }
+
+    /// A bound on arm limb `l`'s reach from model DOF `k`'s joint over
+    /// checked interval `i`, `dt` long, from the reaches at its two ends
+    /// (see [`PathCheck::arm_speed_bound`]).
+    fn reach_bound(&self, l: usize, k: usize, arm_speed: &[f64], (ra, rb): (f64, f64), dt: f64, i: usize) -> f64 {
+        let arm = self.arm;
+        let delta = self.other_speeds[i][l]
+            + self.below[k].iter().map(|&b| self.levers[l][arm.dofs[b]] * arm_speed[b]).sum::<f64>();
+        0.5 * (ra + rb + delta * dt)
     }
 
     /// How far the path of `pose` falls short at each watched place (see

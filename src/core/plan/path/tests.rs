@@ -39,3 +39,87 @@ fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked()
     assert_eq!(c.covers(a, &[0.0, 1.0]), [true]);
     assert_eq!(c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, &samples), [false, false], "a pair not checked");
 }
+
+#[test]
+fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
+    // Via postures drawn across the arm's whole range make the
+    // re-interpolated arm swing fast; each arm limb's capsule ends, placed
+    // densely along the trial, move no faster than the bound of their
+    // interval, and the bound from where the limbs are is below the one
+    // from the chain's reach somewhere (else this test would not try it).
+    use crate::core::kinematics::chain;
+    use crate::core::plan::detect::sample_times;
+    use crate::core::plan::verify::{lever_arms, root_lever_arms};
+    let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], &[]);
+    let sk = &*scene.skeleton;
+    let arm = sk.arms.iter().find(|a| a.name == "right").expect("built-in right arm");
+    let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+    let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
+    let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+    let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+    let motion = Motion { placement: &scene.placement, levers: &levers, root_levers: &root_levers, chains: &chains };
+    let samples = sample_times(0.0, 1.0, 20);
+    let mut check = PathCheck::new(sk, arm, &[], &[], Other::Obstacle(0), 0.005, &spline, &samples, 0.45, 1e-3, motion);
+    let mut rng = crate::core::testing::Rng(7);
+    let mut tighter = 0;
+    for _ in 0..8 {
+        let mut pose = spline.eval(0.45);
+        for &d in &arm.dofs {
+            let (j, k) = sk.dof_owner(d);
+            let dof = &sk.joints[j].dofs[k];
+            pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
+        }
+        let trial = check.trial(&pose);
+        let mut reach = Vec::new();
+        for i in 0..check.times.len() {
+            let t = check.times[i].0;
+            check.place(&trial, i, t);
+            check.reach_into(&mut reach);
+        }
+        let speeds = check.speeds(&trial, &reach);
+        let loose = check.speeds(&trial, &vec![f64::INFINITY; reach.len()]);
+        for i in 0..check.times.len() - 1 {
+            let (ta, tb) = (check.times[i].0, check.times[i + 1].0);
+            let steps = 40;
+            let h = (tb - ta) / steps as f64;
+            let mut prev: Option<Vec<Capsule>> = None;
+            for s in 0..=steps {
+                let t = ta + h * s as f64;
+                for &l in &arm.limbs {
+                    check.place_pair_at(&trial, t, Pair { limb: l, other: Other::Obstacle(0) });
+                }
+                let caps: Vec<Capsule> = arm.limbs.iter().map(|&l| check.work_caps[l]).collect();
+                // Each limb's reach from each model DOF's joint, from the
+                // whole figure's forward kinematics at t.
+                let mut q = spline.eval(t);
+                let arm_q = trial.eval(t);
+                for (k, &d) in arm.dofs.iter().enumerate() {
+                    q[d] = arm_q[k];
+                }
+                let frames = crate::core::kinematics::forward(sk, &q);
+                let arm_speed: Vec<f64> =
+                    (0..arm.dofs.len()).map(|k| max_speed(&trial, k, ta, tb).to_radians()).collect();
+                let stride = arm.limbs.len() * arm.dofs.len();
+                for (n, &l) in arm.limbs.iter().enumerate() {
+                    for k in 0..arm.dofs.len() {
+                        let o = frames.joint[sk.dof_owner(arm.dofs[k]).0].translation.vector;
+                        let c = &caps[n];
+                        let r = (c.a.coords - o).norm().max((c.b.coords - o).norm()) + c.r;
+                        let at = |i: usize| reach[i * stride + n * arm.dofs.len() + k];
+                        let bound = check.reach_bound(l, k, &arm_speed, (at(i), at(i + 1)), tb - ta, i);
+                        assert!(r <= bound + 1e-12, "limb {l}, DOF {k} at {t}: reach {r} > {bound}");
+                    }
+                }
+                if let Some(prev) = prev {
+                    for (n, &l) in arm.limbs.iter().enumerate() {
+                        let v = (caps[n].a - prev[n].a).norm().max((caps[n].b - prev[n].b).norm()) / h;
+                        assert!(v <= speeds[i][l] * (1.0 + 1e-9) + 1e-12, "limb {l} at {t}: {v} > {}", speeds[i][l]);
+                    }
+                }
+                prev = Some(caps);
+            }
+            tighter += arm.limbs.iter().filter(|&&l| speeds[i][l] < 0.9 * loose[i][l]).count();
+        }
+    }
+    assert!(tighter > 100, "the bound from where the limbs are was tighter in only {tighter} intervals");
+}
