@@ -541,6 +541,11 @@ impl<'a> PathCheck<'a> {
                 row.push(checked.then_some(d));
             }
             bounds.push(row);
+            // A new collision settles the verdict: it collides, and is no
+            // partial correction, whatever the later instants hold.
+            if new_collision {
+                break;
+            }
         }
         if let Some((reason, at)) = first {
             return PathVerdict::Collides {
