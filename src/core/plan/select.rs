@@ -11,7 +11,7 @@
 use crate::core::kinematics::forward;
 use crate::core::mobility::inertia;
 use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status};
-use crate::core::plan::path::{PathCheck, PathVerdict};
+use crate::core::plan::path::{PathCheck, PathVerdict, Watch};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
 use nalgebra::DVector;
@@ -26,6 +26,13 @@ pub const WORST_DIVERGENCE_DEG: f64 = 90.0;
 
 /// At most this many ranked candidates get a path check at selection.
 const PATH_CHECKS: usize = 160;
+
+/// Places of new collisions selection remembers to screen the next paths
+/// at, the latest kept: candidates ranked next to each other are alike, and
+/// their paths tend to fail where the last ones did. Each costs one
+/// exact distance of one pair at one instant, against the full check's
+/// every pair at every instant.
+const SCREENS: usize = 8;
 
 /// A path-length normaliser never below this (m·kg^½): keeps the blend
 /// finite when every candidate sits on q* itself.
@@ -143,6 +150,9 @@ impl Planner<'_> {
         // Passed over on the quick check alone: whether each would be a
         // partial correction is asked only if one is needed.
         let mut quick_failed = Vec::new();
+        // Where the last full checks found a new collision: a path too close
+        // at one of them is passed over at that (see `PathCheck::screen`).
+        let mut screens: Vec<Watch> = Vec::new();
         for &i in ranked.iter().take(PATH_CHECKS) {
             if self.expired() {
                 return None;
@@ -153,7 +163,21 @@ impl Planner<'_> {
                 // A path the quick check already fails is passed over at
                 // that; the full one certifies the rest.
                 PathState::Unchecked | PathState::Promising => match check.quick(&cands[i].pose) {
-                    PathVerdict::Clear => check.check(&cands[i].pose),
+                    PathVerdict::Clear => match check.screen(&cands[i].pose, &screens) {
+                        Some(verdict) => verdict,
+                        None => {
+                            let verdict = check.check(&cands[i].pose);
+                            if let Some(w) = check.new_collision_at(&verdict) {
+                                if !screens.contains(&w) {
+                                    if screens.len() == SCREENS {
+                                        screens.remove(0);
+                                    }
+                                    screens.push(w);
+                                }
+                            }
+                            verdict
+                        }
+                    },
                     failed => {
                         quick_failed.push(i);
                         failed

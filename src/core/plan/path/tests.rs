@@ -123,3 +123,71 @@ fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
     }
     assert!(tighter > 100, "the bound from where the limbs are was tighter in only {tighter} intervals");
 }
+
+#[test]
+fn a_path_screened_out_at_a_new_collision_is_one_the_full_check_calls_colliding_and_not_partial() {
+    // Random via postures for a Cy-like contact, with the body checked:
+    // where a full check found a new collision, any other posture the
+    // screen rejects there must be rejected by the full check too, as no
+    // partial correction; and the screen must have rejected some.
+    use crate::core::collision::{pairs, ObstacleSpec, ShapeSpec};
+    use crate::core::kinematics::chain;
+    use crate::core::plan::detect::sample_times;
+    use crate::core::plan::verify::{lever_arms, root_lever_arms};
+    let pole = ObstacleSpec {
+        id: "pole".into(),
+        shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
+        position: [-0.2, 0.987, 0.4015],
+        rotation: None,
+    };
+    let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], &[pole]);
+    let sk = &*scene.skeleton;
+    let arm = sk.arms.iter().find(|a| a.name == "right").expect("built-in right arm");
+    let arm_pairs: Vec<Pair> = pairs(sk, 1, true)
+        .into_iter()
+        .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
+        .collect();
+    let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+    let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
+    let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+    let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+    let motion = Motion { placement: &scene.placement, levers: &levers, root_levers: &root_levers, chains: &chains };
+    let samples = sample_times(0.0, 1.0, 20);
+    let mut check = PathCheck::new(
+        sk,
+        arm,
+        &scene.obstacles,
+        &arm_pairs,
+        Other::Obstacle(0),
+        0.005,
+        &spline,
+        &samples,
+        0.45,
+        1e-3,
+        motion,
+    );
+    let mut rng = crate::core::testing::Rng(11);
+    let mut places: Vec<Watch> = Vec::new();
+    let mut screened = 0;
+    for _ in 0..300 {
+        let mut pose = spline.eval(0.45);
+        for &d in &arm.dofs {
+            let (j, k) = sk.dof_owner(d);
+            let dof = &sk.joints[j].dofs[k];
+            pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
+        }
+        let screen = check.screen(&pose, &places);
+        let full = check.check(&pose);
+        if let Some(verdict) = screen {
+            screened += 1;
+            assert!(matches!(verdict, PathVerdict::Collides { reduces: false, .. }));
+            assert!(matches!(full, PathVerdict::Collides { reduces: false, .. }), "screened out but {full:?}");
+        }
+        if let Some(w) = check.new_collision_at(&full) {
+            if !places.contains(&w) {
+                places.push(w);
+            }
+        }
+    }
+    assert!(screened >= 20, "the screen rejected only {screened} paths");
+}
