@@ -13,14 +13,19 @@
 //! recomputes just the arm's joints, and compares each checked pair with the
 //! animation before the correction at the same instants.
 
+mod bounds;
+mod certificate;
 mod place;
+mod screen;
+
+use bounds::{max_speed, CERTIFY_DEPTH};
+pub use certificate::Certificate;
 
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
 use crate::core::kinematics::{forward_placed_into, Frames};
 use crate::core::placement::Placement;
-use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
@@ -35,10 +40,6 @@ pub const PATH_CHECK_GRID: usize = 16;
 /// and continuous verification certifies the full clearance only where the
 /// samples leave it room to step. A tenth is a few steps of a fast arm.
 pub const PATH_MARGIN_FRACTION: f64 = 0.1;
-
-/// Halvings of a time step the continuous certificate may make before it
-/// calls the path uncertain (1/256 of a grid step).
-const CERTIFY_DEPTH: usize = 8;
 
 /// How far DOF `d` of `spline` leaves `[min, max]`, degrees (0 when it
 /// stays inside), and between which keyframes it leaves them most: the
@@ -55,25 +56,6 @@ fn overshoot(spline: &Spline, d: usize, min: f64, max: f64) -> (f64, [f64; 2]) {
         }
     }
     worst
-}
-
-/// Largest |velocity| of DOF `d` of `spline` over `[ta, tb]`, degrees per second.
-fn max_speed(spline: &Spline, d: usize, ta: f64, tb: f64) -> f64 {
-    let times = spline.times();
-    let mut seg = spline.segment_at(ta);
-    let mut m: f64 = 0.0;
-    loop {
-        let (s0, s1) = (times[seg], times[seg + 1]);
-        let (u0, u1) = ((ta.max(s0) - s0), (tb.min(s1) - s0));
-        if u1 > u0 {
-            m = m.max(spline.max_speed_between(seg, d, u0, u1));
-        }
-        if s1 >= tb || seg + 2 >= times.len() {
-            break;
-        }
-        seg += 1;
-    }
-    m
 }
 
 /// What moves a limb's points besides the corrected arm's DOFs, for the
@@ -174,46 +156,6 @@ impl PathJudge for PathCheck<'_> {
 /// A pair's failure is watched at this many checked instants on each side
 /// of its own.
 const WATCHED_INSTANTS: usize = 6;
-
-/// What a [`PathCheck::check`] that came out clear proved of a via point's
-/// motion: per checked pair, the instants between which it certified the
-/// pair clear in continuous time (both ends checked). Step 9 need not prove
-/// it again on the animation that keyframe makes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Certificate {
-    /// The instants checked, seconds, ascending.
-    pub times: Vec<f64>,
-    /// The pairs checked: every pair that involves the corrected arm.
-    pub pairs: Vec<Pair>,
-    /// `[instant][pair]`: whether the pair was held to the clearance there.
-    /// Between two instants where it was, the pair is certified.
-    pub checked: Vec<Vec<bool>>,
-}
-
-impl Certificate {
-    /// Per interval between two consecutive `samples`: whether `pair` is
-    /// certified over all of it, i.e. it is one of the pairs checked, both
-    /// ends are instants checked, and the pair was held to the clearance
-    /// at every instant from the one to the other.
-    pub fn covers(&self, pair: Pair, samples: &[f64]) -> Vec<bool> {
-        let intervals = samples.len().saturating_sub(1);
-        let Some(p) = self.pairs.iter().position(|&q| q == pair) else { return vec![false; intervals] };
-        // unchecked[i]: instants before the i-th at which the pair was not held.
-        let mut unchecked = Vec::with_capacity(self.times.len() + 1);
-        unchecked.push(0usize);
-        for row in &self.checked {
-            unchecked.push(unchecked[unchecked.len() - 1] + usize::from(!row[p]));
-        }
-        let at = |t: f64| self.times.binary_search_by(|x| x.total_cmp(&t)).ok();
-        samples
-            .windows(2)
-            .map(|w| match (at(w[0]), at(w[1])) {
-                (Some(a), Some(b)) if a < b => unchecked[b + 1] == unchecked[a],
-                _ => false,
-            })
-            .collect()
-    }
-}
 
 /// One correction's path check: the animation before it, at the instants
 /// checked, and the keyframes a candidate is inserted among.
@@ -584,189 +526,6 @@ impl<'a> PathCheck<'a> {
         let checked = bounds.iter().map(|row| row.iter().map(Option::is_some).collect()).collect();
         self.cleared.push((self.key_values[self.slot].clone(), checked));
         PathVerdict::Clear
-    }
-
-    /// What the check proved of `pose`'s path, if it came out clear (see
-    /// [`Certificate`]).
-    pub fn certificate(&self, pose: &[f64]) -> Option<Certificate> {
-        let values: Vec<f64> = self.arm.dofs.iter().map(|&d| pose[d]).collect();
-        let (_, checked) = self.cleared.iter().find(|(v, _)| *v == values)?;
-        Some(Certificate {
-            times: self.times.iter().map(|x| x.0).collect(),
-            pairs: self.pairs.clone(),
-            checked: checked.clone(),
-        })
-    }
-
-    /// Per interval between checked instants and per limb, a bound on the
-    /// speed of the limb's points (m/s, relative to the figure's placement)
-    /// along `trial`: the other DOFs' part is fixed, the arm's comes from
-    /// the trial, and for the arm's limbs from `reach` (what
-    /// [`PathCheck::reach_into`] recorded at every instant) too.
-    fn speeds(&self, trial: &Spline, reach: &[f64]) -> Vec<Vec<f64>> {
-        let arm = self.arm;
-        let stride = arm.limbs.len() * arm.dofs.len();
-        (0..self.times.len() - 1)
-            .map(|i| {
-                let (ta, tb) = (self.times[i].0, self.times[i + 1].0);
-                let arm_speed: Vec<f64> =
-                    (0..arm.dofs.len()).map(|k| max_speed(trial, k, ta, tb).to_radians()).collect();
-                let mut row: Vec<f64> = (0..self.sk.limbs.len())
-                    .map(|l| {
-                        self.other_speeds[i][l]
-                            + arm.dofs.iter().zip(&arm_speed).map(|(&d, v)| self.levers[l][d] * v).sum::<f64>()
-                    })
-                    .collect();
-                for (n, &l) in arm.limbs.iter().enumerate() {
-                    let at = |i: usize| &reach[i * stride + n * arm.dofs.len()..][..arm.dofs.len()];
-                    row[l] = row[l].min(self.arm_speed_bound(l, &arm_speed, (at(i), at(i + 1)), tb - ta, i));
-                }
-                row
-            })
-            .collect()
-    }
-
-    /// Appends, for the arm placed by [`PathCheck::place`], each arm limb's
-    /// reach from each model DOF's joint: the distance from the joint to
-    /// the limb's farthest point.
-    fn reach_into(&self, reach: &mut Vec<f64>) {
-        for &l in &self.arm.limbs {
-            let c = &self.work_caps[l];
-            for &j in &self.model_joints {
-                let o = self.work_frames.joint[j].translation.vector;
-                reach.push((c.a.coords - o).norm().max((c.b.coords - o).norm()) + c.r);
-            }
-        }
-    }
-
-    /// A bound on the speed of arm limb `l`'s points over checked interval
-    /// `i` (`dt` long) from where the limb is at its two ends rather than
-    /// from the longest the chain can reach: a model DOF turning at `q̇`
-    /// about its joint moves a point `R` from that joint at most `q̇·R`,
-    /// and `R` changes only as the DOFs below that joint move the point,
-    /// at most `δ = Σ lever·q̇` over them, so over the interval
-    /// `R ≤ (R(ta) + R(tb) + δ·dt) / 2` (never above the chain's reach).
-    /// `reach` holds `R` of each model DOF at the two ends.
-    fn arm_speed_bound(&self, l: usize, arm_speed: &[f64], reach: (&[f64], &[f64]), dt: f64, i: usize) -> f64 {
-        let mut v = self.other_speeds[i][l];
-        for (k, &d) in self.arm.dofs.iter().enumerate() {
-            let lever = self.levers[l][d];
-            if lever == 0.0 {
-                continue;
-            }
-            v += lever.min(self.reach_bound(l, k, arm_speed, (reach.0[k], reach.1[k]), dt, i)) * arm_speed[k];
-        }
-        v
-    }
-
-    /// A bound on arm limb `l`'s reach from model DOF `k`'s joint over
-    /// checked interval `i`, `dt` long, from the reaches at its two ends
-    /// (see [`PathCheck::arm_speed_bound`]).
-    fn reach_bound(&self, l: usize, k: usize, arm_speed: &[f64], (ra, rb): (f64, f64), dt: f64, i: usize) -> f64 {
-        let arm = self.arm;
-        let delta = self.other_speeds[i][l]
-            + self.below[k].iter().map(|&b| self.levers[l][arm.dofs[b]] * arm_speed[b]).sum::<f64>();
-        0.5 * (ra + rb + delta * dt)
-    }
-
-    /// Where `verdict` (of [`PathCheck::check`]) failed, if that is a new
-    /// collision at a checked instant: a pair other than the corrected
-    /// contact (or outside the neighbours), held to the clearance there,
-    /// too close. Any path too close there collides and is no partial
-    /// correction (see [`PathCheck::screen`]).
-    pub fn new_collision_at(&self, verdict: &PathVerdict) -> Option<Watch> {
-        let PathVerdict::Collides { at: Some(w @ Watch::Pair { pair, t }), .. } = *verdict else { return None };
-        let i = self.times.iter().position(|x| x.0 == t)?;
-        let p = self.pairs.iter().position(|&q| q == pair)?;
-        let corrected = self.times[i].1 && pair.other == self.other;
-        (!corrected && !self.before[i][p]).then_some(w)
-    }
-
-    /// The verdict of [`PathCheck::check`] on `pose` if its path is too
-    /// close at one of `places` (each from [`PathCheck::new_collision_at`]):
-    /// it collides there, a new collision, so the full check would find it
-    /// colliding and no partial correction. `None` when it clears them
-    /// all, which says nothing of the rest. Its reason names that place,
-    /// which need not be the path's first hit.
-    pub fn screen(&mut self, pose: &[f64], places: &[Watch]) -> Option<PathVerdict> {
-        if places.is_empty() {
-            return None;
-        }
-        let trial = self.trial(pose);
-        for &w in places {
-            let Watch::Pair { pair, t } = w else { continue };
-            let Some(i) = self.times.iter().position(|x| x.0 == t) else { continue };
-            self.place_pair(&trial, i, t, pair);
-            let threshold =
-                if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
-            self.queries += 1;
-            let d = pair_separation(&pair, &self.work_caps, self.obstacles);
-            if d < threshold {
-                return Some(PathVerdict::Collides {
-                    reason: self.hit_reason(pair, d, t),
-                    reduces: false,
-                    at: Some(w),
-                });
-            }
-        }
-        None
-    }
-
-    /// How far the path of `pose` falls short at each watched place (see
-    /// [`PathJudge::watch`]): a pair's distance below the clearance the
-    /// check asks there, a DOF's overshoot beyond what the motion before
-    /// the correction already had.
-    pub fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
-        if watches.is_empty() {
-            return;
-        }
-        let trial = self.trial(pose);
-        for w in watches {
-            match *w {
-                Watch::Pair { pair, t } => {
-                    match self.times.iter().position(|x| x.0 == t) {
-                        Some(i) => self.place_pair(&trial, i, t, pair),
-                        None => self.place_pair_at(&trial, t, pair),
-                    }
-                    let threshold =
-                        if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
-                    self.queries += 1;
-                    out.push(threshold - pair_separation(&pair, &self.work_caps, self.obstacles));
-                }
-                Watch::Limit { k } => {
-                    let (min, max, before) = self.limits[k];
-                    out.push(overshoot(&trial, k, min, max).0 - before);
-                }
-            }
-        }
-    }
-
-    /// Whether a pair keeps clearance between two instants (`None`), else
-    /// where it may not: bisection of the Lipschitz certificate down to
-    /// `depth` halvings, `speed` bounding the pair's points' speed (m/s)
-    /// over the whole interval.
-    fn certify(
-        &mut self,
-        trial: &Spline,
-        pair: Pair,
-        speed: f64,
-        (ta, da): (f64, f64),
-        (tb, db): (f64, f64),
-        depth: usize,
-    ) -> Option<(f64, f64)> {
-        if certified_between(da, db, speed * (tb - ta), self.clearance) {
-            return None;
-        }
-        let tm = 0.5 * (ta + tb);
-        self.place_pair_at(trial, tm, pair);
-        // Exact at the midpoints: a bounding-box bound just over clearance
-        // would leave no room to certify either half.
-        let dm = self.lower_bound(pair, f64::INFINITY);
-        if dm < self.clearance || depth == 0 {
-            return Some((tm, dm));
-        }
-        self.certify(trial, pair, speed, (ta, da), (tm, dm), depth - 1)
-            .or_else(|| self.certify(trial, pair, speed, (tm, dm), (tb, db), depth - 1))
     }
 }
 
