@@ -105,6 +105,10 @@ fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
 /// The world frame of joint `j` from its parent's: `parent · Translate(offset)
 /// · Rot(axis₁, q₁) · Rot(axis₂, q₂) · …`. With `axes`, also records each of
 /// its DOFs' world axis. The one place a joint transform is composed.
+/// Inlined everywhere: it is the innermost step of every placement, and
+/// where the compiler chose not to (a third caller of the path check's
+/// placement), the load test's scenes took 3–5% more instructions.
+#[inline(always)]
 fn joint_frame(
     sk: &Skeleton,
     pose: &[f64],
