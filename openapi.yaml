@@ -701,6 +701,7 @@ paths:
         - `viapoint_plans_total{outcome}` — plans (batch items count one each) by outcome: `collision_free`, `unresolved`, `invalid`, `failed`.
         - `viapoint_plan_unresolved_total{reason}` — collisions left unresolved, by reason (`deadline`, ...).
         - `viapoint_plan_candidates_evaluated_total` — candidate postures the planner evaluated.
+        - `viapoint_grpc_requests_total{method,code}` — gRPC calls answered, whoever answered them (also tonic's refusals of undecodable or oversized messages and unknown methods, health, reflection), by method path (`unknown` for made-up ones) and status code name.
       security: []
       responses:
         '200':

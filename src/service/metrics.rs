@@ -28,6 +28,15 @@ pub struct RequestLabels {
     pub status: u16,
 }
 
+/// Labels of one gRPC call count.
+#[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct GrpcLabels {
+    /// The method's path (`/viapoint.v1.Planner/Plan`), or `unknown`.
+    pub method: &'static str,
+    /// The call's status code name (`OK`, `INVALID_ARGUMENT`, ...).
+    pub code: &'static str,
+}
+
 /// Labels of the latency histogram.
 #[derive(Debug, Clone, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct RouteLabels {
@@ -119,6 +128,8 @@ pub struct Metrics {
     pub unresolved: Family<ReasonLabels, Counter>,
     /// Candidate postures the planner evaluated.
     pub candidates: Counter,
+    /// gRPC calls answered, by method and status code.
+    pub grpc: Family<GrpcLabels, Counter>,
 }
 
 impl Metrics {
@@ -140,6 +151,8 @@ impl Metrics {
         capacity_queue.set(i64::try_from(queue).unwrap_or(i64::MAX));
 
         registry.register("http_requests", "HTTP requests answered, by method, route and status", requests.clone());
+        let grpc = Family::<GrpcLabels, Counter>::default();
+        registry.register("grpc_requests", "gRPC calls answered, by method and status code", grpc.clone());
         registry.register(
             "http_request_duration_seconds",
             "Time from request head to answer, by route",
@@ -165,7 +178,7 @@ impl Metrics {
             "Candidate postures evaluated by the planner",
             candidates.clone(),
         );
-        Self { registry, requests, latency, queue_depth, busy_workers, rejected, plans, unresolved, candidates }
+        Self { registry, requests, latency, queue_depth, busy_workers, rejected, plans, unresolved, candidates, grpc }
     }
 
     /// Counts one answered request.
@@ -174,6 +187,11 @@ impl Metrics {
             .get_or_create(&RequestLabels { method: method.to_string(), route: route.to_string(), status })
             .inc();
         self.latency.get_or_create(&RouteLabels { route: route.to_string() }).observe(elapsed.as_secs_f64());
+    }
+
+    /// Counts one answered gRPC call.
+    pub fn observe_grpc(&self, method: &'static str, code: &'static str) {
+        self.grpc.get_or_create(&GrpcLabels { method, code }).inc();
     }
 
     /// Counts one plan's outcome.
@@ -211,6 +229,7 @@ mod tests {
         let m = Metrics::new(2, 8);
         m.observe_request("POST", "/v1/plan", 200, Duration::from_millis(12));
         m.observe_plan(&Outcome::Planned { status: "unresolved", unresolved: vec!["deadline"], candidates: 36 });
+        m.observe_grpc("/viapoint.v1.Planner/Plan", "INVALID_ARGUMENT");
         let text = m.encode();
         for line in [
             r#"viapoint_http_requests_total{method="POST",route="/v1/plan",status="200"} 1"#,
@@ -219,6 +238,7 @@ mod tests {
             "viapoint_plan_candidates_evaluated_total 36",
             "viapoint_pool_workers 2",
             "viapoint_pool_queue_depth 0",
+            r#"viapoint_grpc_requests_total{method="/viapoint.v1.Planner/Plan",code="INVALID_ARGUMENT"} 1"#,
         ] {
             assert!(text.contains(line), "missing {line} in\n{text}");
         }

@@ -961,5 +961,25 @@ async fn a_message_that_is_not_protobuf_is_invalid_argument() {
     assert!(message.contains("protobuf"), "{message}");
     let mut grpc = client(&s).await;
     grpc.plan(plan_request(&example_value("cy_right"))).await.expect("the next call is fine");
+    // A made-up method: UNIMPLEMENTED, counted under `unknown`.
+    let res = s
+        .client
+        .post(s.url("/viapoint.v1.Planner/Nope"))
+        .header("content-type", "application/grpc-web+proto")
+        .body(vec![0u8, 0, 0, 0, 0])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.headers().get("grpc-status").map(|v| v.to_str().unwrap().to_string()).as_deref(), Some("12"));
+    // Each call is counted by method and code: the refusal tonic made
+    // before our handler ran too, and the status carried in trailers.
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    for line in [
+        r#"viapoint_grpc_requests_total{method="/viapoint.v1.Planner/Plan",code="INVALID_ARGUMENT"} 1"#,
+        r#"viapoint_grpc_requests_total{method="/viapoint.v1.Planner/Plan",code="OK"} 1"#,
+        r#"viapoint_grpc_requests_total{method="unknown",code="UNIMPLEMENTED"} 1"#,
+    ] {
+        assert!(metrics.contains(line), "missing {line} in\n{metrics}");
+    }
     s.shutdown().await;
 }

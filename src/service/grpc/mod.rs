@@ -21,6 +21,7 @@
 
 pub mod codec;
 pub mod convert;
+pub mod observe;
 pub mod planner;
 pub mod status;
 
@@ -93,6 +94,7 @@ impl Grpc {
             .add_service(v1)
             .add_service(v1alpha)
             .into_axum_router()
+            .layer(axum::middleware::from_fn_with_state(state.clone(), observe::observe_grpc))
             // gRPC-Web calls become gRPC calls; gRPC ones pass through.
             .layer(tonic_web::GrpcWebLayer::new());
         Self { router, health, stop }

@@ -1,0 +1,142 @@
+//! Every gRPC call logged and counted, whoever answers it: our methods, and
+//! tonic's own refusals before them (a message that does not decode, one
+//! over the size cap, an unknown method), health and reflection. The JSON
+//! routes have [`crate::service::observe`]; a gRPC answer is an HTTP 200
+//! whose outcome is its `grpc-status`, in the headers of a trailers-only
+//! answer or in the trailers after its messages, so it is read there.
+
+use crate::service::app::AppState;
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::HeaderMap;
+use axum::middleware::Next;
+use axum::response::Response;
+use std::pin::Pin;
+use std::task::{Context, Poll};
+use std::time::Instant;
+use tonic::Code;
+use tracing::info;
+
+/// The methods served, as their paths: a label takes one of these or
+/// `unknown`, so a client calling made-up methods cannot grow the series.
+const METHODS: [&str; 11] = [
+    "/viapoint.v1.Planner/Plan",
+    "/viapoint.v1.Planner/PlanBatch",
+    "/viapoint.v1.Planner/PlanStream",
+    "/viapoint.v1.Planner/Mobility",
+    "/viapoint.v1.Planner/Export",
+    "/viapoint.v1.Planner/ListSkeletons",
+    "/viapoint.v1.Planner/GetSkeleton",
+    "/grpc.health.v1.Health/Check",
+    "/grpc.health.v1.Health/Watch",
+    "/grpc.reflection.v1.ServerReflection/ServerReflectionInfo",
+    "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
+];
+
+/// The middleware around the gRPC services (inside gRPC-Web's translation,
+/// so that a gRPC-Web call's status is still a header or a trailer).
+pub async fn observe_grpc(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let started = Instant::now();
+    let path = req.uri().path();
+    let method = METHODS.iter().find(|&&m| m == path).copied().unwrap_or("unknown");
+    let res = next.run(req).await;
+    let call = Call { state, method, started };
+    match status_in(res.headers()) {
+        Some(code) => {
+            call.record(code);
+            res
+        }
+        None => res.map(|body| Body::new(Trailed { body, call: Some(call) })),
+    }
+}
+
+/// The status a header map carries, if any.
+fn status_in(headers: &HeaderMap) -> Option<Code> {
+    let v = headers.get("grpc-status")?;
+    Some(v.to_str().ok().and_then(|s| s.parse::<i32>().ok()).map_or(Code::Unknown, Code::from_i32))
+}
+
+/// What is logged and counted of a call once its status is known.
+struct Call {
+    state: AppState,
+    method: &'static str,
+    started: Instant,
+}
+
+impl Call {
+    fn record(self, code: Code) {
+        let elapsed = self.started.elapsed();
+        info!(method = self.method, code = ?code, elapsed_ms = elapsed.as_secs_f64() * 1e3, "grpc call answered");
+        self.state.metrics.observe_grpc(self.method, code_name(code));
+    }
+}
+
+/// The status code's name as the gRPC specification spells it.
+fn code_name(code: Code) -> &'static str {
+    match code {
+        Code::Ok => "OK",
+        Code::Cancelled => "CANCELLED",
+        Code::Unknown => "UNKNOWN",
+        Code::InvalidArgument => "INVALID_ARGUMENT",
+        Code::DeadlineExceeded => "DEADLINE_EXCEEDED",
+        Code::NotFound => "NOT_FOUND",
+        Code::AlreadyExists => "ALREADY_EXISTS",
+        Code::PermissionDenied => "PERMISSION_DENIED",
+        Code::ResourceExhausted => "RESOURCE_EXHAUSTED",
+        Code::FailedPrecondition => "FAILED_PRECONDITION",
+        Code::Aborted => "ABORTED",
+        Code::OutOfRange => "OUT_OF_RANGE",
+        Code::Unimplemented => "UNIMPLEMENTED",
+        Code::Internal => "INTERNAL",
+        Code::Unavailable => "UNAVAILABLE",
+        Code::DataLoss => "DATA_LOSS",
+        Code::Unauthenticated => "UNAUTHENTICATED",
+    }
+}
+
+/// An answer whose status comes in its trailers: recorded when they pass,
+/// or as `CANCELLED` when the answer is dropped before them (the client
+/// went away).
+struct Trailed {
+    body: Body,
+    call: Option<Call>,
+}
+
+impl http_body::Body for Trailed {
+    type Data = axum::body::Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        let polled = Pin::new(&mut self.body).poll_frame(cx);
+        let code = match &polled {
+            Poll::Ready(Some(Ok(frame))) => frame.trailers_ref().map(|t| status_in(t).unwrap_or(Code::Unknown)),
+            Poll::Ready(None) => Some(Code::Unknown),
+            _ => None,
+        };
+        if let Some(code) = code {
+            if let Some(call) = self.call.take() {
+                call.record(code);
+            }
+        }
+        polled
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.body.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.body.size_hint()
+    }
+}
+
+impl Drop for Trailed {
+    fn drop(&mut self) {
+        if let Some(call) = self.call.take() {
+            call.record(Code::Cancelled);
+        }
+    }
+}
