@@ -341,10 +341,34 @@ fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
     assert_eq!(exit.code(), Some(0), "graceful shutdown exits 0");
 }
 
-/// `/readyz` asked at once after `kill -TERM` returns, on a connection
-/// already open: 503 every time, never the 200 that a check racing the
-/// runtime's signal task used to get (the signal handler itself marks the
-/// service draining). Ten processes, each asked once.
+/// Waits until the process `pid` has taken SIGTERM off its pending set:
+/// `kill` returns when the signal is queued, and a thread of the process
+/// takes it (running its handler) only when the kernel next schedules one.
+fn until_taken(pid: u32) {
+    let started = std::time::Instant::now();
+    loop {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let pending = |field: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(field))
+                .and_then(|v| u64::from_str_radix(v.trim(), 16).ok())
+                .is_some_and(|mask| mask & (1 << (15 - 1)) != 0)
+        };
+        if !pending("ShdPnd:") && !pending("SigPnd:") {
+            return;
+        }
+        assert!(started.elapsed() < Duration::from_secs(10), "SIGTERM still pending after 10 s");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// `/readyz` asked as soon as the process has taken SIGTERM, on a
+/// connection already open: 503 every time, never the 200 that a check
+/// racing the runtime's signal task used to get (the signal handler itself
+/// marks the service draining). Ten processes, each asked once. (Asked as
+/// soon as `kill` returns, the check can still be answered before any
+/// thread of a busy machine's process has taken the signal.)
 #[test]
 fn readiness_is_503_for_a_check_sent_right_after_sigterm() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
@@ -357,6 +381,7 @@ fn readiness_is_503_for_a_check_sent_right_after_sigterm() {
             let (first, _) = read_answer(&mut stream).await;
             assert!(first.starts_with("http/1.1 200"), "ready before the signal: {first}");
             sigterm(&child);
+            until_taken(child.id());
             stream.write_all(ask).await.unwrap();
             read_answer(&mut stream).await.0
         });
