@@ -107,7 +107,7 @@ pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next
         .insert(X_REQUEST_ID.clone(), HeaderValue::from_str(&id.0).expect("request ids are visible ASCII"));
     let done = Answered { state, method: method.as_str().to_string(), route, status, started, span };
     if res.extensions_mut().remove::<StreamedAnswer>().is_some() {
-        return res.map(|body| Body::new(Observed { body, done: Some(done) }));
+        return res.map(|body| Body::new(Watched::new(body, done)));
     }
     done.record();
     res
@@ -132,14 +132,33 @@ impl Answered {
     }
 }
 
-/// A streamed answer's body, recording its request when it ends or is
-/// dropped (the client went away).
-struct Observed {
-    body: Body,
-    done: Option<Answered>,
+/// What a [`Watched`] answer body tells as it is sent.
+pub trait BodyWatch: Sized {
+    /// A trailers frame is passing; `true` when that settles it, and
+    /// [`BodyWatch::finish`] is called at once.
+    fn trailers(&mut self, _trailers: &HeaderMap) -> bool {
+        false
+    }
+    /// The body ended (`ended`), or was dropped before its end: the client
+    /// went away. Called once.
+    fn finish(self, ended: bool);
 }
 
-impl http_body::Body for Observed {
+/// An answer's body that tells `W` how it went: its trailers, its end, or
+/// its being dropped.
+pub struct Watched<W: BodyWatch> {
+    body: Body,
+    watch: Option<W>,
+}
+
+impl<W: BodyWatch> Watched<W> {
+    /// `body`, watched by `watch`.
+    pub fn new(body: Body, watch: W) -> Self {
+        Self { body, watch: Some(watch) }
+    }
+}
+
+impl<W: BodyWatch + Send + Unpin + 'static> http_body::Body for Watched<W> {
     type Data = axum::body::Bytes;
     type Error = axum::Error;
 
@@ -148,9 +167,17 @@ impl http_body::Body for Observed {
         cx: &mut Context<'_>,
     ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
         let polled = Pin::new(&mut self.body).poll_frame(cx);
-        if matches!(polled, Poll::Ready(None)) {
-            if let Some(done) = self.done.take() {
-                done.record();
+        let settled = match &polled {
+            Poll::Ready(Some(Ok(frame))) => match (frame.trailers_ref(), self.watch.as_mut()) {
+                (Some(trailers), Some(watch)) => watch.trailers(trailers),
+                _ => false,
+            },
+            Poll::Ready(None) => true,
+            _ => false,
+        };
+        if settled {
+            if let Some(watch) = self.watch.take() {
+                watch.finish(true);
             }
         }
         polled
@@ -165,11 +192,19 @@ impl http_body::Body for Observed {
     }
 }
 
-impl Drop for Observed {
+impl<W: BodyWatch> Drop for Watched<W> {
     fn drop(&mut self) {
-        if let Some(done) = self.done.take() {
-            done.record();
+        if let Some(watch) = self.watch.take() {
+            watch.finish(false);
         }
+    }
+}
+
+/// A streamed answer's request is recorded when its body ends or is
+/// dropped (the client went away).
+impl BodyWatch for Answered {
+    fn finish(self, _ended: bool) {
+        self.record();
     }
 }
 

@@ -6,13 +6,12 @@
 //! answer or in the trailers after its messages, so it is read there.
 
 use crate::service::app::AppState;
+use crate::service::observe::{BodyWatch, Watched};
 use axum::body::Body;
 use axum::extract::{Request, State};
 use axum::http::HeaderMap;
 use axum::middleware::Next;
 use axum::response::Response;
-use std::pin::Pin;
-use std::task::{Context, Poll};
 use std::time::Instant;
 use tonic::Code;
 use tracing::info;
@@ -40,13 +39,13 @@ pub async fn observe_grpc(State(state): State<AppState>, req: Request, next: Nex
     let path = req.uri().path();
     let method = METHODS.iter().find(|&&m| m == path).copied().unwrap_or("unknown");
     let res = next.run(req).await;
-    let call = Call { state, method, started };
+    let call = Call { state, method, started, code: None };
     match status_in(res.headers()) {
         Some(code) => {
             call.record(code);
             res
         }
-        None => res.map(|body| Body::new(Trailed { body, call: Some(call) })),
+        None => res.map(|body| Body::new(Watched::new(body, call))),
     }
 }
 
@@ -61,6 +60,8 @@ struct Call {
     state: AppState,
     method: &'static str,
     started: Instant,
+    /// The status its trailers carried.
+    code: Option<Code>,
 }
 
 impl Call {
@@ -94,49 +95,17 @@ fn code_name(code: Code) -> &'static str {
     }
 }
 
-/// An answer whose status comes in its trailers: recorded when they pass,
-/// or as `CANCELLED` when the answer is dropped before them (the client
-/// went away).
-struct Trailed {
-    body: Body,
-    call: Option<Call>,
-}
-
-impl http_body::Body for Trailed {
-    type Data = axum::body::Bytes;
-    type Error = axum::Error;
-
-    fn poll_frame(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-    ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
-        let polled = Pin::new(&mut self.body).poll_frame(cx);
-        let code = match &polled {
-            Poll::Ready(Some(Ok(frame))) => frame.trailers_ref().map(|t| status_in(t).unwrap_or(Code::Unknown)),
-            Poll::Ready(None) => Some(Code::Unknown),
-            _ => None,
-        };
-        if let Some(code) = code {
-            if let Some(call) = self.call.take() {
-                call.record(code);
-            }
-        }
-        polled
+/// An answer whose status comes in its trailers is recorded when they
+/// pass, or as `CANCELLED` when the answer is dropped before them (the
+/// client went away).
+impl BodyWatch for Call {
+    fn trailers(&mut self, trailers: &HeaderMap) -> bool {
+        self.code = Some(status_in(trailers).unwrap_or(Code::Unknown));
+        true
     }
 
-    fn is_end_stream(&self) -> bool {
-        self.body.is_end_stream()
-    }
-
-    fn size_hint(&self) -> http_body::SizeHint {
-        self.body.size_hint()
-    }
-}
-
-impl Drop for Trailed {
-    fn drop(&mut self) {
-        if let Some(call) = self.call.take() {
-            call.record(Code::Cancelled);
-        }
+    fn finish(self, ended: bool) {
+        let code = self.code.unwrap_or(if ended { Code::Unknown } else { Code::Cancelled });
+        self.record(code);
     }
 }
