@@ -40,6 +40,73 @@ fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked()
     assert_eq!(c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, &samples), [false, false], "a pair not checked");
 }
 
+/// The right arm of a Cy-like motion past `obstacles` (the examples'
+/// keyframes), with what a path check of it needs.
+struct Fixture {
+    scene: crate::core::scene::Scene,
+    chains: Vec<Vec<usize>>,
+    levers: Vec<Vec<f64>>,
+    root_levers: Vec<f64>,
+    spline: Spline,
+    samples: Vec<f64>,
+}
+
+impl Fixture {
+    fn new(obstacles: &[crate::core::collision::ObstacleSpec]) -> Self {
+        use crate::core::kinematics::chain;
+        use crate::core::plan::verify::{lever_arms, root_lever_arms};
+        let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], obstacles);
+        let sk = &*scene.skeleton;
+        let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+        let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
+        let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+        let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+        let samples = crate::core::plan::detect::sample_times(0.0, 1.0, 20);
+        Self { scene, chains, levers, root_levers, spline, samples }
+    }
+
+    fn arm(&self) -> &Arm {
+        self.scene.skeleton.arms.iter().find(|a| a.name == "right").expect("built-in right arm")
+    }
+
+    /// The check of a via point at 0.45 s against the first obstacle,
+    /// over `pairs`.
+    fn check(&self, pairs: &[Pair]) -> PathCheck<'_> {
+        let motion = Motion {
+            placement: &self.scene.placement,
+            levers: &self.levers,
+            root_levers: &self.root_levers,
+            chains: &self.chains,
+        };
+        let (sk, obstacles) = (&*self.scene.skeleton, &self.scene.obstacles);
+        PathCheck::new(
+            sk,
+            self.arm(),
+            obstacles,
+            pairs,
+            Other::Obstacle(0),
+            0.005,
+            &self.spline,
+            &self.samples,
+            0.45,
+            1e-3,
+            motion,
+        )
+    }
+
+    /// A via posture at 0.45 s with the arm's model DOFs drawn across their range.
+    fn random_pose(&self, rng: &mut crate::core::testing::Rng) -> Vec<f64> {
+        let sk = &*self.scene.skeleton;
+        let mut pose = self.spline.eval(0.45);
+        for &d in &self.arm().dofs {
+            let (j, k) = sk.dof_owner(d);
+            let dof = &sk.joints[j].dofs[k];
+            pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
+        }
+        pose
+    }
+}
+
 #[test]
 fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
     // Via postures drawn across the arm's whole range make the
@@ -47,28 +114,13 @@ fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
     // densely along the trial, move no faster than the bound of their
     // interval, and the bound from where the limbs are is below the one
     // from the chain's reach somewhere (else this test would not try it).
-    use crate::core::kinematics::chain;
-    use crate::core::plan::detect::sample_times;
-    use crate::core::plan::verify::{lever_arms, root_lever_arms};
-    let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], &[]);
-    let sk = &*scene.skeleton;
-    let arm = sk.arms.iter().find(|a| a.name == "right").expect("built-in right arm");
-    let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
-    let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
-    let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
-    let spline = Spline::interpolate(&[0.0, 1.0], &poses);
-    let motion = Motion { placement: &scene.placement, levers: &levers, root_levers: &root_levers, chains: &chains };
-    let samples = sample_times(0.0, 1.0, 20);
-    let mut check = PathCheck::new(sk, arm, &[], &[], Other::Obstacle(0), 0.005, &spline, &samples, 0.45, 1e-3, motion);
+    let fx = Fixture::new(&[]);
+    let (sk, arm, spline) = (&*fx.scene.skeleton, fx.arm(), &fx.spline);
+    let mut check = fx.check(&[]);
     let mut rng = crate::core::testing::Rng(7);
     let mut tighter = 0;
     for _ in 0..8 {
-        let mut pose = spline.eval(0.45);
-        for &d in &arm.dofs {
-            let (j, k) = sk.dof_owner(d);
-            let dof = &sk.joints[j].dofs[k];
-            pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
-        }
+        let pose = fx.random_pose(&mut rng);
         let trial = check.trial(&pose);
         let mut reach = Vec::new();
         for i in 0..check.times.len() {
@@ -131,51 +183,24 @@ fn a_path_screened_out_at_a_new_collision_is_one_the_full_check_calls_colliding_
     // screen rejects there must be rejected by the full check too, as no
     // partial correction; and the screen must have rejected some.
     use crate::core::collision::{pairs, ObstacleSpec, ShapeSpec};
-    use crate::core::kinematics::chain;
-    use crate::core::plan::detect::sample_times;
-    use crate::core::plan::verify::{lever_arms, root_lever_arms};
     let pole = ObstacleSpec {
         id: "pole".into(),
         shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
         position: [-0.2, 0.987, 0.4015],
         rotation: None,
     };
-    let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], &[pole]);
-    let sk = &*scene.skeleton;
-    let arm = sk.arms.iter().find(|a| a.name == "right").expect("built-in right arm");
-    let arm_pairs: Vec<Pair> = pairs(sk, 1, true)
+    let fx = Fixture::new(&[pole]);
+    let arm = fx.arm();
+    let arm_pairs: Vec<Pair> = pairs(&fx.scene.skeleton, 1, true)
         .into_iter()
-        .filter(|p| arm.limbs.contains(&p.limb) || matches!(p.other, Other::Limb(b) if arm.limbs.contains(&b)))
+        .filter(|p| crate::core::plan::correct::involves(arm, p))
         .collect();
-    let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
-    let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
-    let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
-    let spline = Spline::interpolate(&[0.0, 1.0], &poses);
-    let motion = Motion { placement: &scene.placement, levers: &levers, root_levers: &root_levers, chains: &chains };
-    let samples = sample_times(0.0, 1.0, 20);
-    let mut check = PathCheck::new(
-        sk,
-        arm,
-        &scene.obstacles,
-        &arm_pairs,
-        Other::Obstacle(0),
-        0.005,
-        &spline,
-        &samples,
-        0.45,
-        1e-3,
-        motion,
-    );
+    let mut check = fx.check(&arm_pairs);
     let mut rng = crate::core::testing::Rng(11);
     let mut places: Vec<Watch> = Vec::new();
     let mut screened = 0;
     for _ in 0..300 {
-        let mut pose = spline.eval(0.45);
-        for &d in &arm.dofs {
-            let (j, k) = sk.dof_owner(d);
-            let dof = &sk.joints[j].dofs[k];
-            pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
-        }
+        let pose = fx.random_pose(&mut rng);
         let screen = check.screen(&pose, &places);
         let full = check.check(&pose);
         if let Some(verdict) = screen {
