@@ -103,6 +103,16 @@ const MAX_WATCH_WEIGHT: f64 = 1000.0;
 /// step.
 const SEGMENT_HALVINGS: usize = 3;
 
+/// The residual of a watched place whose path falls `x` short there
+/// (metres for a pair, degrees for a DOF limit; negative where it holds),
+/// its penalty weighed by `weight`.
+fn watch_residual(w: &Watch, x: f64, weight: f64) -> f64 {
+    match w {
+        Watch::Pair { .. } => weight * PENALTY_WEIGHT * (x + PENALTY_MARGIN).max(0.0),
+        Watch::Limit { .. } => weight * LIMIT_WEIGHT * (x + LIMIT_MARGIN_DEG).max(0.0),
+    }
+}
+
 /// What the descent stage found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Descended {
@@ -254,15 +264,31 @@ impl Generator<'_, '_, '_> {
             if self.stop() {
                 break;
             }
-            // Forward differences, inward at a limit.
+            // Forward differences, inward at a limit; the watched places'
+            // from the path check's linearised motion, at one placement
+            // each (see `PathCheck::watch_differences`).
             let mut jac = vec![[0.0; 4]; here.r.len()];
-            for (k, &d) in dofs.iter().enumerate() {
-                let h = if pose[d] + FD_STEP_DEG > limits[k].1 { -FD_STEP_DEG } else { FD_STEP_DEG };
+            let steps: Vec<f64> = dofs
+                .iter()
+                .enumerate()
+                .map(|(k, &d)| if pose[d] + FD_STEP_DEG > limits[k].1 { -FD_STEP_DEG } else { FD_STEP_DEG })
+                .collect();
+            for (k, (&d, &h)) in dofs.iter().zip(&steps).enumerate() {
                 let mut p = pose.clone();
                 p[d] += h;
-                let probe = self.probe(&p, Some((here.class, here.axis)), watches, weight);
+                let probe = self.probe(&p, Some((here.class, here.axis)), &[], weight);
                 for (row, (a, b)) in jac.iter_mut().zip(probe.r.iter().zip(&here.r)) {
                     row[k] = (a - b) / h.to_radians();
+                }
+            }
+            if !watches.is_empty() {
+                let mut diffs = Vec::with_capacity(watches.len());
+                self.path.watch_differences(&pose, watches, &steps, &mut diffs);
+                let from = here.r.len() - watches.len();
+                for ((row, &(x, dx)), w) in jac[from..].iter_mut().zip(&diffs).zip(watches) {
+                    for (k, &h) in steps.iter().enumerate() {
+                        row[k] = (watch_residual(w, x + dx[k], weight) - watch_residual(w, x, weight)) / h.to_radians();
+                    }
                 }
             }
             let mut jtj = Matrix4::<f64>::zeros();
@@ -378,10 +404,7 @@ impl Generator<'_, '_, '_> {
             let from = r.len();
             self.path.watch(pose, watches, &mut r);
             for (x, w) in r[from..].iter_mut().zip(watches) {
-                *x = match w {
-                    Watch::Pair { .. } => weight * PENALTY_WEIGHT * (*x + PENALTY_MARGIN).max(0.0),
-                    Watch::Limit { .. } => weight * LIMIT_WEIGHT * (*x + LIMIT_MARGIN_DEG).max(0.0),
-                };
+                *x = watch_residual(w, *x, weight);
             }
         }
         Probe { r, class, axis }

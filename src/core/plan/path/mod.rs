@@ -120,6 +120,10 @@ pub trait PathJudge {
     /// appended to `out`: metres inside the path's clearance for a pair,
     /// degrees past the limit for a DOF (negative where it holds).
     fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>);
+    /// [`PathJudge::watch`]'s shortfalls at `pose`, each with how much it
+    /// changes when the via point's arm model DOF `k` moves by `steps[k]`
+    /// degrees (the differences of a Jacobian's forward differences).
+    fn watch_differences(&mut self, pose: &[f64], watches: &[Watch], steps: &[f64], out: &mut Vec<(f64, [f64; 4])>);
     /// The places to watch for a failure at `w`: a pair at the checked
     /// instants about its instant too (a path pushed off at one instant
     /// comes closest at the next), a DOF as it is.
@@ -135,6 +139,9 @@ impl PathJudge for PathCheck<'_> {
     }
     fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
         PathCheck::watch(self, pose, watches, out)
+    }
+    fn watch_differences(&mut self, pose: &[f64], watches: &[Watch], steps: &[f64], out: &mut Vec<(f64, [f64; 4])>) {
+        PathCheck::watch_differences(self, pose, watches, steps, out)
     }
     fn around(&self, w: Watch) -> Vec<Watch> {
         match w {
@@ -183,6 +190,12 @@ pub struct PathCheck<'a> {
     key_times: Vec<f64>,
     key_values: Vec<Vec<f64>>,
     slot: usize,
+    /// The via point's weight in the interpolant over time: the clamped
+    /// cubic is linear in its keyframe values, so moving the via point's
+    /// value of a DOF by δ moves that DOF by `basis(t)·δ` at `t`.
+    basis: Spline,
+    /// The joints above the shoulder, root first: where the arm hangs from.
+    above_shoulder: Vec<usize>,
     /// The animation before the correction (for the other DOFs' speeds).
     spline: Spline,
     /// The placement over time.
@@ -210,6 +223,8 @@ pub struct PathCheck<'a> {
     /// The arm's model DOF values of every posture whose path came out
     /// clear, with which pairs were checked at which instants.
     cleared: Vec<(Vec<f64>, Vec<Vec<bool>>)>,
+    /// What the last watch placed, for the differences at the same pose.
+    watched: screen::Watched,
     /// Scratch.
     work_frames: Frames,
     work_caps: Vec<Capsule>,
@@ -256,6 +271,8 @@ impl<'a> PathCheck<'a> {
                 arm.dofs.iter().map(|&d| q[d]).collect()
             })
             .collect();
+        let unit: Vec<[f64; 1]> = (0..key_times.len()).map(|k| [f64::from(u8::from(k == slot))]).collect();
+        let basis = Spline::interpolate(&key_times, &unit.iter().map(|v| &v[..]).collect::<Vec<_>>());
         let lo = key_times[slot.saturating_sub(1)];
         let hi = key_times[(slot + 1).min(key_times.len() - 1)];
         let mut times: Vec<(f64, bool)> = samples.iter().map(|&s| (s, s > lo && s < hi)).collect();
@@ -283,6 +300,11 @@ impl<'a> PathCheck<'a> {
             key_times,
             key_values,
             slot,
+            basis,
+            above_shoulder: {
+                let chain = arm.limbs.first().map_or(&[][..], |&l| &chains[l][..]);
+                chain[..chain.iter().position(|&j| j == arm.shoulder).unwrap_or(0)].to_vec()
+            },
             spline: spline.clone(),
             placement,
             levers,
@@ -302,6 +324,7 @@ impl<'a> PathCheck<'a> {
                 .collect(),
             queries: 0,
             cleared: Vec::new(),
+            watched: screen::Watched::default(),
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
@@ -461,8 +484,7 @@ impl<'a> PathCheck<'a> {
             let (t, between) = self.times[i];
             self.place(&trial, i, t);
             self.reach_into(&mut reach);
-            let threshold =
-                if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
+            let threshold = self.threshold_at(t);
             let mut row = Vec::with_capacity(self.pairs.len());
             for p in 0..self.pairs.len() {
                 let pair = self.pairs[p];

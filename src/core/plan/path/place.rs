@@ -11,7 +11,7 @@ use crate::core::spline::Spline;
 impl PathCheck<'_> {
     /// Writes the trial's arm DOFs at `t` into the scratch pose (the rest of
     /// which the caller has set).
-    fn trial_arm_into_pose(&mut self, trial: &Spline, t: f64) {
+    pub(super) fn trial_arm_into_pose(&mut self, trial: &Spline, t: f64) {
         let arm = self.arm;
         let mut arm_q = [0.0; 4];
         trial.eval_into(t, &mut arm_q[..arm.dofs.len()]);
@@ -102,7 +102,7 @@ impl PathCheck<'_> {
 }
 
 /// The limbs whose capsules a pair's distance reads.
-fn pair_limbs(pair: Pair) -> impl Iterator<Item = usize> {
+pub(super) fn pair_limbs(pair: Pair) -> impl Iterator<Item = usize> {
     let other = match pair.other {
         Other::Limb(b) => Some(b),
         Other::Obstacle(_) => None,

@@ -3,7 +3,58 @@
 //! earlier new collisions.
 
 use super::{overshoot, PathCheck, PathVerdict, Watch, PATH_MARGIN_FRACTION};
-use crate::core::collision::pair_separation;
+use crate::core::collision::{pair_separation, Capsule, Other, Pair};
+use crate::core::kinematics::{chain_frame, forward_subtree};
+use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::spline::Spline;
+use nalgebra::{Point3, Vector3};
+
+/// The last placements of [`PathCheck::watch`]: the via point's arm model
+/// DOF values and the places watched, with what each place's limbs were.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Watched {
+    via: Vec<f64>,
+    watches: Vec<Watch>,
+    places: Vec<Placed>,
+}
+
+/// One watched place as [`PathCheck::watch`] placed it.
+#[derive(Debug, Clone, Copy)]
+struct Placed {
+    /// The shortfall there.
+    x: f64,
+    /// A pair's limb and its other side's (the limb again for an obstacle).
+    caps: [Capsule; 2],
+    /// Per arm model DOF: its world axis and its joint's origin.
+    axes: [Vector3<f64>; 4],
+    origins: [Point3<f64>; 4],
+    /// The via point's weight in the interpolant at the place's instant.
+    basis: f64,
+}
+
+impl Placed {
+    /// A watched DOF limit's: its shortfall alone.
+    fn limit(x: f64) -> Self {
+        let none = Capsule { a: Point3::origin(), b: Point3::origin(), r: 0.0 };
+        Placed { x, caps: [none; 2], axes: [Vector3::zeros(); 4], origins: [Point3::origin(); 4], basis: 0.0 }
+    }
+
+    /// The pair's capsules with the arm's limbs among them turned by
+    /// `angle` radians about model DOF `k`'s axis (owned by joint `j`),
+    /// to first order.
+    fn turned(&self, sk: &Skeleton, arm: &Arm, pair: Pair, j: usize, k: usize, angle: f64) -> [Capsule; 2] {
+        let axis = self.axes[k] * angle;
+        let o = self.origins[k];
+        let limbs = [Some(pair.limb), if let Other::Limb(b) = pair.other { Some(b) } else { None }];
+        let mut caps = self.caps;
+        for (c, l) in caps.iter_mut().zip(limbs) {
+            if l.is_some_and(|l| arm.limbs.contains(&l) && sk.is_ancestor_or_self(j, sk.limbs[l].joint)) {
+                *c = Capsule { a: c.a + axis.cross(&(c.a - o)), b: c.b + axis.cross(&(c.b - o)), r: c.r };
+            }
+        }
+        caps
+    }
+}
 
 impl PathCheck<'_> {
     /// Where `verdict` (of [`PathCheck::check`]) failed, if that is a new
@@ -34,8 +85,7 @@ impl PathCheck<'_> {
             let Watch::Pair { pair, t } = w else { continue };
             let Some(i) = self.times.iter().position(|x| x.0 == t) else { continue };
             self.place_pair(&trial, i, t, pair);
-            let threshold =
-                if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
+            let threshold = self.threshold_at(t);
             self.queries += 1;
             let d = pair_separation(&pair, &self.work_caps, self.obstacles);
             if d < threshold {
@@ -52,29 +102,174 @@ impl PathCheck<'_> {
     /// How far the path of `pose` falls short at each watched place (see
     /// [`super::PathJudge::watch`]): a pair's distance below the clearance the
     /// check asks there, a DOF's overshoot beyond what the motion before
-    /// the correction already had.
+    /// the correction already had. What each place's limbs were placed at is
+    /// kept for [`PathCheck::watch_differences`] at the same pose.
     pub fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
         if watches.is_empty() {
             return;
         }
         let trial = self.trial(pose);
-        for w in watches {
-            match *w {
+        let mut watched = std::mem::take(&mut self.watched);
+        watched.via.clone_from(&self.key_values[self.slot]);
+        watched.watches.clear();
+        watched.watches.extend_from_slice(watches);
+        watched.places.clear();
+        for &w in watches {
+            let place = match w {
                 Watch::Pair { pair, t } => {
-                    match self.times.iter().position(|x| x.0 == t) {
-                        Some(i) => self.place_pair(&trial, i, t, pair),
-                        None => self.place_pair_at(&trial, t, pair),
-                    }
-                    let threshold =
-                        if t == self.t_slot { self.clearance } else { self.clearance * (1.0 + PATH_MARGIN_FRACTION) };
+                    self.place_pair_moving(&trial, t, pair);
                     self.queries += 1;
-                    out.push(threshold - pair_separation(&pair, &self.work_caps, self.obstacles));
+                    let x = self.threshold_at(t) - pair_separation(&pair, &self.work_caps, self.obstacles);
+                    let mut basis = [0.0];
+                    self.basis.eval_into(t, &mut basis);
+                    let frames = &self.work_frames;
+                    let other = match pair.other {
+                        Other::Limb(b) => self.work_caps[b],
+                        Other::Obstacle(_) => self.work_caps[pair.limb],
+                    };
+                    Placed {
+                        x,
+                        caps: [self.work_caps[pair.limb], other],
+                        axes: std::array::from_fn(|k| {
+                            self.arm.dofs.get(k).map_or_else(Vector3::zeros, |&d| frames.dof_axis[d])
+                        }),
+                        origins: std::array::from_fn(|k| {
+                            self.model_joints.get(k).map_or_else(Point3::origin, |&j| frames.origin(j))
+                        }),
+                        basis: basis[0],
+                    }
                 }
                 Watch::Limit { k } => {
                     let (min, max, before) = self.limits[k];
-                    out.push(overshoot(&trial, k, min, max).0 - before);
+                    Placed::limit(overshoot(&trial, k, min, max).0 - before)
+                }
+            };
+            out.push(place.x);
+            watched.places.push(place);
+        }
+        self.watched = watched;
+    }
+
+    /// The clearance the check asks of a pair at instant `t`: the full
+    /// clearance at the via point, with [`PATH_MARGIN_FRACTION`] elsewhere.
+    pub(super) fn threshold_at(&self, t: f64) -> f64 {
+        if t == self.t_slot {
+            self.clearance
+        } else {
+            self.clearance * (1.0 + PATH_MARGIN_FRACTION)
+        }
+    }
+
+    /// [`PathCheck::watch`]'s shortfalls at `pose`, each with how much it
+    /// changes when the via point's arm model DOF `k` moves by `steps[k]`
+    /// degrees — the forward differences a Jacobian is made of, at no
+    /// placement of its own when [`PathCheck::watch`] has just placed the
+    /// same pose (a descent's Jacobian is taken where its last accepted
+    /// trial was watched), else at one per watched place, not one per DOF.
+    ///
+    /// The interpolant is linear in its keyframe values, so the step moves
+    /// the DOF by `basis(t)·step` at instant `t`; the pair's limbs are
+    /// moved along their linearised motion, every point `p` carried by the
+    /// DOF's joint turned by that angle about the DOF's axis through the
+    /// joint, `p + angle·axis × (p − joint)`. That is the first-order motion
+    /// the full placement would give, off by the angle's square (under
+    /// 1e-10 m for the descents' steps), far below what a forward
+    /// difference resolves. A watched DOF limit is re-interpolated exactly.
+    pub fn watch_differences(
+        &mut self,
+        pose: &[f64],
+        watches: &[Watch],
+        steps: &[f64],
+        out: &mut Vec<(f64, [f64; 4])>,
+    ) {
+        if watches.is_empty() {
+            return;
+        }
+        let same =
+            self.watched.watches == watches && self.arm.dofs.iter().zip(&self.watched.via).all(|(&d, &v)| pose[d] == v);
+        if !same {
+            let mut scratch = Vec::with_capacity(watches.len());
+            self.watch(pose, watches, &mut scratch);
+        }
+        let watched = std::mem::take(&mut self.watched);
+        for (&w, place) in watches.iter().zip(&watched.places) {
+            let mut diff = [0.0; 4];
+            match w {
+                Watch::Pair { pair, t } => {
+                    let threshold = self.threshold_at(t);
+                    self.queries += steps.len() as u64;
+                    for (k, &h) in steps.iter().enumerate() {
+                        let turned = place.turned(
+                            self.sk,
+                            self.arm,
+                            pair,
+                            self.model_joints[k],
+                            k,
+                            place.basis * h.to_radians(),
+                        );
+                        self.work_caps[pair.limb] = turned[0];
+                        if let Other::Limb(b) = pair.other {
+                            self.work_caps[b] = turned[1];
+                        }
+                        diff[k] = threshold - pair_separation(&pair, &self.work_caps, self.obstacles) - place.x;
+                    }
+                }
+                Watch::Limit { k } => {
+                    if let Some(&h) = steps.get(k) {
+                        let (min, max, before) = self.limits[k];
+                        let moved = self.trial_moved(k, h);
+                        diff[k] = overshoot(&moved, k, min, max).0 - before - place.x;
+                    }
                 }
             }
+            out.push((place.x, diff));
         }
+        self.watched = watched;
+    }
+
+    /// Sets the scratch capsules of `pair`'s limbs to the trial at instant
+    /// `t`, as [`PathCheck::place_pair`] and [`PathCheck::place_pair_at`]
+    /// would (the same frames, bit for bit), with the arm's joints and DOF
+    /// axes in the scratch frames.
+    fn place_pair_moving(&mut self, trial: &Spline, t: f64, pair: Pair) {
+        let sk = self.sk;
+        let arm = self.arm;
+        let checked = self.times.iter().position(|x| x.0 == t);
+        match checked {
+            Some(i) => self.work_pose.copy_from_slice(&self.poses[i]),
+            None => self.spline.eval_into(t, &mut self.work_pose),
+        }
+        self.trial_arm_into_pose(trial, t);
+        let above = match (checked, self.above_shoulder.last()) {
+            (Some(i), Some(&j)) => self.frames[i].joint[j],
+            (Some(i), None) => self.frames[i].base,
+            (None, _) => chain_frame(sk, &self.work_pose, &self.above_shoulder, self.placement.at(t)),
+        };
+        match self.above_shoulder.last() {
+            Some(&j) => self.work_frames.joint[j] = above,
+            None => self.work_frames.base = above,
+        }
+        forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
+        for l in super::place::pair_limbs(pair) {
+            let limb = &sk.limbs[l];
+            self.work_caps[l] = if arm.limbs.contains(&l) {
+                Capsule::of(limb, &self.work_frames.joint[limb.joint])
+            } else {
+                match checked {
+                    Some(i) => self.caps[i][l],
+                    None => Capsule::of(limb, &chain_frame(sk, &self.work_pose, &self.chains[l], self.placement.at(t))),
+                }
+            };
+        }
+    }
+
+    /// The trial (as last made by [`PathCheck::trial`]) with the via
+    /// point's arm model DOF `k` moved by `h` degrees.
+    fn trial_moved(&mut self, k: usize, h: f64) -> Spline {
+        self.key_values[self.slot][k] += h;
+        let values: Vec<&[f64]> = self.key_values.iter().map(|v| v.as_slice()).collect();
+        let moved = Spline::interpolate(&self.key_times, &values);
+        self.key_values[self.slot][k] -= h;
+        moved
     }
 }

@@ -216,3 +216,62 @@ fn a_path_screened_out_at_a_new_collision_is_one_the_full_check_calls_colliding_
     }
     assert!(screened >= 20, "the screen rejected only {screened} paths");
 }
+
+#[test]
+fn watched_differences_from_the_linearised_motion_are_those_of_full_placements() {
+    // At random via postures of a Cy-like motion, the differences of every
+    // watched place for a small step of each model DOF (as a descent's
+    // Jacobian takes them) agree with those of watching the stepped pose
+    // itself, placed in full — at checked instants and between them, for
+    // the obstacle, the body's limbs and a DOF's limit.
+    use crate::core::collision::{pairs, ObstacleSpec, ShapeSpec};
+    let pole = ObstacleSpec {
+        id: "pole".into(),
+        shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
+        position: [-0.2, 0.987, 0.4015],
+        rotation: None,
+    };
+    let fx = Fixture::new(&[pole]);
+    let arm = fx.arm();
+    let arm_pairs: Vec<Pair> = pairs(&fx.scene.skeleton, 1, true)
+        .into_iter()
+        .filter(|p| crate::core::plan::correct::involves(arm, p))
+        .collect();
+    let mut check = fx.check(&arm_pairs);
+    let instants: Vec<f64> = check.times.iter().map(|x| x.0).filter(|&t| t > 0.2 && t < 0.7).step_by(3).collect();
+    let mut watches: Vec<Watch> = Vec::new();
+    for &pair in &arm_pairs {
+        for &t in instants.iter().chain(&[0.3333, 0.5555]) {
+            watches.push(Watch::Pair { pair, t });
+        }
+    }
+    watches.extend((0..arm.dofs.len()).map(|k| Watch::Limit { k }));
+    let steps = [1e-3, -1e-3, 1e-3, 1e-3];
+    let mut rng = crate::core::testing::Rng(5);
+    let (mut moved, mut worst) = (0, 0.0_f64);
+    for _ in 0..20 {
+        let pose = fx.random_pose(&mut rng);
+        let mut base = Vec::new();
+        check.watch(&pose, &watches, &mut base);
+        let mut diffs = Vec::new();
+        check.watch_differences(&pose, &watches, &steps, &mut diffs);
+        let mut stepped: Vec<Vec<f64>> = Vec::new();
+        for (k, &h) in steps.iter().enumerate() {
+            let mut p = pose.clone();
+            p[arm.dofs[k]] += h;
+            let mut out = Vec::new();
+            check.watch(&p, &watches, &mut out);
+            stepped.push(out);
+        }
+        for (m, &(x, dx)) in diffs.iter().enumerate() {
+            assert_eq!(x, base[m], "watch {m}: the shortfall itself");
+            for k in 0..steps.len() {
+                let full = stepped[k][m] - base[m];
+                worst = worst.max((dx[k] - full).abs());
+                assert!((dx[k] - full).abs() <= 1e-9, "watch {:?}, DOF {k}: {} against {full}", watches[m], dx[k]);
+                moved += usize::from(full.abs() > 1e-7);
+            }
+        }
+    }
+    assert!(moved > 500, "only {moved} differences were not negligible (worst error {worst:e})");
+}
