@@ -229,8 +229,8 @@ impl PathCheck<'_> {
 
     /// Sets the scratch capsules of `pair`'s limbs to the trial at instant
     /// `t`, as [`PathCheck::place_pair`] and [`PathCheck::place_pair_at`]
-    /// would (the same frames, bit for bit), with the arm's joints and DOF
-    /// axes in the scratch frames.
+    /// would (the same frames, bit for bit), with the joints and DOF axes
+    /// of the pair's arm limbs' chains in the scratch frames.
     fn place_pair_moving(&mut self, trial: &Spline, t: f64, pair: Pair) {
         let sk = self.sk;
         let arm = self.arm;
@@ -249,7 +249,14 @@ impl PathCheck<'_> {
             Some(&j) => self.work_frames.joint[j] = above,
             None => self.work_frames.base = above,
         }
-        forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
+        // Each arm limb's own chain from the shoulder, parents first: what
+        // its capsule and the axes that turn it read.
+        for l in super::place::pair_limbs(pair) {
+            if arm.limbs.contains(&l) {
+                let chain = &self.chains[l][self.above_shoulder.len()..];
+                forward_subtree(sk, &self.work_pose, &mut self.work_frames, chain);
+            }
+        }
         for l in super::place::pair_limbs(pair) {
             let limb = &sk.limbs[l];
             self.work_caps[l] = if arm.limbs.contains(&l) {
