@@ -13,6 +13,7 @@ pub mod convention;
 pub mod export;
 pub mod import;
 pub mod problem;
+mod read;
 pub mod request;
 pub mod response;
 mod validate;
@@ -189,7 +190,7 @@ impl Engine {
     /// See [`Engine::parse`] and [`Engine::scene`].
     pub fn plan_bytes(&self, body: &[u8]) -> Result<Plan, Problem> {
         let started = Instant::now();
-        let req: PlanRequest = self.parse(body)?;
+        let (req, _) = self.parse_plan(body)?;
         self.plan_request(req, started)
     }
 
@@ -233,7 +234,9 @@ impl Engine {
     /// One batch element: a JSON value that should be a plan request.
     pub fn plan_value(&self, v: serde_json::Value) -> BatchItem {
         let started = Instant::now();
-        match request::from_value::<PlanRequest>(v).and_then(|r| self.plan_request(r, started)) {
+        let read = request::from_value::<PlanRequest>(v.clone())
+            .map_err(|first| self.every_mistake(&serde_json::to_vec(&v).unwrap_or_default(), first));
+        match read.and_then(|r| self.plan_request(r, started)) {
             Ok(p) => BatchItem::Plan(Box::new(p)),
             Err(p) => BatchItem::Error(p),
         }
@@ -242,7 +245,7 @@ impl Engine {
     /// One batch element as its bytes (see [`request::parse_batch`]).
     pub fn plan_item(&self, item: &[u8]) -> BatchItem {
         let started = Instant::now();
-        match request::parse_item::<PlanRequest>(item).and_then(|r| self.plan_request(r, started)) {
+        match self.parse_plan_item(item).and_then(|r| self.plan_request(r, started)) {
             Ok(p) => BatchItem::Plan(Box::new(p)),
             Err(p) => BatchItem::Error(p),
         }

@@ -6,6 +6,8 @@
 //! (shapes, NaN, sizes) was checked by [`super::request`] when parsing.
 
 use super::*;
+use crate::api::request::sections::Broken;
+use crate::core::error::{FieldError, MAX_REPORTED_ERRORS};
 use crate::core::skeleton::LIMIT_SLACK_DEG;
 
 /// Default `options.clamp_to_limits`: off, so an angle beyond a limit is a
@@ -28,20 +30,54 @@ pub(super) struct Prepared {
 impl Engine {
     /// A plan request validated and converted to the core's terms, with the
     /// warnings validation raised (clamped angles, a suspicious unit).
-    pub(super) fn prepare(&self, mut req: PlanRequest, started: Instant) -> Result<Prepared, Problem> {
+    pub(super) fn prepare(&self, req: PlanRequest, started: Instant) -> Result<Prepared, Problem> {
+        self.prepare_read(req, started, Broken::default())
+    }
+
+    /// [`Engine::prepare`] of a request some of whose fields did not read
+    /// (`broken`, each at its default): every check that does not depend on
+    /// them. Each of the skeleton, the options, the keyframes and the
+    /// obstacles is checked whatever the others hold, and one answer lists
+    /// the mistakes of all.
+    pub(super) fn prepare_read(
+        &self,
+        mut req: PlanRequest,
+        started: Instant,
+        broken: Broken,
+    ) -> Result<Prepared, Problem> {
         let convention = req.convention.unwrap_or_default();
         let mut e = Errors::default();
         convention.check(&req, &self.limits, &mut e);
+        // Numbers that do not convert cannot be checked further.
         e.finish()?;
         convention.request_in(&mut req);
-        let sk = self.skeleton(req.skeleton)?;
+        let mut failed: Vec<Problem> = Vec::new();
+        let sk = keep(&mut failed, self.skeleton(req.skeleton));
         let spec = req.options.unwrap_or_default();
-        let clamp = spec.clamp_to_limits.unwrap_or(DEFAULT_CLAMP_TO_LIMITS);
-        let options = self.options(spec, convention, started)?;
+        // Options that did not read may have asked to clamp: angles are
+        // then not held to the limits.
+        let clamp = broken.options || spec.clamp_to_limits.unwrap_or(DEFAULT_CLAMP_TO_LIMITS);
+        let options = keep(&mut failed, self.options(spec, convention, started));
         let mut warnings = Vec::new();
-        let (keyframes, placement) = self.keyframes(&sk, &req.keyframes, clamp, &mut warnings)?;
-        self.check_output_frames(&options, &keyframes)?;
-        let obstacles = Obstacle::from_specs(&req.obstacles, &self.limits).map_err(Problem::from)?;
+        let keyframes = match &sk {
+            Some(sk) if !broken.keyframes && !broken.skeleton => {
+                keep(&mut failed, self.keyframes(sk, &req.keyframes, clamp, &mut warnings))
+            }
+            _ => None,
+        };
+        if let (Some(o), Some((k, _))) = (&options, &keyframes) {
+            keep(&mut failed, self.check_output_frames(o, k));
+        }
+        let obstacles = keep(&mut failed, Obstacle::from_specs(&req.obstacles, &self.limits).map_err(Problem::from));
+        if !failed.is_empty() {
+            return Err(merged(failed));
+        }
+        let (Some(sk), Some(options), Some((keyframes, placement)), Some(obstacles)) =
+            (sk, options, keyframes, obstacles)
+        else {
+            // Only where a field did not read: its mistakes are the caller's.
+            return Err(Problem::invalid(Vec::new()));
+        };
         warnings.extend(units_suspect(&sk, &placement, &obstacles, convention));
         let scene = Scene { skeleton: sk, keyframes, obstacles, placement, options };
         Ok(Prepared { scene, warnings })
@@ -404,4 +440,25 @@ pub(super) fn pose_vector(
     }
     given.sort_unstable();
     (q, given)
+}
+
+/// `r`'s value, or `None` with its problem added to `failed`.
+fn keep<T>(failed: &mut Vec<Problem>, r: Result<T, Problem>) -> Option<T> {
+    r.map_err(|p| failed.push(p)).ok()
+}
+
+/// One answer for the problems of several checks: the first that is not a
+/// 422 as it is (a 503 while shutting down), else every field error of
+/// all, in order, at most [`MAX_REPORTED_ERRORS`].
+pub(super) fn merged(problems: Vec<Problem>) -> Problem {
+    if let Some(p) = problems.iter().find(|p| p.status != 422) {
+        return p.clone();
+    }
+    let mut errors: Vec<FieldError> = Vec::new();
+    for e in problems.into_iter().flat_map(|p| p.errors) {
+        if errors.len() < MAX_REPORTED_ERRORS && !errors.iter().any(|x| x.path == e.path) {
+            errors.push(e);
+        }
+    }
+    Problem::invalid(errors)
 }

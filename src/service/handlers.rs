@@ -9,8 +9,8 @@
 use crate::api::export::ExportFormat;
 use crate::api::import::PARSE_BYTES_PER_BODY_BYTE;
 use crate::api::problem::Problem;
-use crate::api::request::{parse_batch, parse_json_within};
-use crate::api::{BatchItem, Engine, PlanRequest};
+use crate::api::request::parse_batch;
+use crate::api::{BatchItem, Engine};
 use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::batch;
@@ -184,7 +184,7 @@ async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes, mut hold: Hold)
     let delay = Delay::from_headers(s.test_hooks, &headers);
     let work = on_pool(&s, &headers, move |engine| -> Result<Answer, ApiError> {
         let started = std::time::Instant::now();
-        let (request, scanned) = parse_json_within::<PlanRequest>(&body, engine.limits())?;
+        let (request, scanned) = engine.parse_plan(&body)?;
         check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
         let plan = delay.plan(engine, request, started)?;
         let (body, hold) = to_json_within(&plan, &AnswerCap::new(cap), &budget).map_err(refused)?;

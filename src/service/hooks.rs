@@ -35,7 +35,6 @@
 //! With hooks off (the default) both headers are ignored.
 
 use crate::api::problem::Problem;
-use crate::api::request::parse_item;
 use crate::api::response::Plan;
 use crate::api::{BatchItem, Engine, PlanRequest};
 use axum::http::HeaderMap;
@@ -103,7 +102,7 @@ impl Delay {
             return engine.plan_item(item);
         }
         let started = Instant::now();
-        match parse_item::<PlanRequest>(item).and_then(|r| self.plan(engine, r, started)) {
+        match engine.parse_plan_item(item).and_then(|r| self.plan(engine, r, started)) {
             Ok(p) => BatchItem::Plan(Box::new(p)),
             Err(p) => BatchItem::Error(p),
         }

@@ -210,6 +210,32 @@ async fn obstacle_mistakes_name_their_field() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_answer_lists_a_wrong_option_beside_a_wrong_time_and_a_wrong_obstacle() {
+    // A mistake of shape (an option of the wrong type) no longer hides the
+    // broken rules of the fields that read, and each field's mistakes are
+    // listed, in one 422, on a plan, a batch item and an export alike.
+    let s = TestServer::start(&[]).await;
+    let mut body = scene(0);
+    body["options"] = json!({ "clearance": "5 mm" });
+    body["keyframes"][1]["time"] = json!(-1.0);
+    body["obstacles"][0]["shape"]["radius"] = json!(-0.04);
+    let want = ["options.clearance", "keyframes[1].time", "obstacles[0].shape.radius"];
+    let paths = |p: &Value| -> Vec<String> {
+        p["errors"].as_array().unwrap().iter().map(|e| e["path"].as_str().unwrap().to_string()).collect()
+    };
+    let p = plan_problem(&s, &body.to_string(), 422).await;
+    assert_eq!(paths(&p), want, "{p}");
+    assert_eq!(p["detail"], json!("3 fields break the contract; see errors"), "{p}");
+    let batch: Value =
+        s.post_json("/v1/plan/batch", &json!({ "requests": [scene(1), body.clone()] })).await.json().await.unwrap();
+    assert!(batch["results"][0].get("plan").is_some(), "{batch}");
+    assert_eq!(paths(&batch["results"][1]["error"]), want, "{batch}");
+    let res = s.json_request("/v1/plan", &body).header("accept", "model/gltf-binary").send().await.unwrap();
+    let export = expect_problem(res, 422).await;
+    assert_eq!(paths(&export), want, "{export}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn malformed_json_is_400_wherever_it_is() {
     let s = TestServer::start(&[]).await;
     let text = scene(0).to_string();

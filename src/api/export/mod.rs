@@ -255,7 +255,7 @@ impl Engine {
         rate_path: &str,
     ) -> Result<Exports, Problem> {
         let started = Instant::now();
-        let req: PlanRequest = self.parse(body)?;
+        let (req, _) = self.parse_plan(body)?;
         self.export_request(req, formats, rate_hz, rate_path, started)
     }
 

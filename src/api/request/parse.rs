@@ -157,7 +157,7 @@ pub(crate) fn check_syntax(body: &[u8], limits: &Limits) -> Result<Scanned, Prob
 ///
 /// A missing field is reported at the field itself, as the gRPC side
 /// reports a missing message (`obstacles[0].position`).
-fn shape_problem(path: &str, msg: &str) -> Problem {
+pub(super) fn shape_problem(path: &str, msg: &str) -> Problem {
     let msg = without_position(msg);
     if let Some(field) = msg.strip_prefix("missing field `").and_then(|r| r.strip_suffix('`')) {
         let at = if path.is_empty() || path == "." { field.to_string() } else { format!("{path}.{field}") };
