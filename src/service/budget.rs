@@ -11,7 +11,6 @@
 //! (or the client went away).
 
 use std::io;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 
@@ -99,42 +98,50 @@ pub enum AnswerRefused {
     Budget(Exhausted),
 }
 
-/// A cap on the bytes of one answer, shared by the items of a batch.
+/// What is left of one answer's cap (`--max-answer-bytes`) as its parts
+/// are charged in order: a batch's items, in request order, so which items
+/// fit depends on the request alone, never on which item finished first.
 #[derive(Debug)]
 pub struct AnswerCap {
-    left: AtomicUsize,
+    left: usize,
     max: usize,
 }
 
 impl AnswerCap {
-    /// A cap of `max` bytes.
+    /// A cap of `max` bytes, none of them charged yet.
     pub fn new(max: usize) -> Self {
-        Self { left: AtomicUsize::new(max), max }
+        Self { left: max, max }
     }
 
-    fn take(&self, n: usize) -> bool {
-        self.left.fetch_update(Ordering::SeqCst, Ordering::SeqCst, |left| left.checked_sub(n)).is_ok()
+    /// Charges `n` bytes if they fit in what is left; charges nothing if
+    /// they do not.
+    ///
+    /// # Errors
+    /// [`AnswerRefused::TooLarge`] when `n` is more than what is left.
+    pub fn charge(&mut self, n: usize) -> Result<(), AnswerRefused> {
+        self.left = self.left.checked_sub(n).ok_or(AnswerRefused::TooLarge(self.max))?;
+        Ok(())
     }
 }
 
 /// Serialises `value` as compact JSON, reserving its bytes from `budget`
-/// and `cap` as they are written: an answer over either stops being
-/// written at once (it never exists in full), and its reservations are
-/// given back.
+/// as they are written, within `max` bytes: an answer over either stops
+/// being written at once (it never exists in full), and its reservations
+/// are given back.
 ///
 /// # Errors
-/// [`AnswerRefused`] when the answer would pass `cap` or the budget.
+/// [`AnswerRefused`] when the answer would pass `max` or the budget.
 pub fn to_json_within<T: serde::Serialize>(
     value: &T,
-    cap: &AnswerCap,
+    max: usize,
     budget: &MemoryBudget,
 ) -> Result<(Vec<u8>, Hold), AnswerRefused> {
-    let mut w = Writer { buf: Vec::new(), reserved: 0, hold: Hold::default(), cap, budget, refused: None };
+    let mut w = Writer { buf: Vec::new(), reserved: 0, hold: Hold::default(), max, budget, refused: None };
     match serde_json::to_writer(&mut w, value) {
         Ok(()) => Ok((w.buf, w.hold)),
         // Answers hold only finite numbers and strings: the writer's own
         // refusal is the only error.
-        Err(_) => Err(w.refused.unwrap_or(AnswerRefused::TooLarge(cap.max))),
+        Err(_) => Err(w.refused.unwrap_or(AnswerRefused::TooLarge(max))),
     }
 }
 
@@ -142,7 +149,8 @@ struct Writer<'a> {
     buf: Vec<u8>,
     reserved: usize,
     hold: Hold,
-    cap: &'a AnswerCap,
+    /// The answer's cap, bytes.
+    max: usize,
     budget: &'a MemoryBudget,
     refused: Option<AnswerRefused>,
 }
@@ -152,8 +160,9 @@ impl io::Write for Writer<'_> {
         let need = self.buf.len() + data.len();
         if need > self.reserved {
             let more = (need - self.reserved).div_ceil(STEP) * STEP;
-            if !self.cap.take(more) {
-                self.refused = Some(AnswerRefused::TooLarge(self.cap.max));
+            // `reserved` never passes `max`: no overflow.
+            if more > self.max - self.reserved {
+                self.refused = Some(AnswerRefused::TooLarge(self.max));
                 return Err(io::Error::other("answer over its cap"));
             }
             match self.budget.try_reserve(more) {
@@ -195,19 +204,28 @@ mod tests {
     fn an_answer_is_written_within_its_cap_and_the_budget() {
         let budget = MemoryBudget::new(600 * 1024);
         let big = vec![1.5f64; 100_000]; // 400 000 bytes as JSON
-        let (bytes, hold) = to_json_within(&big, &AnswerCap::new(1 << 20), &budget).unwrap();
+        let (bytes, hold) = to_json_within(&big, 1 << 20, &budget).unwrap();
         assert_eq!(bytes, serde_json::to_vec(&big).unwrap());
         assert!(hold.bytes() >= bytes.len() && hold.bytes() < bytes.len() + STEP + UNIT);
-        let capped = AnswerCap::new(200_000);
         let roomy = MemoryBudget::new(1 << 20);
-        assert!(matches!(to_json_within(&big, &capped, &roomy), Err(AnswerRefused::TooLarge(200_000))));
+        assert!(matches!(to_json_within(&big, 200_000, &roomy), Err(AnswerRefused::TooLarge(200_000))));
         assert_eq!(roomy.available(), 1 << 20, "a refused answer gives back what it had reserved");
         // The budget holds the first answer: a second one does not fit,
         // and what it had reserved is given back.
-        assert!(matches!(to_json_within(&big, &AnswerCap::new(1 << 20), &budget), Err(AnswerRefused::Budget(_))));
+        assert!(matches!(to_json_within(&big, 1 << 20, &budget), Err(AnswerRefused::Budget(_))));
         assert_eq!(budget.available(), 600 * 1024 - hold.bytes());
         drop(hold);
-        assert!(to_json_within(&big, &AnswerCap::new(1 << 20), &budget).is_ok(), "given back, it fits again");
+        assert!(to_json_within(&big, 1 << 20, &budget).is_ok(), "given back, it fits again");
         assert_eq!(budget.available(), 600 * 1024);
+    }
+
+    #[test]
+    fn a_cap_is_charged_in_order_and_a_part_that_does_not_fit_takes_nothing() {
+        let mut cap = AnswerCap::new(1000);
+        assert_eq!(cap.charge(600), Ok(()));
+        assert_eq!(cap.charge(600), Err(AnswerRefused::TooLarge(1000)), "600 of the 400 left");
+        assert_eq!(cap.charge(400), Ok(()), "the refused part took nothing: a smaller one still fits");
+        assert_eq!(cap.charge(1), Err(AnswerRefused::TooLarge(1000)));
+        assert_eq!(cap.charge(0), Ok(()));
     }
 }

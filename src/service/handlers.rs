@@ -71,6 +71,23 @@ struct Answer {
     outcome: Outcome,
 }
 
+/// A batch item's answer on its way to the sender ([`send_batch`]).
+struct ItemAnswer {
+    body: Vec<u8>,
+    hold: Hold,
+    /// Whether `body` is charged against the answer cap: an answer written
+    /// within the bounds is; a problem written outside them (the item too
+    /// large on its own, the budget spent, a panic) is not.
+    capped: bool,
+}
+
+impl ItemAnswer {
+    /// A problem written outside the bounds (it is small).
+    fn problem(problem: Problem) -> Self {
+        Self { body: to_json(&BatchItem::Error(problem)), hold: Hold::default(), capped: false }
+    }
+}
+
 /// Refuses an answer over the answer-frames limit (frames × scenes), before
 /// any planning; `path` is where the frames are asked for.
 fn check_answer_frames(frames: u64, max: u64, path: &str) -> Result<(), Problem> {
@@ -187,7 +204,7 @@ async fn plan_json(s: AppState, headers: HeaderMap, body: Bytes, mut hold: Hold)
         let (request, scanned) = parse_json_within::<PlanRequest>(&body, engine.limits())?;
         check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
         let plan = delay.plan(engine, request, started)?;
-        let (body, hold) = to_json_within(&plan, &AnswerCap::new(cap), &budget).map_err(refused)?;
+        let (body, hold) = to_json_within(&plan, cap, &budget).map_err(refused)?;
         Ok(Answer { body, hold, outcome: Outcome::of_plan(&plan) })
     });
     let result = s.shutdown.in_time(work).await??;
@@ -252,6 +269,11 @@ const BATCH_PIECES: usize = 16;
 /// item before it are done, `,` between them, `]}` — byte for byte the
 /// answer gathered whole.
 ///
+/// Each item is written within the memory budget and within
+/// `--max-answer-bytes` on its own; the cap is then charged in request
+/// order as the items are sent ([`send_batch`]), so the same request always
+/// gives the same items, whichever finished first.
+///
 /// Each item's buffer is sent as it is and keeps its share of the budget
 /// until hyper takes the next piece ([`streamed`]). A client that stops
 /// reading fills the channel and stops the sender, nothing else: its items
@@ -272,8 +294,7 @@ fn stream_batch(
     let panic = PanicAt::from_headers(s.test_hooks, headers);
     let delay = DelayAt::from_headers(s.test_hooks, headers);
     let engine = s.engine.clone();
-    let cap = Arc::new(AnswerCap::new(s.max_answer_bytes));
-    let budget = s.budget.clone();
+    let (max_bytes, budget) = (s.max_answer_bytes, s.budget.clone());
     // Held by every item's job (each holds a clone of this closure), so
     // given back when the last job is done: the items' bytes are slices of
     // the body, which lives until then.
@@ -286,23 +307,19 @@ fn stream_batch(
             BatchItem::Plan(p) => Outcome::of_plan(p),
             BatchItem::Error(_) => Outcome::Invalid,
         };
-        match to_json_within(&answer, &cap, &budget) {
-            Ok((body, hold)) => Answer { body, hold, outcome },
-            // A problem is small: it is written outside the bounds.
-            Err(r) => Answer { body: to_json(&BatchItem::Error(refused(r).problem())), hold: Hold::default(), outcome },
-        }
+        let answer = match to_json_within(&answer, max_bytes, &budget) {
+            Ok((body, hold)) => ItemAnswer { body, hold, capped: true },
+            Err(r) => ItemAnswer::problem(refused(r).problem()),
+        };
+        (answer, outcome)
     };
     let metrics = s.metrics.clone();
-    let settle = move |i: usize, result: Result<Answer, Panicked>| {
-        let answer = result.unwrap_or_else(|panicked| {
+    let settle = move |i: usize, result: Result<(ItemAnswer, Outcome), Panicked>| {
+        let (answer, outcome) = result.unwrap_or_else(|panicked| {
             error!(item = i, detail = %panicked.0, "internal error in a batch item");
-            Answer {
-                body: to_json(&BatchItem::Error(Problem::internal())),
-                hold: Hold::default(),
-                outcome: Outcome::Failed,
-            }
+            (ItemAnswer::problem(Problem::internal()), Outcome::Failed)
         });
-        metrics.observe_plan(&answer.outcome);
+        metrics.observe_plan(&outcome);
         answer
     };
     let answers = batch::fan_out(&ticket, panic, items, job, settle);
@@ -310,7 +327,7 @@ fn stream_batch(
     drop(ticket);
     let (tx, body) = streamed::channel(BATCH_PIECES);
     let late = s.shutdown.answer_by_passed();
-    tokio::spawn(send_batch(answers, tx, late).in_current_span());
+    tokio::spawn(send_batch(answers, AnswerCap::new(max_bytes), tx, late).in_current_span());
     let mut res = json(StatusCode::OK, axum::body::Body::new(body));
     res.extensions_mut().insert(StreamedAnswer);
     res
@@ -319,8 +336,14 @@ fn stream_batch(
 /// Sends the batch answer's pieces in order; returns when the answer is
 /// complete or the client went away (dropping `answers` then drops the
 /// answers still to come).
+///
+/// Each item's answer is charged against `cap` as it comes up, in request
+/// order: one whose bytes would pass what is left of the cap is sent as
+/// the `answer-too-large` problem instead, and its bytes and their share
+/// of the budget are given back (a later, smaller item may still fit).
 async fn send_batch(
-    mut answers: batch::InOrder<Answer>,
+    mut answers: batch::InOrder<ItemAnswer>,
+    mut cap: AnswerCap,
     tx: streamed::Sender,
     late: impl std::future::Future<Output = ()>,
 ) {
@@ -350,11 +373,17 @@ async fn send_batch(
                 () = tx.closed() => return,
             }
         };
-        pieces.push(match answer {
-            Some(a) => (Bytes::from(a.body), a.hold),
+        let answer = match answer {
+            Some(a) if a.capped => match cap.charge(a.body.len()) {
+                Ok(()) => a,
+                // Dropping `a` gives its bytes and their budget back.
+                Err(r) => ItemAnswer::problem(refused(r).problem()),
+            },
+            Some(a) => a,
             // Shutdown's answer-by moment passed before this item was done.
-            None => (Bytes::from(to_json(&BatchItem::Error(ApiError::ShutDown.problem()))), Hold::default()),
-        });
+            None => ItemAnswer::problem(ApiError::ShutDown.problem()),
+        };
+        pieces.push((Bytes::from(answer.body), answer.hold));
     }
     pieces.push(piece(b"]}"));
     for (bytes, hold) in pieces {

@@ -1,8 +1,12 @@
 //! The batch answer is streamed: the envelope's opening, then each item's
 //! JSON as soon as it and every item before it are planned, then the
-//! closing — the same bytes as an answer gathered whole, sent sooner.
+//! closing — the same bytes as an answer gathered whole, sent sooner —
+//! with its items charged against `--max-answer-bytes` in request order.
 
-use crate::support::{example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer};
+use crate::support::{
+    example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer, DELAY_HEADER,
+};
+use serde_json::Value;
 use std::time::{Duration, Instant};
 use viapoint::api::Engine;
 
@@ -98,6 +102,56 @@ async fn an_item_is_sent_while_a_later_one_still_computes() {
     assert!(sum >= delay.as_secs_f64(), "the batch's duration is {sum} s, less than item 1's delay");
     let counted = r#"viapoint_http_requests_total{method="POST",route="/v1/plan/batch",status="200"} 1"#;
     assert!(metrics.contains(counted), "{metrics}");
+    s.shutdown().await;
+}
+
+/// Identical scenes whose answers do not all fit in `--max-answer-bytes`:
+/// the first in request order fits and the others are the same
+/// `answer-too-large` problem, on every run of the same request — also when
+/// the first item is held so that it finishes last (it used to lose the cap
+/// to the items that finished before it).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn batch_items_are_charged_against_the_answer_cap_in_request_order() {
+    // About 210 KB of answer each: one fits in one and a half of them, two do not.
+    let mut big = scene(1);
+    big["options"]["include_frames"] = true.into();
+    big["options"]["frames"] = 500.into();
+    let item = big.to_string();
+    let one = serde_json::to_vec(&Engine::default().plan_item(item.as_bytes())).unwrap().len();
+    let cap = (one * 3 / 2).to_string();
+    let s =
+        TestServer::start(&["--test-hooks", "--workers", "2", "--deadline-ms", "120000", "--max-answer-bytes", &cap])
+            .await;
+    let items = vec![item; 3];
+    let mut refusal = None;
+    for round in 0..10 {
+        // Items finishing in every order: as they come, the first last, the second last.
+        let delay = ["", "0:300", "1:300"][round % 3];
+        let mut post =
+            s.client.post(s.url("/v1/plan/batch")).header("content-type", "application/json").body(batch_body(&items));
+        if !delay.is_empty() {
+            post = post.header(DELAY_HEADER, delay);
+        }
+        let res = post.send().await.unwrap();
+        assert_eq!(res.status().as_u16(), 200);
+        let answer: Value = res.json().await.unwrap();
+        let results = answer["results"].as_array().expect("results");
+        let kinds: Vec<&str> = results
+            .iter()
+            .map(|r| match (&r["plan"], r["error"]["type"].as_str()) {
+                (Value::Object(_), _) => "plan",
+                (_, Some(t)) => t.rsplit('/').next().unwrap_or(t),
+                _ => "neither",
+            })
+            .collect();
+        let run = format!("round {round}, delay {delay:?}, cap {cap} bytes, {one} bytes an answer");
+        assert_eq!(kinds, ["plan", "answer-too-large", "answer-too-large"], "{run}");
+        assert_eq!(results[1]["error"]["status"], 422, "{run}");
+        // The same problem for both, and on every round.
+        assert_eq!(results[1], results[2], "{run}");
+        let first = refusal.get_or_insert_with(|| results[1].clone());
+        assert_eq!(&results[1], first, "{run}");
+    }
     s.shutdown().await;
 }
 
