@@ -57,7 +57,8 @@ info:
     first read, before anything is built. An answer may return at most
     `--max-answer-frames` sampled frames (frames × scenes with
     `include_frames`; more is a 422 before planning) and
-    `--max-answer-bytes` bytes (422 `answer-too-large`). Bodies and answers
+    `--max-answer-bytes` bytes (422 `answer-too-large`; a batch's results
+    share it in request order). Bodies and answers
     in flight share one budget (`--max-inflight-bytes`); past it the answer
     is 503 `overloaded` at once.
 
@@ -281,6 +282,12 @@ paths:
         first results while later ones are still planned. The body has no
         `Content-Length` (chunked on HTTP/1.1); its JSON is the same, byte
         for byte, as if it were sent whole.
+
+        The results share `--max-answer-bytes` in request order: a result
+        that would pass what the results before it left is an
+        `{"error": problem}` of type `answer-too-large` (422) instead, so
+        the same request always gives the same results, whichever scene is
+        planned first.
       security:
         - {}
         - bearer: []
