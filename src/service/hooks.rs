@@ -32,6 +32,13 @@
 //! `deadline`). A mobility request has no deadline: it is held the full
 //! `MS` once parsed, before it is computed.
 //!
+//! Each hold is logged as it begins (`held by the test hook`, at `info`,
+//! with `hold_ms`, in the request's span). A test that needs a plan to be
+//! computing with its deadline already set waits for that line: a busy
+//! worker alone does not say so, as the job may not have validated its
+//! request yet — and a shutdown's cutoff lowers the deadline of every plan
+//! validated after the shutdown began.
+//!
 //! With hooks off (the default) both headers are ignored.
 
 use crate::api::problem::Problem;
@@ -40,6 +47,7 @@ use crate::api::response::Plan;
 use crate::api::{BatchItem, Engine, PlanRequest};
 use axum::http::HeaderMap;
 use std::time::{Duration, Instant};
+use tracing::info;
 
 /// The fault-injection header.
 pub const PANIC_HEADER: &str = "x-viapoint-test-panic";
@@ -62,9 +70,11 @@ impl Delay {
     }
 
     /// Sleeps on the worker for the hold, or until `deadline` if that
-    /// comes first (the planner too stops computing at its deadline).
+    /// comes first (the planner too stops computing at its deadline);
+    /// logs that it holds first.
     pub fn hold(self, deadline: Option<Instant>) {
         let Some(by) = self.0 else { return };
+        info!(hold_ms = u64::try_from(by.as_millis()).unwrap_or(u64::MAX), "held by the test hook");
         let now = Instant::now();
         // A hold too long to add to the clock ends at the deadline, if any.
         let until = match (now.checked_add(by), deadline) {
