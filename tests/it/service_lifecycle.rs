@@ -13,11 +13,10 @@
 use crate::support;
 
 use crate::support::{
-    raw_exchange, read_answer, reference, scene, until_busy, until_queued, until_refused, zero_elapsed, ServiceClient,
-    TestServer, DELAY_HEADER, HOLD,
+    raw_exchange, read_answer, reference, scene, sigterm, spawn_binary, until_busy, until_queued, until_refused,
+    zero_elapsed, ServiceClient, TestServer, DELAY_HEADER, HOLD,
 };
 use serde_json::Value;
-use std::io::BufRead;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -273,46 +272,9 @@ async fn long_plans_outlive_the_connection_timeouts() {
 /// The binary with no arguments: settings from the environment twins only.
 /// SIGTERM with a plan in flight (held on its worker by the delay test
 /// hook): the plan completes, the process exits 0.
-/// The binary started with these environment settings (and no arguments)
-/// on a free port, and the address its `listening` log line names.
-fn spawn_binary(env: &[(&str, &str)]) -> (std::process::Child, std::net::SocketAddr) {
-    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_viapoint"));
-    command.env("VIAPOINT_BIND", "127.0.0.1:0").env("VIAPOINT_LOG_FORMAT", "json");
-    for (k, v) in env {
-        command.env(k, v);
-    }
-    let mut child = command
-        .stderr(std::process::Stdio::piped())
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .expect("the binary starts");
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel::<Value>();
-    // Drain stderr for the child's whole life so it never blocks on a full pipe.
-    std::thread::spawn(move || {
-        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Ok(v) = serde_json::from_str::<Value>(&line) {
-                let _ = tx.send(v);
-            }
-        }
-    });
-    let addr = loop {
-        let v = rx.recv_timeout(Duration::from_secs(30)).expect("a 'listening' log line");
-        if v["fields"]["message"] == "listening" {
-            break v["fields"]["addr"].as_str().unwrap().parse().expect("a socket address");
-        }
-    };
-    (child, addr)
-}
-
-fn sigterm(child: &std::process::Child) {
-    let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
-    assert!(killed.success());
-}
-
 #[test]
 fn the_binary_serves_without_arguments_and_exits_0_on_sigterm() {
-    let (mut child, addr) = spawn_binary(&[
+    let (mut child, addr, _logs) = spawn_binary(&[
         ("VIAPOINT_WORKERS", "1"),
         ("VIAPOINT_SHUTDOWN_DRAIN_MS", "300"),
         ("VIAPOINT_TEST_HOOKS", "true"),
@@ -373,7 +335,7 @@ fn until_taken(pid: u32) {
 fn readiness_is_503_for_a_check_sent_right_after_sigterm() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     for round in 0..10 {
-        let (mut child, addr) = spawn_binary(&[("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")]);
+        let (mut child, addr, _logs) = spawn_binary(&[("VIAPOINT_SHUTDOWN_DRAIN_MS", "300")]);
         let status = runtime.block_on(async {
             let mut stream = TcpStream::connect(addr).await.unwrap();
             let ask = b"GET /readyz HTTP/1.1\r\nhost: t\r\n\r\n";

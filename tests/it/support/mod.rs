@@ -6,7 +6,8 @@
 //!   number (`stats.elapsed_ms`) zeroed, as JSON values and as text;
 //! - [`scenes`]: scenes built inline (a reach past a ball, the issue's
 //!   cylinder, a placed and walking figure, a mobility request);
-//! - [`server`]: the real service on port 0 with a client and its request
+//! - [`server`]: the real service on port 0 (in this process, or the binary
+//!   in its own, its log read as it comes) with a client and its request
 //!   helpers (a plan held on its worker by the delay test hook, for as long
 //!   as a test needs a worker busy), waiting for a busy worker, a queued
 //!   job or a closed listener, a raw socket exchange, one answer read off a
@@ -20,8 +21,8 @@ pub mod server;
 // Re-exported so suites name them `support::X`.
 pub use scenes::{cylinder_scene, engine_scene, mobility_request, placed_scene, scene};
 pub use server::{
-    expect_problem, raw_exchange, read_answer, until_busy, until_queued, until_refused, ServiceClient, TestServer,
-    DELAY_HEADER, HOLD,
+    expect_problem, raw_exchange, read_answer, sigterm, spawn_binary, until_busy, until_queued, until_refused,
+    ServiceClient, TestServer, DELAY_HEADER, HOLD,
 };
 
 use serde_json::Value;

@@ -1,10 +1,12 @@
 //! The service over real sockets: [`TestServer`] runs it on 127.0.0.1
-//! port 0 (the library's `run` with a shutdown the test controls), and
-//! [`ServiceClient`] talks to it, or to any running instance by address.
+//! port 0 (the library's `run` with a shutdown the test controls),
+//! [`spawn_binary`] runs the binary in a process of its own (shut down by
+//! [`sigterm`], its JSON log read as it comes), and [`ServiceClient`] talks
+//! to either, or to any running instance by address.
 
 use serde_json::{json, Value};
 use std::net::SocketAddr;
-use std::ops::Deref;
+use std::ops::{Deref, DerefMut};
 use std::time::{Duration, Instant};
 use tokio::net::TcpListener;
 use tokio::sync::oneshot;
@@ -146,6 +148,88 @@ impl TestServer {
     pub async fn shutdown(mut self) {
         self.begin_shutdown().await.expect("the server task does not panic");
     }
+}
+
+/// The binary started with these environment settings (and no arguments)
+/// on a free port, the address its `listening` log line names, and its
+/// log lines still to come.
+pub fn spawn_binary(env: &[(&str, &str)]) -> (Process, SocketAddr, Logs) {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_viapoint"));
+    command.env("VIAPOINT_BIND", "127.0.0.1:0").env("VIAPOINT_LOG_FORMAT", "json");
+    for (k, v) in env {
+        command.env(k, v);
+    }
+    let mut child = command
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("the binary starts");
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel::<Value>();
+    // Drain stderr for the child's whole life so it never blocks on a full pipe.
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                let _ = tx.send(v);
+            }
+        }
+    });
+    let logs = Logs(rx);
+    let listening = logs.until("listening");
+    let addr = listening["fields"]["addr"].as_str().unwrap().parse().expect("a socket address");
+    (Process(child), addr, logs)
+}
+
+/// A process from [`spawn_binary`], killed when dropped: a test that fails
+/// before it shuts the service down leaves no service running.
+pub struct Process(std::process::Child);
+
+impl Deref for Process {
+    type Target = std::process::Child;
+
+    fn deref(&self) -> &std::process::Child {
+        &self.0
+    }
+}
+
+impl DerefMut for Process {
+    fn deref_mut(&mut self) -> &mut std::process::Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        // Already exited (the test waited for it): nothing to kill.
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The JSON log lines of a process from [`spawn_binary`], in the order
+/// written.
+pub struct Logs(std::sync::mpsc::Receiver<Value>);
+
+impl Logs {
+    /// Waits for the next line whose message is `message`, passing over
+    /// the others, and returns it; panics after 30 s.
+    pub fn until(&self, message: &str) -> Value {
+        let started = Instant::now();
+        loop {
+            let left = Duration::from_secs(30).saturating_sub(started.elapsed());
+            let line = self.0.recv_timeout(left).unwrap_or_else(|_| panic!("no {message:?} log line within 30 s"));
+            if line["fields"]["message"] == message {
+                return line;
+            }
+        }
+    }
+}
+
+/// Sends SIGTERM to `child`; returns once `kill` has queued it.
+pub fn sigterm(child: &std::process::Child) {
+    let killed = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
 }
 
 /// Waits until the service reports a busy worker (with one worker: until
