@@ -4,7 +4,8 @@
 //! with its items charged against `--max-answer-bytes` in request order.
 
 use crate::support::{
-    example, example_names, example_value, scene, time_to_plan, zero_elapsed, TestServer, DELAY_HEADER,
+    example, example_names, example_value, scene, sigterm, spawn_binary, time_to_plan, zero_elapsed, ServiceClient,
+    TestServer, DELAY_HEADER,
 };
 use serde_json::Value;
 use std::time::{Duration, Instant};
@@ -155,51 +156,67 @@ async fn batch_items_are_charged_against_the_answer_cap_in_request_order() {
     s.shutdown().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn at_shutdown_an_item_still_computing_is_a_503_item_and_the_answer_ends_in_time() {
+/// An item still computing at the shutdown's answer-by moment is sent as
+/// a 503 `shutting-down` item and the answer ends within the grace. The
+/// item must be computing with its own deadline (far past the grace)
+/// before the signal: a plan validated once shutdown has begun gets the
+/// cutoff as its deadline and answers `deadline` in time instead
+/// (docs/service.md "Shutdown"). A busy worker does not tell that its plan
+/// was validated, so the test waits for the hold's log line, which comes
+/// after; hence the binary, in a process of its own, with its log.
+#[test]
+fn at_shutdown_an_item_still_computing_is_a_503_item_and_the_answer_ends_in_time() {
     let grace = Duration::from_secs(2);
-    let mut s = TestServer::start(&[
-        "--test-hooks",
-        "--workers",
-        "2",
-        "--deadline-ms",
-        "120000",
-        "--shutdown-grace-ms",
-        &grace.as_millis().to_string(),
-    ])
-    .await;
+    let (mut child, addr, logs) = spawn_binary(&[
+        ("VIAPOINT_TEST_HOOKS", "true"),
+        ("VIAPOINT_WORKERS", "2"),
+        ("VIAPOINT_DEADLINE_MS", "120000"),
+        ("VIAPOINT_SHUTDOWN_DRAIN_MS", "0"),
+        ("VIAPOINT_SHUTDOWN_GRACE_MS", &grace.as_millis().to_string()),
+    ]);
     let items = vec![scene(1).to_string(), scene(2).to_string()];
-    let mut res = s
-        .client
-        .post(s.url("/v1/plan/batch"))
-        .header("content-type", "application/json")
-        .header("x-viapoint-test-delay", "1:30000")
-        .body(batch_body(&items))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(res.status().as_u16(), 200);
-    // Item 0 arrives; item 1 sleeps on its worker; then shutdown begins.
-    let mut got = res.chunk().await.unwrap().unwrap().to_vec();
-    while !String::from_utf8_lossy(&got).contains("},") {
-        got.extend_from_slice(&res.chunk().await.unwrap().expect("item 0 comes"));
-    }
-    let signalled = Instant::now();
-    let run = s.begin_shutdown();
-    let rest = tokio::time::timeout(grace + Duration::from_secs(1), async {
-        while let Some(chunk) = res.chunk().await.unwrap() {
-            got.extend_from_slice(&chunk);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (got, took) = runtime.block_on(async {
+        let service = ServiceClient::at(addr);
+        let mut res = service
+            .client
+            .post(service.url("/v1/plan/batch"))
+            .header("content-type", "application/json")
+            .header(DELAY_HEADER, "1:30000")
+            .body(batch_body(&items))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(res.status().as_u16(), 200);
+        // Item 0 arrives; item 1 is held on its worker, its deadline set;
+        // then shutdown begins.
+        let mut got = res.chunk().await.unwrap().unwrap().to_vec();
+        while !String::from_utf8_lossy(&got).contains("},") {
+            got.extend_from_slice(&res.chunk().await.unwrap().expect("item 0 comes"));
         }
-    })
-    .await;
-    assert!(rest.is_ok(), "the answer did not end within the grace period");
-    let took = signalled.elapsed();
+        let held = logs.until("held by the test hook");
+        assert_eq!(held["fields"]["hold_ms"], 30000, "{held}");
+        sigterm(&child);
+        // The process takes the signal after `kill` returns: its grace ends
+        // later than `grace` from now.
+        let signalled = Instant::now();
+        let rest = tokio::time::timeout(grace + Duration::from_secs(1), async {
+            // The grace's end closes the connection: an answer not ended by then breaks off.
+            while let Some(chunk) = res.chunk().await.expect("the answer ends before the connection is closed") {
+                got.extend_from_slice(&chunk);
+            }
+        })
+        .await;
+        assert!(rest.is_ok(), "the answer did not end within the grace period");
+        (got, signalled.elapsed())
+    });
     assert!(took < grace, "the answer ended {took:?} after the signal, past the grace of {grace:?}");
-    let answer: serde_json::Value = serde_json::from_slice(&got).expect("a whole JSON answer");
+    let answer: Value = serde_json::from_slice(&got).expect("a whole JSON answer");
     let results = answer["results"].as_array().unwrap();
     assert_eq!(results.len(), 2, "{answer}");
     assert!(results[0].get("plan").is_some(), "{answer}");
     assert_eq!(results[1]["error"]["status"], 503, "{answer}");
     assert_eq!(results[1]["error"]["type"], "https://viapoint.dev/problems/shutting-down", "{answer}");
-    run.await.unwrap();
+    let exit = child.wait().unwrap();
+    assert_eq!(exit.code(), Some(0), "graceful shutdown exits 0");
 }
