@@ -10,6 +10,7 @@
 //! bytes back when dropped — for an answer, when its body has been sent
 //! (or the client went away).
 
+use crate::api::problem::Problem;
 use std::io;
 use std::sync::Arc;
 use tokio::sync::{OwnedSemaphorePermit, Semaphore};
@@ -96,6 +97,55 @@ pub enum AnswerRefused {
     TooLarge(usize),
     /// The process-wide budget is spent.
     Budget(Exhausted),
+}
+
+impl AnswerRefused {
+    /// The `answer-too-large` problem of an answer over a cap of `max`
+    /// bytes (a 422, on both transports).
+    pub fn too_large(max: usize) -> Problem {
+        Problem::new(
+            422,
+            "answer-too-large",
+            "Answer too large",
+            format!(
+                "the answer would be over the limit of {max} bytes; ask for less (fewer frames or scenes, \
+                 include_frames or include_candidates left out) or split the batch"
+            ),
+        )
+    }
+}
+
+/// Refuses an answer over the answer-frames limit (`--max-answer-frames`:
+/// frames × scenes), before any planning; `path` is where the frames are
+/// asked for (`options.frames` of a plan, `requests` of a batch).
+///
+/// # Errors
+/// 422 at `path` when `frames` is over `max`.
+pub fn check_answer_frames(frames: u64, max: u64, path: &str) -> Result<(), Problem> {
+    if frames <= max {
+        return Ok(());
+    }
+    Err(Problem::field(
+        path,
+        format!(
+            "the answer would hold {frames} sampled frames (include_frames: frames summed over the scenes); the \
+             limit is {max}: ask for fewer frames, leave include_frames out, or split the batch"
+        ),
+    ))
+}
+
+/// Reserves an answer of `bytes`, known before it is written (an encoded
+/// protobuf message), within `max` bytes and the budget: the same bounds
+/// as [`to_json_within`], checked before a byte is written.
+///
+/// # Errors
+/// [`AnswerRefused::TooLarge`] over `max`, else [`AnswerRefused::Budget`]
+/// when the budget has not that much free.
+pub fn reserve_within(bytes: usize, max: usize, budget: &MemoryBudget) -> Result<Hold, AnswerRefused> {
+    if bytes > max {
+        return Err(AnswerRefused::TooLarge(max));
+    }
+    budget.try_reserve(bytes).map_err(AnswerRefused::Budget)
 }
 
 /// What is left of one answer's cap (`--max-answer-bytes`) as its parts
@@ -217,6 +267,18 @@ mod tests {
         drop(hold);
         assert!(to_json_within(&big, 1 << 20, &budget).is_ok(), "given back, it fits again");
         assert_eq!(budget.available(), 600 * 1024);
+    }
+
+    #[test]
+    fn a_known_size_is_reserved_within_the_cap_and_the_budget() {
+        let budget = MemoryBudget::new(100 * UNIT);
+        let hold = reserve_within(60 * UNIT, 80 * UNIT, &budget).unwrap();
+        assert_eq!((hold.bytes(), budget.available()), (60 * UNIT, 40 * UNIT));
+        assert_eq!(reserve_within(80 * UNIT + 1, 80 * UNIT, &budget).unwrap_err(), AnswerRefused::TooLarge(80 * UNIT));
+        assert!(matches!(reserve_within(50 * UNIT, 80 * UNIT, &budget), Err(AnswerRefused::Budget(_))));
+        assert_eq!(budget.available(), 40 * UNIT, "a refusal reserves nothing");
+        drop(hold);
+        assert_eq!(budget.available(), 100 * UNIT);
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
-use crate::service::budget::{to_json_within, AnswerCap, AnswerRefused, Hold};
+use crate::service::budget::{check_answer_frames, to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
 use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
@@ -88,33 +88,10 @@ impl ItemAnswer {
     }
 }
 
-/// Refuses an answer over the answer-frames limit (frames × scenes), before
-/// any planning; `path` is where the frames are asked for.
-fn check_answer_frames(frames: u64, max: u64, path: &str) -> Result<(), Problem> {
-    if frames <= max {
-        return Ok(());
-    }
-    Err(Problem::field(
-        path,
-        format!(
-            "the answer would hold {frames} sampled frames (include_frames: frames summed over the scenes); the \
-             limit is {max}: ask for fewer frames, leave include_frames out, or split the batch"
-        ),
-    ))
-}
-
 /// The problem of an answer that could not be written within its bounds.
 fn refused(r: AnswerRefused) -> ApiError {
     match r {
-        AnswerRefused::TooLarge(max) => ApiError::Problem(Problem::new(
-            422,
-            "answer-too-large",
-            "Answer too large",
-            format!(
-                "the answer would be over the limit of {max} bytes; ask for less (fewer frames or scenes, \
-                 include_frames or include_candidates left out) or split the batch"
-            ),
-        )),
+        AnswerRefused::TooLarge(max) => ApiError::Problem(AnswerRefused::too_large(max)),
         AnswerRefused::Budget(e) => ApiError::OverBudget { total: e.total },
     }
 }
@@ -483,7 +460,7 @@ pub async fn openapi() -> Response {
 }
 
 /// `res` with its body holding `hold` until the body is sent or dropped.
-fn held(res: Response, hold: Hold) -> Response {
+pub(crate) fn held(res: Response, hold: Hold) -> Response {
     res.map(|body| axum::body::Body::new(HeldBody { body, _hold: hold }))
 }
 
