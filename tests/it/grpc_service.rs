@@ -732,6 +732,132 @@ async fn the_batch_envelope_refuses_alike_over_grpc_and_json() {
     s.shutdown().await;
 }
 
+/// The result's kind: `plan`, or its problem's type (`answer-too-large`).
+fn result_kind(r: &proto::BatchResult) -> &str {
+    match &r.result {
+        Some(proto::batch_result::Result::Plan(_)) => "plan",
+        Some(proto::batch_result::Result::Error(p)) => p.r#type.rsplit('/').next().unwrap_or(&p.r#type),
+        None => "neither",
+    }
+}
+
+/// Identical scenes whose answers do not all fit in `--max-answer-bytes`:
+/// the first in request order is planned and the others are the same
+/// `answer-too-large` problem on every run of the same `PlanBatch`, also
+/// when the first is held so that it finishes last (the JSON batch's rule;
+/// before, gRPC had no cap at all). The memory budget is four answers: a
+/// batch that did not give its bytes back once sent would starve the next
+/// rounds of it. A single `Plan` over the cap is refused with the problem.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn batch_items_are_charged_against_the_answer_cap_in_request_order() {
+    let mut big = scene(1);
+    big["options"]["include_frames"] = true.into();
+    big["options"]["frames"] = 1000.into();
+    let plan = viapoint::api::Engine::default().plan_bytes(big.to_string().as_bytes()).unwrap();
+    let one = prost::Message::encoded_len(&viapoint::service::grpc::convert::plan(&plan));
+    // One fits in one and a half of them, two do not.
+    let cap = one * 3 / 2;
+    assert!(cap >= 64 * 1024, "the cap's least value is 64 KiB; an answer is only {one} bytes");
+    let budget = (4 * one).to_string();
+    let s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "2",
+        "--deadline-ms",
+        "120000",
+        "--max-answer-bytes",
+        &cap.to_string(),
+        "--max-inflight-bytes",
+        &budget,
+    ])
+    .await;
+    let mut grpc = client(&s).await;
+    let requests = vec![plan_request(&big); 3];
+    let mut refusal = None;
+    for round in 0..10 {
+        // Items finishing in every order: as they come, the first last, the second last.
+        let delay = ["", "0:300", "1:300"][round % 3];
+        let mut req = Request::new(proto::BatchRequest { requests: requests.clone() });
+        if !delay.is_empty() {
+            req.metadata_mut().insert(DELAY_HEADER, delay.parse().unwrap());
+        }
+        let run = format!("round {round}, delay {delay:?}, cap {cap} bytes, {one} bytes an answer");
+        let results = grpc.plan_batch(req).await.unwrap_or_else(|e| panic!("{run}: {e:?}")).into_inner().results;
+        let kinds: Vec<&str> = results.iter().map(result_kind).collect();
+        assert_eq!(kinds, ["plan", "answer-too-large", "answer-too-large"], "{run}");
+        // The same problem for both, on every round: the JSON side's 422.
+        assert_eq!(results[1], results[2], "{run}");
+        let first = refusal.get_or_insert_with(|| results[1].clone());
+        assert_eq!(&results[1], first, "{run}");
+    }
+    match &refusal.unwrap().result {
+        Some(proto::batch_result::Result::Error(p)) => {
+            assert_eq!(p.status, 422);
+            assert!(p.detail.contains(&format!("over the limit of {cap} bytes")), "{p:?}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // A plan of twice the frames is over the cap on its own: refused whole.
+    let mut bigger = big.clone();
+    bigger["options"]["frames"] = 2000.into();
+    let err = grpc.plan(plan_request(&bigger)).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert!(err.message().contains(&format!("over the limit of {cap} bytes")), "{err:?}");
+    grpc.plan(plan_request(&big)).await.expect("one answer fits");
+    s.shutdown().await;
+}
+
+/// Frames × scenes over `--max-answer-frames` is refused before any
+/// planning, over gRPC as over JSON and in the same words: `PlanBatch` at
+/// `requests` (its items, each held 5 s by the test hook if planned, are
+/// refused at once and no plan is counted), `Plan` at `options.frames`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn answer_frames_over_the_limit_are_refused_before_planning() {
+    let s = TestServer::start(&["--test-hooks", "--max-answer-frames", "100"]).await;
+    let mut grpc = client(&s).await;
+    let mut framed = scene(0);
+    framed["options"]["include_frames"] = true.into();
+    framed["options"]["frames"] = 50.into();
+    let scenes = vec![framed.clone(); 3];
+    let p = expect_problem(s.post_json("/v1/plan/batch", &json!({ "requests": scenes })).await, 422).await;
+    let expected = |p: &Value| {
+        let field = &p["errors"][0];
+        format!("{}: {}", field["path"].as_str().unwrap(), field["reason"].as_str().unwrap())
+    };
+    let ms = HOLD.as_millis();
+    let mut req = Request::new(proto::BatchRequest { requests: scenes.iter().map(plan_request).collect() });
+    req.metadata_mut().insert(DELAY_HEADER, format!("0:{ms},1:{ms},2:{ms}").parse().unwrap());
+    let sent = Instant::now();
+    let err = grpc.plan_batch(req).await.unwrap_err();
+    assert!(sent.elapsed() < HOLD, "refused only after {:?}: its items were planned", sent.elapsed());
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert_eq!(err.message(), expected(&p));
+    assert!(err.message().starts_with("requests: the answer would hold 150 sampled frames"), "{err:?}");
+    // The single plan, at its own path.
+    let mut one = framed.clone();
+    one["options"]["frames"] = 150.into();
+    let p = expect_problem(s.post_json("/v1/plan", &one).await, 422).await;
+    let err = grpc.plan(plan_request(&one)).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert_eq!(err.message(), expected(&p));
+    assert!(err.message().starts_with("options.frames: "), "{err:?}");
+    // Refused plans count as invalid on both sides; none was computed.
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    for computed in ["collision_free", "unresolved"] {
+        let line = format!(r#"viapoint_plans_total{{outcome="{computed}"}}"#);
+        assert!(!metrics.contains(&line), "a plan was computed:\n{metrics}");
+    }
+    // At the limit, both plan.
+    let results = grpc
+        .plan_batch(proto::BatchRequest { requests: vec![plan_request(&framed); 2] })
+        .await
+        .expect("100 frames are within the limit")
+        .into_inner()
+        .results;
+    assert_eq!(results.iter().map(result_kind).collect::<Vec<_>>(), ["plan", "plan"]);
+    s.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_resource_exhausted_at_once() {
     let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;

@@ -80,6 +80,10 @@ impl Grpc {
         let planner = proto::planner_server::PlannerServer::new(planner::PlannerService::new(state.clone(), stop_rx))
             // The same cap as an HTTP body.
             .max_decoding_message_size(settings.max_body_bytes)
+            // Answers are bounded before they are encoded, as the JSON
+            // ones are (`--max-answer-bytes` and the memory budget, in the
+            // planner): tonic's own cap would only refuse an answer already
+            // computed, as an OUT_OF_RANGE of the whole call.
             .max_encoding_message_size(usize::MAX);
         let reflection = || {
             tonic_reflection::server::Builder::configure()

@@ -4,8 +4,14 @@
 //! routes have [`crate::service::observe`]; a gRPC answer is an HTTP 200
 //! whose outcome is its `grpc-status`, in the headers of a trailers-only
 //! answer or in the trailers after its messages, so it is read there.
+//!
+//! It also moves an answer's share of the memory budget
+//! ([`HeldAnswer`](super::planner::HeldAnswer)) onto its body, so that the
+//! bytes stay reserved until the answer is sent.
 
+use super::planner::HeldAnswer;
 use crate::service::app::AppState;
+use crate::service::handlers::held;
 use crate::service::observe::{BodyWatch, Watched};
 use axum::body::Body;
 use axum::extract::{Request, State};
@@ -38,7 +44,10 @@ pub async fn observe_grpc(State(state): State<AppState>, req: Request, next: Nex
     let started = Instant::now();
     let path = req.uri().path();
     let method = METHODS.iter().find(|&&m| m == path).copied().unwrap_or("unknown");
-    let res = next.run(req).await;
+    let mut res = next.run(req).await;
+    if let Some(hold) = res.extensions_mut().remove::<HeldAnswer>().and_then(|h| h.take()) {
+        res = held(res, hold);
+    }
     let call = Call { state, method, started, code: None };
     match status_in(res.headers()) {
         Some(code) => {

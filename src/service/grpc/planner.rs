@@ -7,20 +7,30 @@
 //! with the HTTP export's own code, so the bytes are the same. Batch items go through the
 //! same envelope check and fan-out as HTTP batch items
 //! ([`batch`]); stream scenes share the workers alike.
+//!
+//! `Plan` and `PlanBatch` answers have the JSON answers' bounds
+//! ([`budget`](crate::service::budget)): the sampled frames they would hold
+//! are checked before any planning (`--max-answer-frames`), and their
+//! encoded bytes are held within `--max-answer-bytes` (a batch's items
+//! charged in request order) and reserved from the memory budget until the
+//! answer is sent ([`HeldAnswer`]).
 
 use super::convert;
 use super::proto::{self, planner_server::Planner};
 use super::status::{Call, Failure};
 use crate::api::problem::Problem;
+use crate::api::request::scan::{AnswerShape, Scanned};
 use crate::api::Engine;
 use crate::service::app::AppState;
 use crate::service::batch;
-use crate::service::hooks::{Delay, PanicAt};
+use crate::service::budget::{check_answer_frames, reserve_within, AnswerCap, AnswerRefused, Hold};
+use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::pool::{Panicked, Ticket};
+use prost::Message;
 use std::collections::BTreeMap;
 use std::pin::Pin;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinSet;
@@ -144,6 +154,72 @@ fn settle_plan<T>(state: &AppState, ran: Result<Result<(T, Outcome), Failure>, P
     }
 }
 
+/// What a plan request asks its answer to hold, as far as its size goes:
+/// what the JSON side reads from a body's `options` ([`AnswerShape`]).
+fn answer_shape(msg: &proto::PlanRequest) -> AnswerShape {
+    let options = msg.options.as_ref();
+    AnswerShape {
+        frames: options.and_then(|o| o.frames).map(u64::from),
+        include_frames: options.and_then(|o| o.include_frames),
+    }
+}
+
+/// An answer's share of the memory budget, as a response extension: the
+/// gRPC router's middleware ([`observe`](super::observe)) moves it onto the
+/// answer's body, which gives it back once the body is sent or dropped
+/// (tonic encodes the message only as the body is sent, so the bytes are
+/// held until then). An extension must be `Clone`: hence the shared slot.
+#[derive(Debug, Clone)]
+pub struct HeldAnswer(Arc<Mutex<Option<Hold>>>);
+
+impl HeldAnswer {
+    /// The hold, taken out (once; `None` after).
+    pub fn take(&self) -> Option<Hold> {
+        self.0.lock().ok().and_then(|mut h| h.take())
+    }
+}
+
+/// Turns a call's answer and its hold into the call's result, the hold
+/// riding on the response ([`HeldAnswer`]).
+fn finish_held<T>(call: &Call, state: &AppState, result: Result<(T, Hold), Failure>) -> Result<Response<T>, Status> {
+    let (result, hold) = match result {
+        Ok((answer, hold)) => (Ok(answer), hold),
+        Err(f) => (Err(f), Hold::default()),
+    };
+    call.finish(state, result).map(|mut res| {
+        res.extensions_mut().insert(HeldAnswer(Arc::new(Mutex::new(Some(hold)))));
+        res
+    })
+}
+
+/// The bytes a result adds to its `BatchResponse`: the message, its
+/// length and its field's key (`results = 1`, one byte).
+fn item_bytes(result: &proto::BatchResult) -> usize {
+    let len = result.encoded_len();
+    1 + prost::length_delimiter_len(len) + len
+}
+
+/// A batch item's result on its way into the answer, with its share of
+/// the memory budget. As on the JSON side, a result the item's job wrote
+/// (a plan, or the item's own problem) is charged against the answer cap
+/// (`capped`); a refusal made outside the bounds (too large on its own, the
+/// budget spent, a panic) is small and is not.
+struct ItemResult {
+    result: proto::BatchResult,
+    bytes: usize,
+    hold: Hold,
+    capped: bool,
+}
+
+impl ItemResult {
+    /// The item's result is `f`'s problem, outside the bounds.
+    fn refused(f: &Failure) -> Self {
+        let result =
+            proto::BatchResult { result: Some(proto::batch_result::Result::Error(item_problem(f, "a batch item"))) };
+        Self { result, bytes: 0, hold: Hold::default(), capped: false }
+    }
+}
+
 /// A batch item or stream scene that failed, as the problem its result carries.
 fn item_problem(f: &Failure, what: &str) -> proto::Problem {
     if let Failure::Internal(detail) = f {
@@ -163,35 +239,97 @@ impl Planner for PlannerService {
         let work = async {
             call.authorize()?;
             let ticket = self.state.pool.admit()?;
-            run_plan(&self.state, &ticket, req.into_inner(), call.deadline, call.panic.job(), delay).await
+            let msg = req.into_inner();
+            let (engine, budget) = (self.state.engine.clone(), self.state.budget.clone());
+            let (cap, max_frames) = (self.state.max_answer_bytes, self.state.max_answer_frames);
+            let (deadline, panic) = (call.deadline, call.panic.job());
+            let job = move || {
+                // Too many frames is refused before any planning (and
+                // counted as an invalid plan), as over JSON.
+                let scanned = Scanned { body: answer_shape(&msg), ..Scanned::default() };
+                check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
+                let (plan, outcome) = plan_job(&engine, msg, deadline, panic, delay)?;
+                // Sized before tonic encodes it: an answer over the cap is
+                // never encoded, and its bytes are reserved while held.
+                let hold = reserve_within(plan.encoded_len(), cap, &budget)?;
+                Ok(((plan, hold), outcome))
+            };
+            settle_plan(&self.state, ticket.run(job).await)
         };
         let result = work.instrument(call.span.clone()).await;
-        call.finish(&self.state, result)
+        finish_held(&call, &self.state, result)
     }
 
     async fn plan_batch(&self, req: Request<proto::BatchRequest>) -> Result<Response<proto::BatchResponse>, Status> {
         let call = Call::begin(&self.state, &req, "PlanBatch");
+        // The test hook's holds, per item, as from an HTTP header.
+        let delay = DelayAt::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
             let ticket = self.state.pool.admit()?;
             let requests = req.into_inner().requests;
             batch::check_envelope(requests.len(), self.state.engine.limits())?;
+            // Frames × scenes is refused before any planning, as over JSON.
+            let scanned =
+                Scanned { items: requests.iter().map(answer_shape).enumerate().collect(), ..Scanned::default() };
+            let frames = self.state.engine.answer_frames(&scanned, Some(requests.len()));
+            check_answer_frames(frames, self.state.max_answer_frames, "requests")?;
             let (engine, deadline) = (self.state.engine.clone(), call.deadline);
-            // The hook is armed by the fan-out, per item.
-            let job = move |_, msg| plan_job(&engine, msg, deadline, false, Delay::default());
-            let state = self.state.clone();
-            let settle = move |_: usize, ran| {
-                let result = Some(match settle_plan(&state, ran) {
-                    Ok(plan) => proto::batch_result::Result::Plan(plan),
-                    Err(f) => proto::batch_result::Result::Error(item_problem(&f, "a batch item")),
-                });
-                proto::BatchResult { result }
+            let (budget, max) = (self.state.budget.clone(), self.state.max_answer_bytes);
+            // The panic hook is armed by the fan-out, per item.
+            let job = move |i: usize, msg| {
+                let ran = plan_job(&engine, msg, deadline, false, delay.item(i));
+                let outcome = match &ran {
+                    Ok((_, outcome)) => Some(outcome.clone()),
+                    Err(f) => f.outcome(),
+                };
+                let result = proto::BatchResult {
+                    result: Some(match ran {
+                        Ok((plan, _)) => proto::batch_result::Result::Plan(plan),
+                        Err(f) => proto::batch_result::Result::Error(item_problem(&f, "a batch item")),
+                    }),
+                };
+                // Each item within the cap on its own and the budget, here
+                // on its worker; the cap is shared in request order below.
+                let bytes = item_bytes(&result);
+                let answer = match reserve_within(bytes, max, &budget) {
+                    Ok(hold) => ItemResult { result, bytes, hold, capped: true },
+                    Err(r) => ItemResult::refused(&Failure::from(r)),
+                };
+                (answer, outcome)
             };
-            let results = batch::fan_out(&ticket, call.panic, requests, job, settle).collect().await;
-            Ok(proto::BatchResponse { results })
+            let metrics = self.state.metrics.clone();
+            let settle = move |_: usize, ran: Result<(ItemResult, Option<Outcome>), Panicked>| match ran {
+                Ok((answer, outcome)) => {
+                    if let Some(o) = outcome {
+                        metrics.observe_plan(&o);
+                    }
+                    answer
+                }
+                Err(panicked) => {
+                    metrics.observe_plan(&Outcome::Failed);
+                    ItemResult::refused(&Failure::from(panicked))
+                }
+            };
+            let mut answers = batch::fan_out(&ticket, call.panic, requests, job, settle);
+            // The cap is charged in request order, whichever item finished
+            // first, so the same request always gives the same items: one
+            // that does not fit in what is left is the `answer-too-large`
+            // problem, its bytes given back (a later, smaller one may fit).
+            let (mut cap, mut hold) = (AnswerCap::new(max), Hold::default());
+            let mut results = Vec::with_capacity(answers.count());
+            while let Some(answer) = answers.next().await {
+                if answer.capped && cap.charge(answer.bytes).is_err() {
+                    results.push(ItemResult::refused(&Failure::from(AnswerRefused::TooLarge(max))).result);
+                    continue;
+                }
+                hold.merge(answer.hold);
+                results.push(answer.result);
+            }
+            Ok((proto::BatchResponse { results }, hold))
         };
         let result = work.instrument(call.span.clone()).await;
-        call.finish(&self.state, result)
+        finish_held(&call, &self.state, result)
     }
 
     type PlanStreamStream = PlanStreamOut;

@@ -5,7 +5,7 @@
 //! | Failure | gRPC code | The JSON side's status |
 //! | --- | --- | --- |
 //! | the request breaks the contract | `INVALID_ARGUMENT` + `google.rpc.BadRequest` | 422 (400) |
-//! | every worker busy, the queue full | `RESOURCE_EXHAUSTED` + `google.rpc.RetryInfo` (1 s) | 503 |
+//! | every worker busy, the queue full; the memory budget spent | `RESOURCE_EXHAUSTED` + `google.rpc.RetryInfo` (1 s) | 503 |
 //! | missing or wrong bearer token | `UNAUTHENTICATED` | 401 |
 //! | no built-in skeleton of that name | `NOT_FOUND` | 404 |
 //! | the call's deadline passed before a worker took it | `DEADLINE_EXCEEDED` | (504) |
@@ -14,6 +14,7 @@
 
 use crate::api::problem::Problem;
 use crate::service::app::AppState;
+use crate::service::budget::AnswerRefused;
 use crate::service::errors::{ApiError, RETRY_AFTER_SECONDS};
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
@@ -32,6 +33,11 @@ pub enum Failure {
     Problem(Problem),
     /// The pool is full.
     Overloaded,
+    /// The memory budget cannot hold the answer.
+    OverBudget {
+        /// The budget, bytes.
+        total: usize,
+    },
     /// The bearer token is missing (`sent: false`) or wrong.
     Unauthorized {
         /// Whether an `authorization` entry was sent at all.
@@ -68,6 +74,15 @@ impl From<Overloaded> for Failure {
     }
 }
 
+impl From<AnswerRefused> for Failure {
+    fn from(r: AnswerRefused) -> Self {
+        match r {
+            AnswerRefused::TooLarge(max) => Failure::Problem(AnswerRefused::too_large(max)),
+            AnswerRefused::Budget(e) => Failure::OverBudget { total: e.total },
+        }
+    }
+}
+
 impl From<Panicked> for Failure {
     fn from(p: Panicked) -> Self {
         Failure::Internal(format!("worker panicked: {}", p.0))
@@ -81,6 +96,7 @@ impl Failure {
         match self {
             Failure::Problem(p) => p.clone(),
             Failure::Overloaded => ApiError::Overloaded.problem(),
+            Failure::OverBudget { total } => ApiError::OverBudget { total: *total }.problem(),
             Failure::Unauthorized { sent } => ApiError::Unauthorized { sent: *sent }.problem(),
             Failure::UnknownSkeleton { name, known } => {
                 ApiError::UnknownSkeleton { name: name.clone(), known: known.clone() }.problem()
@@ -101,7 +117,8 @@ impl Failure {
     /// What it means for the plan counters; `None` when no plan was tried.
     pub fn outcome(&self) -> Option<Outcome> {
         match self {
-            Failure::Problem(_) => Some(Outcome::Invalid),
+            // A plan refused for its answer's size counts as the JSON side counts it.
+            Failure::Problem(_) | Failure::OverBudget { .. } => Some(Outcome::Invalid),
             Failure::Internal(_) => Some(Outcome::Failed),
             _ => None,
         }
@@ -114,7 +131,7 @@ impl Failure {
             Failure::Problem(p) if p.status == 400 || p.status == 422 => invalid_argument(p),
             Failure::Problem(p) if p.status == 503 => Status::unavailable(p.detail.clone()),
             Failure::Problem(p) => Status::unknown(p.detail.clone()),
-            Failure::Overloaded => Status::with_error_details(
+            Failure::Overloaded | Failure::OverBudget { .. } => Status::with_error_details(
                 Code::ResourceExhausted,
                 p.detail,
                 ErrorDetails::with_retry_info(Some(Duration::from_secs(u64::from(RETRY_AFTER_SECONDS)))),
