@@ -76,7 +76,10 @@ info:
     **Connections.** A kept-alive connection waiting for its next request
     stays open for `--keep-alive-timeout-ms` (120 s by default) without a
     byte, which HTTP/1.1 answers state as `Keep-Alive: timeout=<seconds>`;
-    a client pool should drop idle connections before that. A request head
+    a client pool should drop idle connections before that; over HTTP/2 a
+    client's pings count as bytes, and the service pings a peer silent for
+    `--http2-keep-alive-interval-ms` (30 s), closing the connection if no
+    answer comes within as long again. A request head
     must arrive in full within `--header-timeout-ms` (10 s) of its first
     byte, or the connection is closed without an answer.
 

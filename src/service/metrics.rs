@@ -130,6 +130,10 @@ pub struct Metrics {
     pub candidates: Counter,
     /// gRPC calls answered, by method and status code.
     pub grpc: Family<GrpcLabels, Counter>,
+    /// Connections accepted.
+    pub connections: Counter,
+    /// Connections open right now.
+    pub open_connections: Gauge,
 }
 
 impl Metrics {
@@ -178,7 +182,23 @@ impl Metrics {
             "Candidate postures evaluated by the planner",
             candidates.clone(),
         );
-        Self { registry, requests, latency, queue_depth, busy_workers, rejected, plans, unresolved, candidates, grpc }
+        let (connections, open_connections) = (Counter::default(), Gauge::default());
+        registry.register("connections_accepted", "TCP connections accepted", connections.clone());
+        registry.register("connections_open", "TCP connections open right now", open_connections.clone());
+        Self {
+            registry,
+            requests,
+            latency,
+            queue_depth,
+            busy_workers,
+            rejected,
+            plans,
+            unresolved,
+            candidates,
+            grpc,
+            connections,
+            open_connections,
+        }
     }
 
     /// Counts one answered request.
@@ -238,6 +258,8 @@ mod tests {
             "viapoint_plan_candidates_evaluated_total 36",
             "viapoint_pool_workers 2",
             "viapoint_pool_queue_depth 0",
+            "viapoint_connections_accepted_total 0",
+            "viapoint_connections_open 0",
             r#"viapoint_grpc_requests_total{method="/viapoint.v1.Planner/Plan",code="INVALID_ARGUMENT"} 1"#,
         ] {
             assert!(text.contains(line), "missing {line} in\n{text}");

@@ -132,6 +132,7 @@ pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Futur
         header_timeout: settings.header_timeout(),
         idle_timeout: settings.idle_timeout(),
         keep_alive_timeout: settings.keep_alive_timeout(),
+        http2_keep_alive_interval: settings.http2_keep_alive_interval(),
     };
     let mut grpc = grpc::Grpc::new(&state, &settings).await;
     // Browsers call gRPC-Web across origins too: the same CORS answers.
@@ -155,5 +156,5 @@ pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Futur
         );
         tokio::time::sleep_until(timeline.close.into()).await;
     };
-    server::serve(listener, routers, limits, grace, shutdown).await;
+    server::serve(listener, routers, limits, state.metrics.clone(), grace, shutdown).await;
 }

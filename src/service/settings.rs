@@ -105,6 +105,15 @@ pub struct Settings {
     #[arg(long, env = "VIAPOINT_KEEP_ALIVE_TIMEOUT_MS", default_value_t = 120_000, value_parser = millis(1))]
     pub keep_alive_timeout_ms: u64,
 
+    /// Over HTTP/2 (gRPC): a connection whose peer has sent nothing for
+    /// this many milliseconds is pinged, and closed if the answer takes as
+    /// long again, so a peer gone without a word (a crash, a dropped
+    /// network) is found within two intervals, even while a call is open.
+    /// These pings and their answers do not keep an idle connection from
+    /// the keep-alive timeout. 0 turns them off.
+    #[arg(long, env = "VIAPOINT_HTTP2_KEEP_ALIVE_INTERVAL_MS", default_value_t = 30_000)]
+    pub http2_keep_alive_interval_ms: u64,
+
     /// Size limits of requests (the core's `Limits`).
     #[command(flatten)]
     pub limits: LimitSettings,
@@ -245,6 +254,11 @@ impl Settings {
     /// See `--keep-alive-timeout-ms`.
     pub fn keep_alive_timeout(&self) -> Duration {
         Duration::from_millis(self.keep_alive_timeout_ms)
+    }
+
+    /// See `--http2-keep-alive-interval-ms`; `None` when off.
+    pub fn http2_keep_alive_interval(&self) -> Option<Duration> {
+        (self.http2_keep_alive_interval_ms > 0).then(|| Duration::from_millis(self.http2_keep_alive_interval_ms))
     }
 }
 

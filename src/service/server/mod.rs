@@ -27,11 +27,19 @@
 //! Each connection speaks HTTP/1.1 or HTTP/2 (h2c with prior knowledge,
 //! as gRPC clients do), told apart by the first bytes; a request whose
 //! `content-type` is `application/grpc…` goes to the gRPC router, every
-//! other one to the JSON router. HTTP/2 has no head to time out: its frames
-//! between requests (pings, settings) keep an idle connection open like a
-//! request would, up to the keep-alive timeout after the last one; a gRPC
-//! answer counts as in flight until its last byte (an open `PlanStream` is
-//! not idle).
+//! other one to the JSON router. HTTP/2 has no head to time out: the
+//! peer's frames between requests (its keep-alive pings, settings) keep an
+//! idle connection open like a request would, up to the keep-alive timeout
+//! after the last one; a gRPC answer counts as in flight until its last
+//! byte (an open `PlanStream` is not idle).
+//!
+//! The service pings HTTP/2 peers itself (`--http2-keep-alive-interval-ms`,
+//! hyper's keep-alive) and closes a connection whose peer does not answer
+//! in time: a peer gone without a word is found even while a call is open,
+//! when no timeout of ours runs. Those pings and their answers are not
+//! activity ([`tracked`] tells them apart frame by frame): a live but idle
+//! peer would otherwise answer them forever and never reach the keep-alive
+//! timeout.
 //!
 //! HTTP/1.1 pipelining is served but not timed apart: a head that arrives
 //! while the previous answer is still being written is bounded by the idle
@@ -43,6 +51,7 @@
 
 mod tracked;
 
+use crate::service::metrics::Metrics;
 use axum::body::Body;
 use axum::http::header::CONNECTION;
 use axum::http::{HeaderMap, HeaderName, HeaderValue, Version};
@@ -72,6 +81,8 @@ pub struct ConnectionLimits {
     pub idle_timeout: Duration,
     /// See `--keep-alive-timeout-ms`.
     pub keep_alive_timeout: Duration,
+    /// See `--http2-keep-alive-interval-ms`; `None`: no pings of ours.
+    pub http2_keep_alive_interval: Option<Duration>,
 }
 
 impl ConnectionLimits {
@@ -95,12 +106,13 @@ pub struct Routers {
 }
 
 /// Accepts and serves connections until `shutdown` resolves, then drains
-/// them for at most `grace`. Returns once every connection closed or the
-/// grace period is over.
+/// them for at most `grace`, counting them in `metrics`. Returns once every
+/// connection closed or the grace period is over.
 pub async fn serve(
     listener: TcpListener,
     router: Routers,
     limits: ConnectionLimits,
+    metrics: Arc<Metrics>,
     grace: Duration,
     shutdown: impl Future<Output = ()>,
 ) {
@@ -114,8 +126,12 @@ pub async fn serve(
             () = &mut shutdown => break,
             accepted = listener.accept() => match accepted {
                 Ok((stream, peer)) => {
+                    let open = OpenConnection::count(&metrics);
                     let conn = connection(stream, peer, router.clone(), limits, stop_rx.clone(), done_tx.clone());
-                    tokio::spawn(conn);
+                    tokio::spawn(async move {
+                        conn.await;
+                        drop(open);
+                    });
                 }
                 Err(e) => {
                     // Per-connection failures (reset before accept) and
@@ -181,7 +197,12 @@ async fn connection(
     // answer on, closing idle kept-alive connections; ours runs from the
     // head's first byte (see the module's documentation).
     builder.http1().timer(TokioTimer::new()).header_read_timeout(None).keep_alive(true);
-    builder.http2().timer(TokioTimer::new());
+    let mut http2 = builder.http2();
+    http2.timer(TokioTimer::new());
+    if let Some(every) = limits.http2_keep_alive_interval {
+        // A peer that does not answer within another interval is gone.
+        http2.keep_alive_interval(every).keep_alive_timeout(every);
+    }
     let conn = builder.serve_connection(io, service);
     tokio::pin!(conn);
     let mut closing = false;
@@ -218,6 +239,23 @@ async fn connection(
                 }
             }
         }
+    }
+}
+
+/// A connection counted open in the metrics until dropped.
+struct OpenConnection(Arc<Metrics>);
+
+impl OpenConnection {
+    fn count(metrics: &Arc<Metrics>) -> Self {
+        metrics.connections.inc();
+        metrics.open_connections.inc();
+        Self(metrics.clone())
+    }
+}
+
+impl Drop for OpenConnection {
+    fn drop(&mut self) {
+        self.0.open_connections.dec();
     }
 }
 
@@ -295,9 +333,11 @@ impl Activity {
         self.last_ms.store(self.now_ms(), Ordering::Relaxed);
     }
 
-    /// A write went out (`true`), or found the socket full (`false`).
-    fn on_write(&self, sent: bool) {
-        if sent {
+    /// A write went out (`sent`), or found the socket full; `counts`:
+    /// whether what went out is activity (not only the service's own
+    /// HTTP/2 pings).
+    fn on_write(&self, sent: bool, counts: bool) {
+        if sent && counts {
             self.touch();
         }
         // Blocked: the idle timeout may come sooner than the keep-alive one.
@@ -311,10 +351,15 @@ impl Activity {
         self.epoch + Duration::from_millis(ms)
     }
 
-    /// Bytes arrived. On an HTTP/1 connection waiting for a request, they
-    /// are the first of a head: the header timeout starts.
-    fn on_read(&self) {
+    /// Bytes arrived; `counts`: whether they are activity (not only the
+    /// answers to the service's own HTTP/2 pings). On an HTTP/1 connection
+    /// waiting for a request, they are the first of a head: the header
+    /// timeout starts.
+    fn on_read(&self, counts: bool) {
         self.read_any.store(true, Ordering::Relaxed);
+        if !counts {
+            return;
+        }
         let now = self.now_ms();
         self.last_ms.store(now, Ordering::Relaxed);
         let waiting = self.open.load(Ordering::SeqCst) == 0 && !self.http2.load(Ordering::Relaxed);

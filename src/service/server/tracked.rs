@@ -1,6 +1,8 @@
 //! The connection's byte stream (see the parent module): records when
 //! bytes move for the connection's timeouts, tells HTTP/2 from HTTP/1 by
-//! the first bytes, and rewrites hyper's automatic error answers.
+//! the first bytes, follows HTTP/2's frames to tell the service's own
+//! keep-alive pings (and their answers) from activity, and rewrites
+//! hyper's automatic error answers.
 
 use super::Activity;
 use std::io;
@@ -20,36 +22,145 @@ pub(super) struct Tracked {
     /// The connection's first bytes, up to [`PREFACE_START`]'s length, to
     /// tell HTTP/2 from HTTP/1.
     first: Vec<u8>,
+    /// Whether the connection speaks HTTP/2.
+    http2: bool,
+    /// The frames read (from the connection's first byte, until it is
+    /// known to be HTTP/1) and written.
+    inbound: Frames,
+    outbound: Frames,
 }
 
 /// How HTTP/2's connection preface begins (`PRI * HTTP/2.0…`, RFC 9113
 /// §3.4); no HTTP/1 request of ours does.
 const PREFACE_START: &[u8] = b"PRI ";
 
-impl Tracked {
-    pub(super) fn new(inner: TcpStream, activity: Arc<Activity>) -> Self {
-        Self { inner, activity, pending: None, first: Vec::with_capacity(PREFACE_START.len()) }
+/// The length of the client's connection preface, before its first frame.
+const PREFACE_LEN: usize = 24;
+
+/// An HTTP/2 frame header's length (RFC 9113 §4.1).
+const FRAME_HEAD: usize = 9;
+
+/// The PING frame's type, and its ACK flag (RFC 9113 §6.7).
+const PING: u8 = 0x6;
+const ACK: u8 = 0x1;
+
+/// One direction of an HTTP/2 connection, followed frame by frame to tell
+/// the service's own keep-alive pings from everything else: the PINGs it
+/// writes, and the ACKs it reads back. The peer's own pings (a client's
+/// keep-alive) are activity, like any other frame, and so are our answers
+/// to them.
+#[derive(Debug)]
+struct Frames {
+    /// Bytes still to pass before the first frame (the client's preface).
+    skip: usize,
+    /// The frame header being read, and how much of it has come.
+    head: [u8; FRAME_HEAD],
+    have: usize,
+    /// Payload bytes of the current frame still to pass.
+    left: usize,
+    /// Whether the current frame is one of our pings or their answers.
+    quiet: bool,
+    /// Which PINGs are ours in this direction: with the ACK flag (read:
+    /// answers to our pings) or without (written: our pings).
+    quiet_ack: bool,
+}
+
+impl Frames {
+    fn new(skip: usize, quiet_ack: bool) -> Self {
+        Self { skip, head: [0; FRAME_HEAD], have: 0, left: 0, quiet: false, quiet_ack }
     }
 
-    /// Records whether a write went out or found the socket full.
-    fn record_write(&self, res: &Poll<io::Result<usize>>) {
+    /// Passes `data`, the next bytes of this direction; whether any of them
+    /// is activity. The bytes of a frame header not yet complete are not:
+    /// the frame is judged when its header is.
+    fn pass(&mut self, mut data: &[u8]) -> bool {
+        let mut counts = false;
+        while !data.is_empty() {
+            let n = if self.skip > 0 {
+                let n = self.skip.min(data.len());
+                self.skip -= n;
+                counts = true;
+                n
+            } else if self.left > 0 {
+                let n = self.left.min(data.len());
+                self.left -= n;
+                counts |= !self.quiet;
+                n
+            } else {
+                let n = (FRAME_HEAD - self.have).min(data.len());
+                self.head[self.have..self.have + n].copy_from_slice(&data[..n]);
+                self.have += n;
+                if self.have == FRAME_HEAD {
+                    self.have = 0;
+                    let h = self.head;
+                    self.left = u32::from_be_bytes([0, h[0], h[1], h[2]]) as usize;
+                    self.quiet = h[3] == PING && (h[4] & ACK != 0) == self.quiet_ack;
+                    counts |= !self.quiet;
+                }
+                n
+            };
+            data = &data[n..];
+        }
+        counts
+    }
+}
+
+impl Tracked {
+    pub(super) fn new(inner: TcpStream, activity: Arc<Activity>) -> Self {
+        Self {
+            inner,
+            activity,
+            pending: None,
+            first: Vec::with_capacity(PREFACE_START.len()),
+            http2: false,
+            inbound: Frames::new(PREFACE_LEN, true),
+            outbound: Frames::new(0, false),
+        }
+    }
+
+    /// Records whether a write went out (`written`, its bytes) or found
+    /// the socket full.
+    fn record_write<'a>(&mut self, res: &Poll<io::Result<usize>>, written: impl Iterator<Item = &'a [u8]>) {
         match res {
-            Poll::Ready(Ok(n)) if *n > 0 => self.activity.on_write(true),
-            Poll::Pending => self.activity.on_write(false),
+            Poll::Ready(Ok(n)) if *n > 0 => {
+                let counts = if self.http2 { self.outbound_counts(written, *n) } else { true };
+                self.activity.on_write(true, counts);
+            }
+            Poll::Pending => self.activity.on_write(false, true),
             Poll::Ready(_) => {}
         }
+    }
+
+    /// Passes the first `n` bytes of `written` to the outbound frames;
+    /// whether any is activity.
+    fn outbound_counts<'a>(&mut self, written: impl Iterator<Item = &'a [u8]>, mut n: usize) -> bool {
+        let mut counts = false;
+        for buf in written {
+            if n == 0 {
+                break;
+            }
+            let take = n.min(buf.len());
+            counts |= self.outbound.pass(&buf[..take]);
+            n -= take;
+        }
+        counts
     }
 
     /// Records bytes read.
     fn on_read(&mut self, data: &[u8]) {
         let missing = PREFACE_START.len() - self.first.len();
-        if missing > 0 {
+        let undecided = missing > 0;
+        if undecided {
             self.first.extend_from_slice(&data[..missing.min(data.len())]);
             if self.first == PREFACE_START {
+                self.http2 = true;
                 self.activity.is_http2();
             }
         }
-        self.activity.on_read();
+        // Followed from the first byte, until the connection is known to
+        // be HTTP/1 (by its fourth byte at the latest).
+        let counts = if undecided || self.http2 { self.inbound.pass(data) } else { true };
+        self.activity.on_read(!self.http2 || counts);
     }
 
     /// Writes what is left of a rewritten answer; ready once none is.
@@ -63,11 +174,11 @@ impl Tracked {
                 Poll::Ready(Ok(0)) => return Poll::Ready(Err(io::ErrorKind::WriteZero.into())),
                 Poll::Ready(Ok(n)) => {
                     *done += n;
-                    self.activity.on_write(true);
+                    self.activity.on_write(true, true);
                 }
                 Poll::Ready(Err(e)) => return Poll::Ready(Err(e)),
                 Poll::Pending => {
-                    self.activity.on_write(false);
+                    self.activity.on_write(false, true);
                     return Poll::Pending;
                 }
             }
@@ -104,7 +215,7 @@ impl AsyncWrite for Tracked {
             return Poll::Ready(Ok(used));
         }
         let res = Pin::new(&mut self.inner).poll_write(cx, data);
-        self.record_write(&res);
+        self.record_write(&res, std::iter::once(data));
         res
     }
 
@@ -121,7 +232,7 @@ impl AsyncWrite for Tracked {
             }
         }
         let res = Pin::new(&mut self.inner).poll_write_vectored(cx, bufs);
-        self.record_write(&res);
+        self.record_write(&res, bufs.iter().map(|b| &**b));
         res
     }
 
@@ -137,5 +248,47 @@ impl AsyncWrite for Tracked {
     fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
         std::task::ready!(self.poll_pending(cx))?;
         Pin::new(&mut self.inner).poll_shutdown(cx)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame: its header (length, type, flags, stream 0) and payload.
+    fn frame(kind: u8, flags: u8, payload: &[u8]) -> Vec<u8> {
+        let len = u32::try_from(payload.len()).unwrap().to_be_bytes();
+        let mut f = vec![len[1], len[2], len[3], kind, flags, 0, 0, 0, 0];
+        f.extend_from_slice(payload);
+        f
+    }
+
+    #[test]
+    fn our_pings_and_their_answers_are_told_from_everything_else() {
+        let settings = frame(0x4, 0, &[0, 3, 0, 0, 0, 100]);
+        let (ping, pong) = (frame(PING, 0, &[7; 8]), frame(PING, ACK, &[7; 8]));
+        // Read: the preface and settings are activity; an answer to our
+        // ping is not, even split anywhere; the peer's own ping is.
+        let mut inbound = Frames::new(PREFACE_LEN, true);
+        assert!(inbound.pass(b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n"));
+        assert!(inbound.pass(&settings));
+        for split in 1..pong.len() {
+            assert!(!inbound.pass(&pong[..split]), "split at {split}");
+            assert!(!inbound.pass(&pong[split..]), "split at {split}");
+        }
+        assert!(inbound.pass(&ping), "the peer's own ping");
+        let mut both = pong.clone();
+        both.extend_from_slice(&settings);
+        assert!(inbound.pass(&both), "a frame after an answer");
+        // Written: our ping is not activity; an answer to the peer's is,
+        // and so is any other frame.
+        let mut outbound = Frames::new(0, false);
+        assert!(outbound.pass(&settings));
+        assert!(!outbound.pass(&ping));
+        assert!(outbound.pass(&pong));
+        let data = frame(0x0, 0, &[1; 300]);
+        assert!(!outbound.pass(&data[..5]), "half a header says nothing yet");
+        assert!(outbound.pass(&data[5..]));
+        assert!(!outbound.pass(&ping), "in step after a split frame");
     }
 }
