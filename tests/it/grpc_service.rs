@@ -732,6 +732,132 @@ async fn the_batch_envelope_refuses_alike_over_grpc_and_json() {
     s.shutdown().await;
 }
 
+/// The result's kind: `plan`, or its problem's type (`answer-too-large`).
+fn result_kind(r: &proto::BatchResult) -> &str {
+    match &r.result {
+        Some(proto::batch_result::Result::Plan(_)) => "plan",
+        Some(proto::batch_result::Result::Error(p)) => p.r#type.rsplit('/').next().unwrap_or(&p.r#type),
+        None => "neither",
+    }
+}
+
+/// Identical scenes whose answers do not all fit in `--max-answer-bytes`:
+/// the first in request order is planned and the others are the same
+/// `answer-too-large` problem on every run of the same `PlanBatch`, also
+/// when the first is held so that it finishes last (the JSON batch's rule;
+/// before, gRPC had no cap at all). The memory budget is four answers: a
+/// batch that did not give its bytes back once sent would starve the next
+/// rounds of it. A single `Plan` over the cap is refused with the problem.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn batch_items_are_charged_against_the_answer_cap_in_request_order() {
+    let mut big = scene(1);
+    big["options"]["include_frames"] = true.into();
+    big["options"]["frames"] = 1000.into();
+    let plan = viapoint::api::Engine::default().plan_bytes(big.to_string().as_bytes()).unwrap();
+    let one = prost::Message::encoded_len(&viapoint::service::grpc::convert::plan(&plan));
+    // One fits in one and a half of them, two do not.
+    let cap = one * 3 / 2;
+    assert!(cap >= 64 * 1024, "the cap's least value is 64 KiB; an answer is only {one} bytes");
+    let budget = (4 * one).to_string();
+    let s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "2",
+        "--deadline-ms",
+        "120000",
+        "--max-answer-bytes",
+        &cap.to_string(),
+        "--max-inflight-bytes",
+        &budget,
+    ])
+    .await;
+    let mut grpc = client(&s).await;
+    let requests = vec![plan_request(&big); 3];
+    let mut refusal = None;
+    for round in 0..10 {
+        // Items finishing in every order: as they come, the first last, the second last.
+        let delay = ["", "0:300", "1:300"][round % 3];
+        let mut req = Request::new(proto::BatchRequest { requests: requests.clone() });
+        if !delay.is_empty() {
+            req.metadata_mut().insert(DELAY_HEADER, delay.parse().unwrap());
+        }
+        let run = format!("round {round}, delay {delay:?}, cap {cap} bytes, {one} bytes an answer");
+        let results = grpc.plan_batch(req).await.unwrap_or_else(|e| panic!("{run}: {e:?}")).into_inner().results;
+        let kinds: Vec<&str> = results.iter().map(result_kind).collect();
+        assert_eq!(kinds, ["plan", "answer-too-large", "answer-too-large"], "{run}");
+        // The same problem for both, on every round: the JSON side's 422.
+        assert_eq!(results[1], results[2], "{run}");
+        let first = refusal.get_or_insert_with(|| results[1].clone());
+        assert_eq!(&results[1], first, "{run}");
+    }
+    match &refusal.unwrap().result {
+        Some(proto::batch_result::Result::Error(p)) => {
+            assert_eq!(p.status, 422);
+            assert!(p.detail.contains(&format!("over the limit of {cap} bytes")), "{p:?}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // A plan of twice the frames is over the cap on its own: refused whole.
+    let mut bigger = big.clone();
+    bigger["options"]["frames"] = 2000.into();
+    let err = grpc.plan(plan_request(&bigger)).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert!(err.message().contains(&format!("over the limit of {cap} bytes")), "{err:?}");
+    grpc.plan(plan_request(&big)).await.expect("one answer fits");
+    s.shutdown().await;
+}
+
+/// Frames × scenes over `--max-answer-frames` is refused before any
+/// planning, over gRPC as over JSON and in the same words: `PlanBatch` at
+/// `requests` (its items, each held 5 s by the test hook if planned, are
+/// refused at once and no plan is counted), `Plan` at `options.frames`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn answer_frames_over_the_limit_are_refused_before_planning() {
+    let s = TestServer::start(&["--test-hooks", "--max-answer-frames", "100"]).await;
+    let mut grpc = client(&s).await;
+    let mut framed = scene(0);
+    framed["options"]["include_frames"] = true.into();
+    framed["options"]["frames"] = 50.into();
+    let scenes = vec![framed.clone(); 3];
+    let p = expect_problem(s.post_json("/v1/plan/batch", &json!({ "requests": scenes })).await, 422).await;
+    let expected = |p: &Value| {
+        let field = &p["errors"][0];
+        format!("{}: {}", field["path"].as_str().unwrap(), field["reason"].as_str().unwrap())
+    };
+    let ms = HOLD.as_millis();
+    let mut req = Request::new(proto::BatchRequest { requests: scenes.iter().map(plan_request).collect() });
+    req.metadata_mut().insert(DELAY_HEADER, format!("0:{ms},1:{ms},2:{ms}").parse().unwrap());
+    let sent = Instant::now();
+    let err = grpc.plan_batch(req).await.unwrap_err();
+    assert!(sent.elapsed() < HOLD, "refused only after {:?}: its items were planned", sent.elapsed());
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert_eq!(err.message(), expected(&p));
+    assert!(err.message().starts_with("requests: the answer would hold 150 sampled frames"), "{err:?}");
+    // The single plan, at its own path.
+    let mut one = framed.clone();
+    one["options"]["frames"] = 150.into();
+    let p = expect_problem(s.post_json("/v1/plan", &one).await, 422).await;
+    let err = grpc.plan(plan_request(&one)).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert_eq!(err.message(), expected(&p));
+    assert!(err.message().starts_with("options.frames: "), "{err:?}");
+    // Refused plans count as invalid on both sides; none was computed.
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    for computed in ["collision_free", "unresolved"] {
+        let line = format!(r#"viapoint_plans_total{{outcome="{computed}"}}"#);
+        assert!(!metrics.contains(&line), "a plan was computed:\n{metrics}");
+    }
+    // At the limit, both plan.
+    let results = grpc
+        .plan_batch(proto::BatchRequest { requests: vec![plan_request(&framed); 2] })
+        .await
+        .expect("100 frames are within the limit")
+        .into_inner()
+        .results;
+    assert_eq!(results.iter().map(result_kind).collect::<Vec<_>>(), ["plan", "plan"]);
+    s.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_resource_exhausted_at_once() {
     let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;
@@ -981,5 +1107,99 @@ async fn a_message_that_is_not_protobuf_is_invalid_argument() {
     ] {
         assert!(metrics.contains(line), "missing {line} in\n{metrics}");
     }
+    s.shutdown().await;
+}
+
+/// The connection counters, read over a connection of their own (a new
+/// client): reading them opens exactly one connection, open while read.
+async fn connection_metrics(s: &TestServer) -> (u64, u64) {
+    let text = reqwest::Client::new().get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    let value = |name: &str| -> u64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no {name} in\n{text}"))
+    };
+    (value("viapoint_connections_accepted_total "), value("viapoint_connections_open "))
+}
+
+/// A client that keeps its idle channel open with HTTP/2 pings (tonic's
+/// `http2_keep_alive_interval` with `keep_alive_while_idle`, as grpc-go,
+/// grpc-java and grpcio clients do) keeps its connection past the
+/// keep-alive timeout: its pings are answered and count as activity, and
+/// are never a reason to close; its next call goes on the same connection.
+/// The service pings too (every second here) without disturbing it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keep_alive_pings_hold_an_idle_channel_open() {
+    let s = TestServer::start(&["--keep-alive-timeout-ms", "2000", "--http2-keep-alive-interval-ms", "1000"]).await;
+    let channel = tonic::transport::Endpoint::from_shared(format!("http://{}", s.addr))
+        .unwrap()
+        .http2_keep_alive_interval(Duration::from_secs(1))
+        .keep_alive_while_idle(true)
+        .connect()
+        .await
+        .expect("gRPC connects");
+    let mut grpc = PlannerClient::new(channel);
+    grpc.plan(plan_request(&scene(0))).await.expect("the first call");
+    let (accepted, _) = connection_metrics(&s).await;
+    // Idle for more than twice the keep-alive timeout, a few pings each way.
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    grpc.plan(plan_request(&scene(0))).await.expect("the call after 5 s idle");
+    let (accepted_after, _) = connection_metrics(&s).await;
+    assert_eq!(
+        accepted_after,
+        accepted + 1,
+        "a connection other than the metrics' own was accepted: the channel's was closed"
+    );
+    s.shutdown().await;
+}
+
+/// The service pings an HTTP/2 peer that has gone quiet and closes the
+/// connection when no answer comes within another interval: a raw HTTP/2
+/// client that sends its preface and settings, then only reads, is pinged
+/// and closed within about two intervals (500 ms each here), long before
+/// the keep-alive timeout (6 s).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_service_pings_http2_peers_and_closes_one_that_does_not_answer() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let s = TestServer::start(&["--keep-alive-timeout-ms", "6000", "--http2-keep-alive-interval-ms", "500"]).await;
+    let mut tcp = tokio::net::TcpStream::connect(s.addr).await.unwrap();
+    let mut hello = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n".to_vec();
+    // An empty SETTINGS frame.
+    hello.extend_from_slice(&[0, 0, 0, 0x4, 0, 0, 0, 0, 0]);
+    tcp.write_all(&hello).await.unwrap();
+    let started = Instant::now();
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    // Until the service closes (or resets) the connection.
+    while let Ok(Ok(n @ 1..)) = tokio::time::timeout(Duration::from_secs(10), tcp.read(&mut buf)).await {
+        got.extend_from_slice(&buf[..n]);
+    }
+    let took = started.elapsed();
+    let mut frames = Vec::new();
+    let mut rest = &got[..];
+    while rest.len() >= 9 {
+        let len = u32::from_be_bytes([0, rest[0], rest[1], rest[2]]) as usize;
+        frames.push((rest[3], rest[4]));
+        rest = &rest[(9 + len).min(rest.len())..];
+    }
+    assert!(frames.contains(&(0x6, 0)), "no PING came; frames (type, flags): {frames:?}");
+    assert!(took < Duration::from_secs(4), "closed only after {took:?}; frames (type, flags): {frames:?}");
+    s.shutdown().await;
+}
+
+/// The service's pings and their answers are not activity: an idle
+/// channel that does not ping itself (tonic's default) answers them and is
+/// still closed at the keep-alive timeout, not held open for ever; its next
+/// call connects again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_services_own_pings_do_not_hold_an_idle_connection_open() {
+    let s = TestServer::start(&["--keep-alive-timeout-ms", "2000", "--http2-keep-alive-interval-ms", "500"]).await;
+    let mut grpc = client(&s).await;
+    grpc.plan(plan_request(&scene(0))).await.expect("the first call");
+    tokio::time::sleep(Duration::from_millis(3500)).await;
+    let (_, open) = connection_metrics(&s).await;
+    assert_eq!(open, 1, "the idle channel's connection is still open besides the metrics' own");
+    grpc.plan(plan_request(&scene(0))).await.expect("the channel connects again");
     s.shutdown().await;
 }
