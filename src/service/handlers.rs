@@ -15,7 +15,7 @@ use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
-use crate::service::budget::{check_answer_frames, to_json_within, AnswerCap, AnswerRefused, Hold};
+use crate::service::budget::{check_answer_frames, reserve_within, to_json_within, AnswerCap, AnswerRefused, Hold};
 use crate::service::errors::ApiError;
 use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
@@ -133,13 +133,21 @@ pub async fn plan(
     let PlanFormat::Export(format) = format else {
         return plan_json(s, headers, body, hold).await;
     };
-    let work = on_pool(&s, &headers, move |engine| {
-        engine.export_bytes(&body, format, rate, "rate_hz").map(|(file, p)| (file, Outcome::of_plan(&p), p.status))
+    let (budget, cap) = (s.budget.clone(), s.max_answer_bytes);
+    let work = on_pool(&s, &headers, move |engine| -> Result<_, ApiError> {
+        let (file, p) = engine.export_bytes(&body, format, rate, "rate_hz")?;
+        // A file's size is known once it is written (`--max-output-frames`
+        // bounds how large that can be); from then on it is held within
+        // the same bounds as a JSON answer until it is sent.
+        let file_hold = reserve_within(file.len(), cap, &budget).map_err(refused)?;
+        Ok((file, file_hold, Outcome::of_plan(&p), p.status))
     });
     let result = s.shutdown.in_time(work).await??;
     match result {
-        Ok(Ok((file, outcome, status))) => {
+        Ok(Ok((file, file_hold, outcome, status))) => {
             s.metrics.observe_plan(&outcome);
+            let mut hold = hold;
+            hold.merge(file_hold);
             let status = match status {
                 Verdict::CollisionFree => HeaderValue::from_static("collision_free"),
                 Verdict::Unresolved => HeaderValue::from_static("unresolved"),
@@ -156,9 +164,9 @@ pub async fn plan(
             ];
             Ok(held((StatusCode::OK, headers, file).into_response(), hold))
         }
-        Ok(Err(problem)) => {
+        Ok(Err(e)) => {
             s.metrics.observe_plan(&Outcome::Invalid);
-            Err(problem.into())
+            Err(e)
         }
         Err(panicked) => {
             s.metrics.observe_plan(&Outcome::Failed);

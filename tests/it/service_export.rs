@@ -11,6 +11,30 @@ use viapoint::api::export::ExportFormat;
 use viapoint::api::Engine;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_file_over_the_answer_cap_is_refused_like_a_json_answer() {
+    // The Cy glTF file is larger than its JSON answer: with the cap
+    // between the two, the plan answers and the file is 422
+    // `answer-too-large`, as a JSON answer over the cap is.
+    let body = support::example_value("cy_right");
+    let raw = serde_json::to_vec(&body).unwrap();
+    let engine = Engine::default();
+    let (glb, _) = engine.export_bytes(&raw, ExportFormat::Gltf, None, "rate_hz").unwrap();
+    let json_len = serde_json::to_vec(&engine.plan_bytes(&raw).unwrap()).unwrap().len();
+    assert!(glb.len() > json_len + 1000, "{} vs {json_len}", glb.len());
+    let cap = (json_len + glb.len()) / 2;
+    let s = TestServer::start(&["--max-answer-bytes", &cap.to_string()]).await;
+    assert_eq!(s.json_request("/v1/plan", &body).send().await.unwrap().status(), 200);
+    let res = s.json_request("/v1/plan", &body).header("accept", "model/gltf-binary").send().await.unwrap();
+    let p = expect_problem(res, 422).await;
+    assert_eq!(p["type"], "https://viapoint.dev/problems/answer-too-large", "{p}");
+    // Within the cap it is the same file as ever.
+    let s = TestServer::start(&["--max-answer-bytes", &glb.len().to_string()]).await;
+    let res = s.json_request("/v1/plan", &body).header("accept", "model/gltf-binary").send().await.unwrap();
+    assert_eq!(res.status(), 200);
+    assert_eq!(&res.bytes().await.unwrap()[..], &glb[..]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn accept_chooses_json_gltf_or_bvh() {
     let s = TestServer::start(&[]).await;
     let body = support::example_value("cy_right");
