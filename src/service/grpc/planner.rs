@@ -393,10 +393,18 @@ impl Planner for PlannerService {
             let ticket = self.state.pool.admit()?;
             let (engine, msg, deadline, panic) =
                 (self.state.engine.clone(), req.into_inner(), call.deadline, call.panic.job());
-            settle_plan(&self.state, ticket.run(move || export_job(&engine, msg, deadline, panic)).await)
+            let (budget, cap) = (self.state.budget.clone(), self.state.max_answer_bytes);
+            let job = move || {
+                let (response, outcome) = export_job(&engine, msg, deadline, panic)?;
+                // The file within the same bounds as the HTTP export's,
+                // its bytes reserved while held.
+                let hold = reserve_within(response.encoded_len(), cap, &budget)?;
+                Ok(((response, hold), outcome))
+            };
+            settle_plan(&self.state, ticket.run(job).await)
         };
         let result = work.instrument(call.span.clone()).await;
-        call.finish(&self.state, result)
+        finish_held(&call, &self.state, result)
     }
 
     async fn list_skeletons(

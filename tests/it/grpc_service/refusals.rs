@@ -277,3 +277,29 @@ async fn overload_is_resource_exhausted_at_once() {
     grpc.plan(plan_request(&scene(0))).await.expect("admitted once the worker is free");
     s.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_export_over_the_answer_cap_is_refused_as_over_http() {
+    // The Cy glTF file is larger than its plan: with the cap between the
+    // two, `Plan` answers and `Export` is refused with the HTTP export's
+    // problem, over gRPC as INVALID_ARGUMENT.
+    let req = example_value("cy_right");
+    let raw = serde_json::to_vec(&req).unwrap();
+    let engine = viapoint::api::Engine::default();
+    let (glb, _) = engine.export_bytes(&raw, viapoint::api::export::ExportFormat::Gltf, None, "rate_hz").unwrap();
+    let cap = glb.len() - 1;
+    let s = TestServer::start(&["--max-answer-bytes", &cap.to_string()]).await;
+    let mut grpc = client(&s).await;
+    grpc.plan(plan_request(&req)).await.expect("the plan fits");
+    let msg = proto::ExportRequest {
+        request: Some(plan_request(&req)),
+        format: proto::ExportFormat::Gltf as i32,
+        rate_hz: None,
+    };
+    let err = grpc.export(msg).await.unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument, "{err:?}");
+    assert!(err.message().contains(&format!("over the limit of {cap} bytes")), "{err:?}");
+    // HTTP's export refuses the same file.
+    let res = s.json_request("/v1/plan", &req).header("accept", "model/gltf-binary").send().await.unwrap();
+    assert_eq!(expect_problem(res, 422).await["type"], "https://viapoint.dev/problems/answer-too-large");
+}
