@@ -1787,7 +1787,7 @@ components:
         status: { type: integer, minimum: 400, maximum: 599, description: The HTTP status code. }
         detail: { type: string, description: 'What went wrong and what to do about it, for a person.' }
         errors:
-          description: Validation problems only; one entry per bad field (at most 50).
+          description: Validation problems only; one entry per bad field found in one pass (at most 50) — the first shape mistake of each top-level field that does not read, and every broken rule of the fields that do (docs/contract.md §6).
           type: array
           items:
             type: object
