@@ -34,6 +34,7 @@
 //! shapes) get the ring of targets reached by damped least squares, with the
 //! swivel left to the solver.
 
+mod certify;
 mod descent;
 mod evaluate;
 use descent::Descended;
