@@ -65,6 +65,25 @@ impl Fixture {
         Self { scene, chains, levers, root_levers, spline, samples }
     }
 
+    /// The Cy-like scene's pole (the example's cylinder) in the arm's way.
+    fn pole() -> Self {
+        use crate::core::collision::{ObstacleSpec, ShapeSpec};
+        Self::new(&[ObstacleSpec {
+            id: "pole".into(),
+            shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
+            position: [-0.2, 0.987, 0.4015],
+            rotation: None,
+        }])
+    }
+
+    /// Every pair the right arm is in, the body's included.
+    fn arm_pairs(&self) -> Vec<Pair> {
+        crate::core::collision::pairs(&self.scene.skeleton, self.scene.obstacles.len(), true)
+            .into_iter()
+            .filter(|p| crate::core::plan::correct::involves(self.arm(), p))
+            .collect()
+    }
+
     fn arm(&self) -> &Arm {
         self.scene.skeleton.arms.iter().find(|a| a.name == "right").expect("built-in right arm")
     }
@@ -182,19 +201,8 @@ fn a_path_screened_out_at_a_new_collision_is_one_the_full_check_calls_colliding_
     // where a full check found a new collision, any other posture the
     // screen rejects there must be rejected by the full check too, as no
     // partial correction; and the screen must have rejected some.
-    use crate::core::collision::{pairs, ObstacleSpec, ShapeSpec};
-    let pole = ObstacleSpec {
-        id: "pole".into(),
-        shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
-        position: [-0.2, 0.987, 0.4015],
-        rotation: None,
-    };
-    let fx = Fixture::new(&[pole]);
-    let arm = fx.arm();
-    let arm_pairs: Vec<Pair> = pairs(&fx.scene.skeleton, 1, true)
-        .into_iter()
-        .filter(|p| crate::core::plan::correct::involves(arm, p))
-        .collect();
+    let fx = Fixture::pole();
+    let arm_pairs = fx.arm_pairs();
     let mut check = fx.check(&arm_pairs);
     let mut rng = crate::core::testing::Rng(11);
     let mut places: Vec<Watch> = Vec::new();
@@ -224,19 +232,9 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
     // Jacobian takes them) agree with those of watching the stepped pose
     // itself, placed in full — at checked instants and between them, for
     // the obstacle, the body's limbs and a DOF's limit.
-    use crate::core::collision::{pairs, ObstacleSpec, ShapeSpec};
-    let pole = ObstacleSpec {
-        id: "pole".into(),
-        shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
-        position: [-0.2, 0.987, 0.4015],
-        rotation: None,
-    };
-    let fx = Fixture::new(&[pole]);
+    let fx = Fixture::pole();
     let arm = fx.arm();
-    let arm_pairs: Vec<Pair> = pairs(&fx.scene.skeleton, 1, true)
-        .into_iter()
-        .filter(|p| crate::core::plan::correct::involves(arm, p))
-        .collect();
+    let arm_pairs = fx.arm_pairs();
     let mut check = fx.check(&arm_pairs);
     let instants: Vec<f64> = check.times.iter().map(|x| x.0).filter(|&t| t > 0.2 && t < 0.7).step_by(3).collect();
     let mut watches: Vec<Watch> = Vec::new();
