@@ -231,15 +231,11 @@ impl Engine {
         Ok((p, extra))
     }
 
-    /// One batch element: a JSON value that should be a plan request.
+    /// One batch element: a JSON value that should be a plan request, read
+    /// as its text is (see [`Engine::plan_item`]), mistakes and all.
     pub fn plan_value(&self, v: serde_json::Value) -> BatchItem {
-        let started = Instant::now();
-        let read = request::from_value::<PlanRequest>(v.clone())
-            .map_err(|first| self.every_mistake(&serde_json::to_vec(&v).unwrap_or_default(), first));
-        match read.and_then(|r| self.plan_request(r, started)) {
-            Ok(p) => BatchItem::Plan(Box::new(p)),
-            Err(p) => BatchItem::Error(p),
-        }
+        // A value of finite numbers and strings always writes.
+        self.plan_item(&serde_json::to_vec(&v).expect("a JSON value writes"))
     }
 
     /// One batch element as its bytes (see [`request::parse_batch`]).
