@@ -242,7 +242,7 @@ impl Generator<'_, '_, '_> {
             }
             if !watches.is_empty() {
                 let mut diffs = Vec::with_capacity(watches.len());
-                self.path.watch_differences(&pose, watches, &steps, &mut diffs);
+                self.path.watch_differences(&pose, watches, &steps, -PENALTY_MARGIN, &mut diffs);
                 let from = here.r.len() - watches.len();
                 for ((row, &(x, dx)), w) in jac[from..].iter_mut().zip(&diffs).zip(watches) {
                     for (k, &h) in steps.iter().enumerate() {

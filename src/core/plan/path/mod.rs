@@ -122,8 +122,17 @@ pub trait PathJudge {
     fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>);
     /// [`PathJudge::watch`]'s shortfalls at `pose`, each with how much it
     /// changes when the via point's arm model DOF `k` moves by `steps[k]`
-    /// degrees (the differences of a Jacobian's forward differences).
-    fn watch_differences(&mut self, pose: &[f64], watches: &[Watch], steps: &[f64], out: &mut Vec<(f64, [f64; 4])>);
+    /// degrees (the differences of a Jacobian's forward differences). A
+    /// pair whose shortfall stays at or below `floor` metres whatever the
+    /// steps (where the caller's penalty is flat) gets differences of 0.
+    fn watch_differences(
+        &mut self,
+        pose: &[f64],
+        watches: &[Watch],
+        steps: &[f64],
+        floor: f64,
+        out: &mut Vec<(f64, [f64; 4])>,
+    );
     /// The places to watch for a failure at `w`: a pair at the checked
     /// instants about its instant too (a path pushed off at one instant
     /// comes closest at the next), a DOF as it is.
@@ -140,8 +149,15 @@ impl PathJudge for PathCheck<'_> {
     fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
         PathCheck::watch(self, pose, watches, out)
     }
-    fn watch_differences(&mut self, pose: &[f64], watches: &[Watch], steps: &[f64], out: &mut Vec<(f64, [f64; 4])>) {
-        PathCheck::watch_differences(self, pose, watches, steps, out)
+    fn watch_differences(
+        &mut self,
+        pose: &[f64],
+        watches: &[Watch],
+        steps: &[f64],
+        floor: f64,
+        out: &mut Vec<(f64, [f64; 4])>,
+    ) {
+        PathCheck::watch_differences(self, pose, watches, steps, floor, out)
     }
     fn around(&self, w: Watch) -> Vec<Watch> {
         match w {

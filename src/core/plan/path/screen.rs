@@ -39,6 +39,27 @@ impl Placed {
         Placed { x, caps: [none; 2], axes: [Vector3::zeros(); 4], origins: [Point3::origin(); 4], basis: 0.0 }
     }
 
+    /// A bound (metres) on how far the pair's distance moves when the via
+    /// point's model DOF `k` moves by `steps[k]` degrees, whichever `k`,
+    /// as [`Placed::turned`] moves it: each capsule end `p` moves by
+    /// `angle·|axis × (p − joint)| ≤ angle·|p − joint|`, a body limb's
+    /// moves add to the arm limb's, and a little is added for rounding.
+    /// Both limbs count as moved, which only makes the bound larger.
+    fn reach(&self, pair: Pair, steps: &[f64]) -> f64 {
+        let mut most: f64 = 0.0;
+        for (k, &h) in steps.iter().enumerate() {
+            let o = self.origins[k];
+            let far = |c: &Capsule| (c.a - o).norm().max((c.b - o).norm());
+            let other = match pair.other {
+                Other::Limb(_) => far(&self.caps[1]),
+                Other::Obstacle(_) => 0.0,
+            };
+            let moved = (self.basis * h.to_radians()).abs() * (far(&self.caps[0]) + other);
+            most = most.max(moved);
+        }
+        most * (1.0 + 1e-6) + 1e-12
+    }
+
     /// The pair's capsules with the arm's limbs among them turned by
     /// `angle` radians about model DOF `k`'s axis (owned by joint `j`),
     /// to first order.
@@ -175,11 +196,19 @@ impl PathCheck<'_> {
     /// the full placement would give, off by the angle's square (under
     /// 1e-10 m for the descents' steps), far below what a forward
     /// difference resolves. A watched DOF limit is re-interpolated exactly.
+    ///
+    /// A pair whose shortfall stays at or below `floor` whatever the steps
+    /// gets differences of 0 without a query: a step turns each point `p`
+    /// by at most `angle·|p − joint|`, and a distance moves no more than
+    /// its points do. Where the caller's penalty is flat below `floor`
+    /// (the descents' hinge), its Jacobian rows are the same, bit for bit;
+    /// most watched instants lie well clear of the pair's closest one.
     pub fn watch_differences(
         &mut self,
         pose: &[f64],
         watches: &[Watch],
         steps: &[f64],
+        floor: f64,
         out: &mut Vec<(f64, [f64; 4])>,
     ) {
         if watches.is_empty() {
@@ -195,6 +224,7 @@ impl PathCheck<'_> {
         for (&w, place) in watches.iter().zip(&watched.places) {
             let mut diff = [0.0; 4];
             match w {
+                Watch::Pair { pair, .. } if place.x + place.reach(pair, steps) < floor => {}
                 Watch::Pair { pair, t } => {
                     let threshold = self.threshold_at(t);
                     self.queries += steps.len() as u64;

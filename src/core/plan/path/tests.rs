@@ -246,13 +246,26 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
     watches.extend((0..arm.dofs.len()).map(|k| Watch::Limit { k }));
     let steps = [1e-3, -1e-3, 1e-3, 1e-3];
     let mut rng = crate::core::testing::Rng(5);
-    let (mut moved, mut worst) = (0, 0.0_f64);
+    let (mut moved, mut worst, mut skipped) = (0, 0.0_f64, 0);
     for _ in 0..20 {
         let pose = fx.random_pose(&mut rng);
         let mut base = Vec::new();
         check.watch(&pose, &watches, &mut base);
         let mut diffs = Vec::new();
-        check.watch_differences(&pose, &watches, &steps, &mut diffs);
+        check.watch_differences(&pose, &watches, &steps, f64::NEG_INFINITY, &mut diffs);
+        // Left out below a floor only where the step cannot lift the
+        // shortfall to it: the rows a hinge at the floor makes are the same.
+        let floor = -0.02;
+        let mut floored = Vec::new();
+        check.watch_differences(&pose, &watches, &steps, floor, &mut floored);
+        for (m, (&(x, dx), &(fx, fdx))) in diffs.iter().zip(&floored).enumerate() {
+            assert_eq!(x, fx, "watch {m}: the shortfall itself");
+            if fdx != dx {
+                assert_eq!(fdx, [0.0; 4], "watch {m}: left out, or the same");
+                assert!(dx.iter().all(|d| x + d < floor) && x < floor, "watch {m} left out at {x} + {dx:?}");
+                skipped += 1;
+            }
+        }
         let mut stepped: Vec<Vec<f64>> = Vec::new();
         for (k, &h) in steps.iter().enumerate() {
             let mut p = pose.clone();
@@ -272,4 +285,5 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
         }
     }
     assert!(moved > 500, "only {moved} differences were not negligible (worst error {worst:e})");
+    assert!(skipped > 50, "only {skipped} watched places were left out below the floor");
 }
