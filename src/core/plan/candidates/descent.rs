@@ -361,7 +361,7 @@ impl Generator<'_, '_, '_> {
         r.push(PENALTY_WEIGHT * (reach - (setup.proximity - PENALTY_MARGIN)).max(0.0));
         if !watches.is_empty() {
             let from = r.len();
-            self.path.watch(pose, watches, &mut r);
+            self.path.watch(pose, watches, -PENALTY_MARGIN, &mut r);
             for (x, w) in r[from..].iter_mut().zip(watches) {
                 *x = watch_residual(w, *x, weight);
             }

@@ -119,7 +119,9 @@ pub trait PathJudge {
     /// How far the path of `pose` falls short at each watched place,
     /// appended to `out`: metres inside the path's clearance for a pair,
     /// degrees past the limit for a DOF (negative where it holds).
-    fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>);
+    /// A pair surely short by less than `floor` metres may be given as a
+    /// bound above its shortfall that is itself below `floor`.
+    fn watch(&mut self, pose: &[f64], watches: &[Watch], floor: f64, out: &mut Vec<f64>);
     /// [`PathJudge::watch`]'s shortfalls at `pose`, each with how much it
     /// changes when the via point's arm model DOF `k` moves by `steps[k]`
     /// degrees (the differences of a Jacobian's forward differences). A
@@ -146,8 +148,8 @@ impl PathJudge for PathCheck<'_> {
     fn check(&mut self, pose: &[f64]) -> PathVerdict {
         PathCheck::check(self, pose)
     }
-    fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
-        PathCheck::watch(self, pose, watches, out)
+    fn watch(&mut self, pose: &[f64], watches: &[Watch], floor: f64, out: &mut Vec<f64>) {
+        PathCheck::watch(self, pose, watches, floor, out)
     }
     fn watch_differences(
         &mut self,

@@ -21,8 +21,13 @@ pub(super) struct Watched {
 /// One watched place as [`PathCheck::watch`] placed it.
 #[derive(Debug, Clone, Copy)]
 struct Placed {
-    /// The shortfall there.
+    /// The shortfall there: exact where `exact`, else a bound above it.
     x: f64,
+    /// Whether the place was placed at the latest watched pose; if not,
+    /// what follows is of the via point `at`, where the shortfall was `x_at`.
+    exact: bool,
+    at: [f64; 4],
+    x_at: f64,
     /// A pair's limb and its other side's (the limb again for an obstacle).
     caps: [Capsule; 2],
     /// Per arm model DOF: its world axis and its joint's origin.
@@ -36,7 +41,16 @@ impl Placed {
     /// A watched DOF limit's: its shortfall alone.
     fn limit(x: f64) -> Self {
         let none = Capsule { a: Point3::origin(), b: Point3::origin(), r: 0.0 };
-        Placed { x, caps: [none; 2], axes: [Vector3::zeros(); 4], origins: [Point3::origin(); 4], basis: 0.0 }
+        Placed {
+            x,
+            exact: true,
+            at: [0.0; 4],
+            x_at: x,
+            caps: [none; 2],
+            axes: [Vector3::zeros(); 4],
+            origins: [Point3::origin(); 4],
+            basis: 0.0,
+        }
     }
 
     /// A bound (metres) on how far the pair's distance moves when the via
@@ -125,50 +139,100 @@ impl PathCheck<'_> {
     /// check asks there, a DOF's overshoot beyond what the motion before
     /// the correction already had. What each place's limbs were placed at is
     /// kept for [`PathCheck::watch_differences`] at the same pose.
-    pub fn watch(&mut self, pose: &[f64], watches: &[Watch], out: &mut Vec<f64>) {
+    ///
+    /// A pair whose shortfall was exact at an earlier watch of the same
+    /// places and cannot have risen to `floor` since (a via point moved by
+    /// `Δ` moves the DOF by `basis(t)·Δ` at the place's instant, and each
+    /// limb point by at most that angle times its lever, summed over the
+    /// DOFs) is not placed again: its shortfall is given as that bound,
+    /// itself below `floor`. Where the caller's penalty is flat below
+    /// `floor` (the descents' hinge), what it makes of either is the same.
+    pub fn watch(&mut self, pose: &[f64], watches: &[Watch], floor: f64, out: &mut Vec<f64>) {
         if watches.is_empty() {
             return;
         }
-        let trial = self.trial(pose);
+        let mut trial: Option<Spline> = None;
         let mut watched = std::mem::take(&mut self.watched);
-        watched.via.clone_from(&self.key_values[self.slot]);
+        let via = place_via(self.arm, pose);
+        let before = std::mem::take(&mut watched.places);
+        let kept = if watched.watches.len() <= watches.len() && watched.watches[..] == watches[..watched.watches.len()]
+        {
+            before.len()
+        } else {
+            0
+        };
         watched.watches.clear();
         watched.watches.extend_from_slice(watches);
-        watched.places.clear();
-        for &w in watches {
-            let place = match w {
-                Watch::Pair { pair, t } => {
-                    self.place_pair_moving(&trial, t, pair);
-                    self.queries += 1;
-                    let x = self.threshold_at(t) - pair_separation(&pair, &self.work_caps, self.obstacles);
-                    let mut basis = [0.0];
-                    self.basis.eval_into(t, &mut basis);
-                    let frames = &self.work_frames;
-                    let other = match pair.other {
-                        Other::Limb(b) => self.work_caps[b],
-                        Other::Obstacle(_) => self.work_caps[pair.limb],
-                    };
-                    Placed {
-                        x,
-                        caps: [self.work_caps[pair.limb], other],
-                        axes: std::array::from_fn(|k| {
-                            self.arm.dofs.get(k).map_or_else(Vector3::zeros, |&d| frames.dof_axis[d])
-                        }),
-                        origins: std::array::from_fn(|k| {
-                            self.model_joints.get(k).map_or_else(Point3::origin, |&j| frames.origin(j))
-                        }),
-                        basis: basis[0],
-                    }
+        for (n, &w) in watches.iter().enumerate() {
+            if let (Watch::Pair { pair, .. }, Some(old)) = (w, before[..kept].get(n)) {
+                let bound = old.x_at + self.moved_since(pair, old, &via);
+                if bound < floor {
+                    out.push(bound);
+                    watched.places.push(Placed { x: bound, exact: false, ..*old });
+                    continue;
                 }
-                Watch::Limit { k } => {
-                    let (min, max, before) = self.limits[k];
-                    Placed::limit(overshoot(&trial, k, min, max).0 - before)
-                }
-            };
+            }
+            let trial = trial.get_or_insert_with(|| self.trial(pose));
+            let place = self.place_watch(trial, w, via);
             out.push(place.x);
             watched.places.push(place);
         }
+        watched.via.clear();
+        watched.via.extend_from_slice(&via[..self.arm.dofs.len()]);
         self.watched = watched;
+    }
+
+    /// A bound (metres) on how far the distance of `pair` at `old`'s
+    /// instant has moved since `old` was placed, now that the via point is
+    /// at `via` (see [`PathCheck::watch`]); a little is added for rounding.
+    fn moved_since(&self, pair: Pair, old: &Placed, via: &[f64; 4]) -> f64 {
+        let mut moved = 0.0;
+        for (k, &d) in self.arm.dofs.iter().enumerate() {
+            let lever = self.levers[pair.limb][d]
+                + match pair.other {
+                    Other::Limb(b) => self.levers[b][d],
+                    Other::Obstacle(_) => 0.0,
+                };
+            moved += (old.basis * (via[k] - old.at[k]).to_radians()).abs() * lever;
+        }
+        moved * (1.0 + 1e-6) + 1e-12
+    }
+
+    /// Places watched place `w` on `trial` (the via point at `via`).
+    fn place_watch(&mut self, trial: &Spline, w: Watch, via: [f64; 4]) -> Placed {
+        let place = match w {
+            Watch::Pair { pair, t } => {
+                self.place_pair_moving(trial, t, pair);
+                self.queries += 1;
+                let x = self.threshold_at(t) - pair_separation(&pair, &self.work_caps, self.obstacles);
+                let mut basis = [0.0];
+                self.basis.eval_into(t, &mut basis);
+                let frames = &self.work_frames;
+                let other = match pair.other {
+                    Other::Limb(b) => self.work_caps[b],
+                    Other::Obstacle(_) => self.work_caps[pair.limb],
+                };
+                Placed {
+                    x,
+                    exact: true,
+                    at: via,
+                    x_at: x,
+                    caps: [self.work_caps[pair.limb], other],
+                    axes: std::array::from_fn(|k| {
+                        self.arm.dofs.get(k).map_or_else(Vector3::zeros, |&d| frames.dof_axis[d])
+                    }),
+                    origins: std::array::from_fn(|k| {
+                        self.model_joints.get(k).map_or_else(Point3::origin, |&j| frames.origin(j))
+                    }),
+                    basis: basis[0],
+                }
+            }
+            Watch::Limit { k } => {
+                let (min, max, before) = self.limits[k];
+                Placed::limit(overshoot(trial, k, min, max).0 - before)
+            }
+        };
+        place
     }
 
     /// The clearance the check asks of a pair at instant `t`: the full
@@ -218,12 +282,22 @@ impl PathCheck<'_> {
             self.watched.watches == watches && self.arm.dofs.iter().zip(&self.watched.via).all(|(&d, &v)| pose[d] == v);
         if !same {
             let mut scratch = Vec::with_capacity(watches.len());
-            self.watch(pose, watches, &mut scratch);
+            self.watch(pose, watches, floor, &mut scratch);
         }
-        let watched = std::mem::take(&mut self.watched);
-        for (&w, place) in watches.iter().zip(&watched.places) {
+        let mut watched = std::mem::take(&mut self.watched);
+        let mut trial: Option<Spline> = None;
+        for (&w, place) in watches.iter().zip(watched.places.iter_mut()) {
             let mut diff = [0.0; 4];
+            if let Watch::Pair { pair, .. } = w {
+                // Placed at an earlier pose: left out if the steps cannot
+                // lift its bound to the floor either, else placed now.
+                if !place.exact && place.x + self.step_reach(pair, place.basis, steps) >= floor {
+                    let trial = trial.get_or_insert_with(|| self.trial(pose));
+                    *place = self.place_watch(trial, w, place_via(self.arm, pose));
+                }
+            }
             match w {
+                Watch::Pair { .. } if !place.exact => {}
                 Watch::Pair { pair, .. } if place.x + place.reach(pair, steps) < floor => {}
                 Watch::Pair { pair, t } => {
                     let threshold = self.threshold_at(t);
@@ -255,6 +329,20 @@ impl PathCheck<'_> {
             out.push((place.x, diff));
         }
         self.watched = watched;
+    }
+
+    /// [`Placed::reach`] from the levers alone, wherever the limbs are.
+    fn step_reach(&self, pair: Pair, basis: f64, steps: &[f64]) -> f64 {
+        let mut most: f64 = 0.0;
+        for (&d, &h) in self.arm.dofs.iter().zip(steps) {
+            let lever = self.levers[pair.limb][d]
+                + match pair.other {
+                    Other::Limb(b) => self.levers[b][d],
+                    Other::Obstacle(_) => 0.0,
+                };
+            most = most.max((basis * h.to_radians()).abs() * lever);
+        }
+        most * (1.0 + 1e-6) + 1e-12
     }
 
     /// Sets the scratch capsules of `pair`'s limbs to the trial at instant
@@ -309,4 +397,9 @@ impl PathCheck<'_> {
         self.key_values[self.slot][k] -= h;
         moved
     }
+}
+
+/// The via point's arm model DOF values in `pose`, padded to four.
+fn place_via(arm: &Arm, pose: &[f64]) -> [f64; 4] {
+    std::array::from_fn(|k| arm.dofs.get(k).map_or(0.0, |&d| pose[d]))
 }

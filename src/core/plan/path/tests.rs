@@ -250,7 +250,7 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
     for _ in 0..20 {
         let pose = fx.random_pose(&mut rng);
         let mut base = Vec::new();
-        check.watch(&pose, &watches, &mut base);
+        check.watch(&pose, &watches, f64::NEG_INFINITY, &mut base);
         let mut diffs = Vec::new();
         check.watch_differences(&pose, &watches, &steps, f64::NEG_INFINITY, &mut diffs);
         // Left out below a floor only where the step cannot lift the
@@ -271,7 +271,7 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
             let mut p = pose.clone();
             p[arm.dofs[k]] += h;
             let mut out = Vec::new();
-            check.watch(&p, &watches, &mut out);
+            check.watch(&p, &watches, f64::NEG_INFINITY, &mut out);
             stepped.push(out);
         }
         for (m, &(x, dx)) in diffs.iter().enumerate() {
@@ -285,5 +285,38 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
         }
     }
     assert!(moved > 500, "only {moved} differences were not negligible (worst error {worst:e})");
+    // After a watch at one pose, a watch a step away with a floor leaves
+    // out only places whose bound stays below it, each bound above the
+    // exact shortfall; the differences there are then those of the exact
+    // placements wherever the floor does not make them flat.
+    let (floor, mut bounded) = (-0.01, 0);
+    for _ in 0..20 {
+        let pose = fx.random_pose(&mut rng);
+        let mut near = pose.clone();
+        for &d in &arm.dofs {
+            near[d] += 4.0 * (rng.next() - 0.5);
+        }
+        let mut exact = Vec::new();
+        check.watch(&near, &watches, f64::NEG_INFINITY, &mut exact);
+        let mut exact_diffs = Vec::new();
+        check.watch_differences(&near, &watches, &steps, f64::NEG_INFINITY, &mut exact_diffs);
+        check.watch(&pose, &watches, f64::NEG_INFINITY, &mut Vec::new());
+        let mut out = Vec::new();
+        check.watch(&near, &watches, floor, &mut out);
+        let mut diffs = Vec::new();
+        check.watch_differences(&near, &watches, &steps, floor, &mut diffs);
+        for m in 0..watches.len() {
+            if out[m] != exact[m] {
+                assert!(exact[m] <= out[m] && out[m] < floor, "watch {m}: {} bounds {}?", out[m], exact[m]);
+                bounded += 1;
+            }
+            let (x, dx) = exact_diffs[m];
+            if diffs[m].1 != dx {
+                assert_eq!(diffs[m].1, [0.0; 4], "watch {m}: left out, or the same");
+                assert!(dx.iter().all(|d| x + d < floor) && x < floor, "watch {m} left out at {x} + {dx:?}");
+            }
+        }
+    }
+    assert!(bounded > 50, "only {bounded} watched places were bounded rather than placed");
     assert!(skipped > 50, "only {skipped} watched places were left out below the floor");
 }
