@@ -243,6 +243,8 @@ pub struct PathCheck<'a> {
     cleared: Vec<(Vec<f64>, Vec<Vec<bool>>)>,
     /// What the last watch placed, for the differences at the same pose.
     watched: screen::Watched,
+    /// The limbs outside the arm that the checked pairs read.
+    body_limbs: Vec<usize>,
     /// Scratch.
     work_frames: Frames,
     work_caps: Vec<Capsule>,
@@ -271,6 +273,10 @@ impl<'a> PathCheck<'a> {
     ) -> Self {
         let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
+        let mut body_limbs: Vec<usize> =
+            pairs.iter().flat_map(|&p| place::pair_limbs(p)).filter(|l| !arm.limbs.contains(l)).collect();
+        body_limbs.sort_unstable();
+        body_limbs.dedup();
         let knots = spline.times();
         let mut key_times: Vec<f64> = knots.to_vec();
         let slot = match key_times.iter().position(|t| (t - t_col).abs() <= same) {
@@ -343,6 +349,7 @@ impl<'a> PathCheck<'a> {
             queries: 0,
             cleared: Vec::new(),
             watched: screen::Watched::default(),
+            body_limbs,
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],

@@ -20,15 +20,24 @@ impl PathCheck<'_> {
         }
     }
 
-    /// Sets the scratch capsules to the trial at checked instant `i`.
+    /// Sets the scratch capsules to the trial at checked instant `i`: the
+    /// arm's from its joints recomputed below the frame it hangs from, the
+    /// other limbs the checked pairs read as they were (no other frame or
+    /// capsule is read after it).
     pub(super) fn place(&mut self, trial: &Spline, i: usize, t: f64) {
         let sk = self.sk;
         let arm = self.arm;
         self.work_pose.copy_from_slice(&self.poses[i]);
         self.trial_arm_into_pose(trial, t);
-        self.work_frames.clone_from(&self.frames[i]);
+        let before = &self.frames[i];
+        self.work_frames.base = before.base;
+        if let Some(&j) = self.above_shoulder.last() {
+            self.work_frames.joint[j] = before.joint[j];
+        }
         forward_subtree(sk, &self.work_pose, &mut self.work_frames, &arm.joints);
-        self.work_caps.clone_from(&self.caps[i]);
+        for &l in &self.body_limbs {
+            self.work_caps[l] = self.caps[i][l];
+        }
         for &l in &arm.limbs {
             let limb = &sk.limbs[l];
             self.work_caps[l] = Capsule::of(limb, &self.work_frames.joint[limb.joint]);
