@@ -68,10 +68,15 @@ info:
     grace's remainder as their deadline, and a request that cannot start
     or finish in time is a 503 `shutting-down`.
 
-    **Compression.** JSON answers of 1 KiB or more are gzip-encoded
-    (`Content-Encoding: gzip`) when `Accept-Encoding` accepts gzip; not the
-    streamed batch answer, glTF or BVH files. Limits count the answer
-    before compression.
+    **Compression.** JSON answers of 1 KiB or more, the streamed batch
+    answer (still item by item) and BVH files are encoded in gzip, br or
+    zstd (`Content-Encoding`) as `Accept-Encoding` accepts them (of equal
+    q-values zstd first, then br, then gzip); glTF files are not. Limits
+    count the answer before compression. Request bodies of `POST /v1/*` may
+    be sent with `Content-Encoding: gzip`, `br` or `zstd` (one coding): the
+    body-size limit counts the inflated bytes, so a body that inflates
+    past it is a 413, read no further than the limit; any other coding is
+    a 415 whose `Accept-Encoding` header names the three.
 
     **Connections.** A kept-alive connection waiting for its next request
     stays open for `--keep-alive-timeout-ms` (120 s by default) without a
@@ -148,6 +153,7 @@ paths:
             exclusiveMinimum: 0
             maximum: 1000
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -297,6 +303,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -389,6 +396,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -466,6 +474,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -844,27 +853,57 @@ components:
             status: 408
             detail: the request body did not arrive in time; send it in one go
     TooLarge:
-      description: The body is over `--max-body-bytes` (8 MiB by default).
+      description: >-
+        The body is over `--max-body-bytes` (8 MiB by default); a body sent
+        with a `Content-Encoding` counts its inflated bytes, and reading
+        stops at the limit.
       content:
         application/problem+json:
           schema:
             $ref: '#/components/schemas/Problem'
-          example:
-            type: https://viapoint.dev/problems/body-too-large
-            title: Body too large
-            status: 413
-            detail: the request body is over the limit of 8388608 bytes; split the work (e.g. fewer scenes per batch)
+          examples:
+            plain:
+              value:
+                type: https://viapoint.dev/problems/body-too-large
+                title: Body too large
+                status: 413
+                detail: the request body is over the limit of 8388608 bytes; split the work (e.g. fewer scenes per batch)
+            inflated:
+              value:
+                type: https://viapoint.dev/problems/body-too-large
+                title: Body too large
+                status: 413
+                detail: the request body, inflated from gzip, is over the limit of 8388608 bytes (the limit counts the inflated bytes; reading stopped there); split the work (e.g. fewer scenes per batch)
     UnsupportedMediaType:
-      description: The body is not declared as JSON (`Content-Type` must be `application/json` or `application/*+json`).
+      description: >-
+        The body is not declared as JSON (`Content-Type` must be
+        `application/json` or `application/*+json`; type `unsupported-media-type`),
+        or its `Content-Encoding` is not one coding of gzip, br and zstd
+        (type `unsupported-encoding`; the `Accept-Encoding` header then
+        names the three).
+      headers:
+        Accept-Encoding:
+          description: With `unsupported-encoding`, the codings of request bodies the service inflates.
+          schema:
+            type: string
+            example: gzip, br, zstd
       content:
         application/problem+json:
           schema:
             $ref: '#/components/schemas/Problem'
-          example:
-            type: https://viapoint.dev/problems/unsupported-media-type
-            title: Unsupported media type
-            status: 415
-            detail: 'the body must be JSON, sent with `Content-Type: application/json`; got `text/plain`'
+          examples:
+            media-type:
+              value:
+                type: https://viapoint.dev/problems/unsupported-media-type
+                title: Unsupported media type
+                status: 415
+                detail: 'the body must be JSON, sent with `Content-Type: application/json`; got `text/plain`'
+            encoding:
+              value:
+                type: https://viapoint.dev/problems/unsupported-encoding
+                title: Unsupported content encoding
+                status: 415
+                detail: the body's Content-Encoding `deflate` is not one the service inflates; send it as gzip, br, zstd, one coding only, or uncompressed without a Content-Encoding
     Invalid:
       description: |
         Valid JSON that breaks the contract: NaN or infinite numbers,

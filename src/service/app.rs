@@ -4,10 +4,11 @@
 //! [`ROUTES`] is the single list of what the service serves; [`app`] builds
 //! the router from it and the OpenAPI test checks it against
 //! `openapi.yaml`, so the two cannot drift apart. Layers, from the outside
-//! in: request id, span, log line and metrics ([`observe`]); gzip of JSON
+//! in: request id, span, log line and metrics ([`observe`]); compression of
 //! answers ([`compress`](crate::service::compress)); CORS (when origins are
-//! configured; it answers preflights itself); panic catching;
-//! the body-size cap; and, on authenticated routes only, the token check.
+//! configured; it answers preflights itself); panic catching; inflation of
+//! compressed request bodies; the body-size cap; and, on authenticated
+//! routes only, the token check.
 
 use crate::api::Engine;
 use crate::service::auth::{require_token, ApiToken};
@@ -165,6 +166,8 @@ pub fn app(state: AppState, cors_origins: &[String]) -> Router {
         .method_not_allowed_fallback(method_not_allowed)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(state.body_limit))
+        .layer(crate::service::compress::inflate())
+        .layer(axum::middleware::from_fn_with_state(state.clone(), crate::service::compress::mark))
         .layer(CatchPanicLayer::custom(panic_response));
     if let Some(cors) = cors(cors_origins) {
         router = router.layer(cors);
@@ -216,6 +219,7 @@ pub fn cors(origins: &[String]) -> Option<CorsLayer> {
             .allow_methods([Method::GET, Method::POST])
             .allow_headers([
                 header::CONTENT_TYPE,
+                header::CONTENT_ENCODING,
                 header::AUTHORIZATION,
                 X_REQUEST_ID.clone(),
                 HeaderName::from_static("x-grpc-web"),

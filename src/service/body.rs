@@ -1,13 +1,20 @@
 //! The request body of the JSON endpoints, read as raw bytes.
 //!
 //! axum's `Json` extractor answers its own plain-text errors; this one
-//! answers problems instead (415 when the body is not declared JSON, 413
-//! over the size limit, 408 when it trickles in slower than the body
-//! timeout) and leaves the parsing to the Engine, which knows the JSON path
-//! of every bad field.
+//! answers problems instead (415 when the body is not declared JSON or is
+//! sent in a content coding the service does not inflate, 413 over the
+//! size limit, 408 when it trickles in slower than the body timeout) and
+//! leaves the parsing to the Engine, which knows the JSON path of every bad
+//! field.
+//!
+//! A compressed body (gzip, br, zstd: [`crate::service::compress`]) reaches
+//! the extractor already being inflated, chunk by chunk: the limit counts
+//! the inflated bytes and reading stops as soon as they pass it, so memory
+//! never holds more than the limit of a body, whatever it inflates to.
 
 use crate::service::app::AppState;
 use crate::service::budget::Hold;
+use crate::service::compress::Inflated;
 use crate::service::errors::ApiError;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
@@ -23,17 +30,21 @@ impl FromRequest<AppState> for JsonBody {
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
         check_content_type(req.headers())?;
+        check_encoding(req.headers())?;
+        let inflated = req.extensions().get::<Inflated>().map(|i| i.0);
         let limit = state.body_limit;
+        // (An inflated body's length is unknown: the decompression layer
+        // took its compressed `Content-Length` away.)
         if let Some(len) = content_length(req.headers()) {
             // Refuse before reading a byte of what cannot be accepted.
             if len > limit as u64 {
-                return Err(ApiError::TooLarge { limit });
+                return Err(ApiError::TooLarge { limit, inflated });
             }
         }
         // Reserved before reading: twice the declared length (or the limit,
-        // for a chunked body), as the chunks and the whole they are gathered
-        // into both live while the last chunk arrives; once read, only the
-        // body's own length stays reserved.
+        // for a chunked or an inflated body), as the chunks and the whole
+        // they are gathered into both live while the last chunk arrives;
+        // once read, only the body's own length stays reserved.
         let declared = content_length(req.headers()).map_or(limit, |n| n as usize);
         let mut hold = state.budget.try_reserve(2 * declared).map_err(|e| ApiError::OverBudget { total: e.total })?;
         // `DefaultBodyLimit` (set by the router to the same limit) caps the
@@ -50,9 +61,12 @@ impl FromRequest<AppState> for JsonBody {
                 Ok(JsonBody(bytes, hold))
             }
             Ok(Err(rejection)) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
-                Err(ApiError::TooLarge { limit })
+                Err(ApiError::TooLarge { limit, inflated })
             }
-            Ok(Err(rejection)) => Err(ApiError::UnreadableBody(rejection.body_text())),
+            Ok(Err(rejection)) => Err(ApiError::UnreadableBody(match inflated {
+                Some(coding) => format!("it does not inflate as {coding}: {}", rejection.body_text()),
+                None => rejection.body_text(),
+            })),
         }
     }
 }
@@ -70,6 +84,16 @@ fn check_content_type(headers: &HeaderMap) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(ApiError::UnsupportedMediaType(Some(text)))
+    }
+}
+
+/// A `Content-Encoding` still on the request is one the decompression
+/// layer did not take off: not a coding the service inflates (or several
+/// stacked, which it does not undo).
+fn check_encoding(headers: &HeaderMap) -> Result<(), ApiError> {
+    match headers.get(header::CONTENT_ENCODING) {
+        None => Ok(()),
+        Some(v) => Err(ApiError::UnsupportedEncoding(String::from_utf8_lossy(v.as_bytes()).into_owned())),
     }
 }
 

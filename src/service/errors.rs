@@ -47,13 +47,19 @@ pub enum ApiError {
     MethodNotAllowed(Method),
     /// 408: the body did not arrive within the body timeout.
     BodyTimeout,
-    /// 413: the body is over the configured limit.
+    /// 413: the body (inflated, when it came compressed) is over the
+    /// configured limit.
     TooLarge {
         /// The limit, bytes.
         limit: usize,
+        /// The content coding the body was inflated from, if any.
+        inflated: Option<&'static str>,
     },
     /// 415: the body is not declared as JSON.
     UnsupportedMediaType(Option<String>),
+    /// 415: the body comes in a content coding the service does not inflate
+    /// (`Accept-Encoding` names those it does).
+    UnsupportedEncoding(String),
     /// 503: the worker pool and its queue are full; retry after a second.
     Overloaded,
     /// 503: the memory budget of bodies and answers in flight is spent.
@@ -122,12 +128,31 @@ impl ApiError {
                 "Request timeout",
                 "the request body did not arrive in time; send it in one go",
             ),
-            ApiError::TooLarge { limit } => Problem::new(
+            ApiError::TooLarge { limit, inflated: None } => Problem::new(
                 413,
                 "body-too-large",
                 "Body too large",
                 format!(
                     "the request body is over the limit of {limit} bytes; split the work (e.g. fewer scenes per batch)"
+                ),
+            ),
+            ApiError::TooLarge { limit, inflated: Some(coding) } => Problem::new(
+                413,
+                "body-too-large",
+                "Body too large",
+                format!(
+                    "the request body, inflated from {coding}, is over the limit of {limit} bytes (the limit counts \
+                     the inflated bytes; reading stopped there); split the work (e.g. fewer scenes per batch)"
+                ),
+            ),
+            ApiError::UnsupportedEncoding(coding) => Problem::new(
+                415,
+                "unsupported-encoding",
+                "Unsupported content encoding",
+                format!(
+                    "the body's Content-Encoding `{coding}` is not one the service inflates; send it as {}, one \
+                     coding only, or uncompressed without a Content-Encoding",
+                    crate::service::compress::REQUEST_ENCODINGS.join(", ")
                 ),
             ),
             ApiError::UnsupportedMediaType(got) => Problem::new(
@@ -209,6 +234,14 @@ impl IntoResponse for ApiError {
             }
             ApiError::Internal(detail) => {
                 res.extensions_mut().insert(InternalDetail(detail));
+            }
+            ApiError::UnsupportedEncoding(_) => {
+                // RFC 9110 §12.5.3: a 415 for a content coding names those accepted.
+                let accepted = crate::service::compress::REQUEST_ENCODINGS.join(", ");
+                // Three ASCII tokens and commas: a valid header value.
+                if let Ok(v) = HeaderValue::from_str(&accepted) {
+                    res.headers_mut().insert(header::ACCEPT_ENCODING, v);
+                }
             }
             _ => {}
         }

@@ -11,7 +11,7 @@
 //! - [`body`] — the JSON body extractor (415, 413, 408), its bytes reserved first.
 //! - [`budget`] — the process-wide memory budget of bodies and answers in flight.
 //! - [`streamed`] — a response body sent piece by piece (the batch answer), each piece charged until sent.
-//! - [`compress`] — gzip-encoded JSON answers by `Accept-Encoding` (not streamed ones, not gRPC).
+//! - [`compress`] — answers gzip-, br- or zstd-encoded by `Accept-Encoding` (not gRPC); compressed request bodies inflated.
 //! - [`negotiate`] — the answer format of `POST /v1/plan` by `Accept` (JSON, glTF, BVH; 406).
 //! - [`pool`] — admission queue and worker pool (503, panics).
 //! - [`errors`] — every error answer, as RFC 9457 problems.
