@@ -1362,6 +1362,13 @@ components:
         point:
           description: The task point whose mobility is asked.
           enum: [hand, elbow]
+        convention:
+          description: >-
+            The axes and unit of the answer's world-space numbers (the
+            Jacobian, the mobility matrix, the eigenvectors and axes, the
+            positions; and the inertia's length unit); `gltf` when absent.
+            Joint angles are not converted.
+          enum: [gltf, unity, unreal]
 
     ImportBvhRequest:
       description: A BVH clip, the bone map onto `adult-50th` and the times to take keyframes at. Unknown fields are rejected.
@@ -1738,7 +1745,11 @@ components:
                 properties:
                   error: { $ref: '#/components/schemas/Problem' }
     MobilityResponse:
-      description: The mobility model at one posture (SI units, joint angles in radians).
+      description: >-
+        The mobility model at one posture (SI units, joint angles in
+        radians), its world-space numbers in the request's convention:
+        world axes as the convention's, lengths in its unit (L: metres, or
+        centimetres under `unreal`). W = J I⁺ Jᵀ holds in every convention.
       type: object
       additionalProperties: false
       required: [dofs, inertia, jacobian, mobility, eigenvalues, eigenvectors, ellipsoid, preferred_axis, positions]
@@ -1748,13 +1759,13 @@ components:
           type: array
           items: { type: string }
         inertia:
-          description: I(q), n×n, kg·m² per rad².
+          description: I(q), n×n, kg·m² per rad² (kg·cm² under `unreal`).
           $ref: '#/components/schemas/Matrix'
         jacobian:
-          description: J, 3×n, metres per radian.
+          description: J, 3×n, metres per radian (centimetres under `unreal`), world axes.
           $ref: '#/components/schemas/Matrix'
         mobility:
-          description: W = J I⁺ Jᵀ, 3×3, 1/kg.
+          description: W = J I⁺ Jᵀ, 3×3, 1/kg, world axes.
           $ref: '#/components/schemas/Matrix'
         eigenvalues:
           description: Of W, ascending, 1/kg.
@@ -1782,9 +1793,9 @@ components:
           additionalProperties: false
           required: [shoulder, elbow, point]
           properties:
-            shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres.' }
-            elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres.' }
-            point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres.' }
+            shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres (centimetres under `unreal`).' }
+            elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres (centimetres under `unreal`).' }
+            point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres (centimetres under `unreal`).' }
     ImportedClip:
       type: object
       additionalProperties: false

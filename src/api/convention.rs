@@ -131,6 +131,17 @@ impl Convention {
         out
     }
 
+    /// A glTF direction (a unit vector, or any vector without a length
+    /// unit), in client axes: turned, not scaled.
+    pub fn direction_out(self, v: [f64; 3]) -> [f64; 3] {
+        let a = self.axes();
+        let mut out = [0.0; 3];
+        for i in 0..3 {
+            out[a.perm[i]] = a.sign[i] * v[i];
+        }
+        out
+    }
+
     /// Half extents along the client's local axes, along glTF's (metres).
     fn extents_in(self, h: [f64; 3]) -> [f64; 3] {
         let a = self.axes();

@@ -55,20 +55,23 @@ const TASK_POINTS: [&str; 2] = ["hand", "elbow"];
 // Answers
 // ---------------------------------------------------------------------------
 
-/// Answer of `POST /v1/mobility` (docs/contract.md §5).
+/// Answer of `POST /v1/mobility` (docs/contract.md §5), its world-space
+/// numbers in the request's convention: axes as the convention's, lengths
+/// in its unit (`L`: metres, or centimetres for `unreal`).
 #[derive(Debug, Clone, Serialize)]
 pub struct MobilityResponse {
     /// `joint.dof` names in matrix order.
     pub dofs: Vec<String>,
-    /// n×n, kg·m² per rad², rows.
+    /// n×n, kg·L² per rad², rows.
     pub inertia: Vec<Vec<f64>>,
-    /// 3×n, metres per radian, rows.
+    /// 3×n, L per radian, rows (world axes).
     pub jacobian: Vec<Vec<f64>>,
-    /// 3×3, 1/kg, rows.
+    /// 3×3, 1/kg, rows (world axes): `jacobian · inertia⁻¹ · jacobianᵀ`.
     pub mobility: Vec<Vec<f64>>,
-    /// Ascending.
+    /// Ascending, 1/kg.
     pub eigenvalues: [f64; 3],
-    /// Unit vectors, `eigenvectors[i]` for `eigenvalues[i]`.
+    /// Unit vectors, `eigenvectors[i]` for `eigenvalues[i]`, each signed
+    /// so that its largest-magnitude component is positive.
     pub eigenvectors: [[f64; 3]; 3],
     /// `axis`, `plane` or `sphere`.
     pub ellipsoid: crate::core::mobility::Ellipsoid,
@@ -77,7 +80,7 @@ pub struct MobilityResponse {
     /// v₃, only for a plane.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plane_normal: Option<[f64; 3]>,
-    /// World positions, metres.
+    /// World positions, L.
     pub positions: Positions,
 }
 
@@ -330,12 +333,24 @@ impl Engine {
         let arm = &sk.arms[a];
         let frames = forward(&sk, &pose);
         let m = mobility(&sk, arm, &frames, point);
-        let rows = |m: &dyn Fn(usize, usize) -> f64, r: usize, c: usize| {
-            (0..r).map(|i| (0..c).map(|k| m(i, k)).collect()).collect()
-        };
+        // In the request's convention: a world vector turns by the axes
+        // (`A`) and a length scales by the unit (`u`): J' = u·A·J,
+        // I' = u²·I (its DOFs' lever arms are lengths), W' = A·W·Aᵀ (1/kg,
+        // so that W' = J'·I'⁻¹·J'ᵀ still holds), eigenvectors A·v signed
+        // again by the contract's rule, positions u·A·p.
+        let c = req.convention.unwrap_or_default();
+        let u = c.units_per_metre();
         let n = arm.dofs.len();
-        let arr = |v: &nalgebra::Vector3<f64>| [v.x, v.y, v.z];
-        let pt = |p: nalgebra::Point3<f64>| [p.x, p.y, p.z];
+        let column = |mat: &dyn Fn(usize, usize) -> f64, k: usize| [0, 1, 2].map(|i| mat(i, k));
+        let jacobian: Vec<[f64; 3]> = (0..n).map(|k| c.point_out(column(&|i, k| m.jacobian[(i, k)], k))).collect();
+        let aw: Vec<[f64; 3]> = (0..3).map(|k| c.direction_out(column(&|i, k| m.w[(i, k)], k))).collect();
+        // Rows of A·W turned by A: the columns of (A·W)·Aᵀ's transpose.
+        let w: Vec<[f64; 3]> = (0..3).map(|i| c.direction_out([0, 1, 2].map(|k| aw[k][i]))).collect();
+        let rows = |m: &dyn Fn(usize, usize) -> f64, r: usize, cols: usize| {
+            (0..r).map(|i| (0..cols).map(|k| m(i, k)).collect()).collect()
+        };
+        let vector = |v: &nalgebra::Vector3<f64>| signed(c.direction_out([v.x, v.y, v.z]));
+        let pt = |p: nalgebra::Point3<f64>| c.point_out([p.x, p.y, p.z]);
         Ok(MobilityResponse {
             dofs: arm
                 .dofs
@@ -345,14 +360,14 @@ impl Engine {
                     format!("{}.{}", sk.joints[j].name, sk.joints[j].dofs[k].name)
                 })
                 .collect(),
-            inertia: rows(&|i, k| m.inertia[(i, k)], n, n),
-            jacobian: rows(&|i, k| m.jacobian[(i, k)], 3, n),
-            mobility: rows(&|i, k| m.w[(i, k)], 3, 3),
+            inertia: rows(&|i, k| m.inertia[(i, k)] * u * u, n, n),
+            jacobian: rows(&|i, k| jacobian[k][i], 3, n),
+            mobility: rows(&|i, k| w[k][i], 3, 3),
             eigenvalues: m.eigenvalues,
-            eigenvectors: m.eigenvectors.map(|v| arr(&v)),
+            eigenvectors: m.eigenvectors.map(|v| vector(&v)),
             ellipsoid: m.ellipsoid,
-            preferred_axis: arr(&m.eigenvectors[0]),
-            plane_normal: (m.ellipsoid == crate::core::mobility::Ellipsoid::Plane).then(|| arr(&m.eigenvectors[2])),
+            preferred_axis: vector(&m.eigenvectors[0]),
+            plane_normal: (m.ellipsoid == crate::core::mobility::Ellipsoid::Plane).then(|| vector(&m.eigenvectors[2])),
             positions: Positions {
                 shoulder: pt(frames.origin(arm.shoulder)),
                 elbow: pt(frames.origin(arm.elbow)),
@@ -369,6 +384,17 @@ impl Engine {
     /// One built-in skeleton in request format.
     pub fn skeleton_spec(&self, name: &str) -> Option<SkeletonSpec> {
         self.builtins.get(name).map(|s| s.spec.clone())
+    }
+}
+
+/// A unit vector signed as the contract signs eigenvectors: its
+/// largest-magnitude component (the last of equal ones) positive.
+fn signed(v: [f64; 3]) -> [f64; 3] {
+    let big = (0..3).max_by(|&a, &b| v[a].abs().total_cmp(&v[b].abs())).unwrap_or(0);
+    if v[big] < 0.0 {
+        v.map(|x| -x)
+    } else {
+        v
     }
 }
 

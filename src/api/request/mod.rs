@@ -165,6 +165,10 @@ pub struct MobilityRequest {
     pub arm: String,
     /// `hand` or `elbow`.
     pub point: String,
+    /// The axes and unit of the answer's world-space numbers (positions,
+    /// Jacobian, vectors); `gltf` when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convention: Option<Convention>,
 }
 
 /// `POST /v1/plan/batch` body.

@@ -219,31 +219,41 @@ async fn grpc_web_over_http1_is_answered_on_the_same_port() {
 async fn mobility_and_skeletons_match_json() {
     let s = TestServer::start(&[]).await;
     let mut grpc = client(&s).await;
-    let req = mobility_request();
-    let http: Value = s.post_json("/v1/mobility", &req).await.json().await.unwrap();
-    let m = grpc
-        .mobility(proto::MobilityRequest {
-            skeleton: None,
-            pose: pose_in(&req["pose"]),
-            arm: "right".into(),
-            point: proto::TaskPoint::Hand as i32,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let rows = |r: &[proto::Row]| json!(r.iter().map(|r| r.values.clone()).collect::<Vec<_>>());
-    let p3 = |v: &Option<proto::Vec3>| v.as_ref().map(|v| json!([v.x, v.y, v.z]));
-    assert_eq!(json!(m.dofs), http["dofs"]);
-    assert_eq!(rows(&m.inertia), http["inertia"]);
-    assert_eq!(rows(&m.jacobian), http["jacobian"]);
-    assert_eq!(rows(&m.mobility), http["mobility"]);
-    assert_eq!(json!(m.eigenvalues), http["eigenvalues"]);
-    assert_eq!(json!(m.eigenvectors.iter().map(|v| [v.x, v.y, v.z]).collect::<Vec<_>>()), http["eigenvectors"]);
-    assert_eq!(name(proto::Ellipsoid::try_from(m.ellipsoid), "ellipsoid"), http["ellipsoid"]);
-    assert_eq!(p3(&m.preferred_axis).unwrap(), http["preferred_axis"]);
-    assert_eq!(p3(&m.plane_normal), http.get("plane_normal").cloned());
-    let pos = m.positions.unwrap();
-    assert_eq!(p3(&pos.point).unwrap(), http["positions"]["point"]);
+    // The default convention, and Unreal's (every world-space number converted).
+    for (convention, proto_convention) in
+        [(None, proto::Convention::Unspecified), (Some("unreal"), proto::Convention::Unreal)]
+    {
+        let mut req = mobility_request();
+        if let Some(c) = convention {
+            req["convention"] = json!(c);
+        }
+        let http: Value = s.post_json("/v1/mobility", &req).await.json().await.unwrap();
+        let m = grpc
+            .mobility(proto::MobilityRequest {
+                skeleton: None,
+                pose: pose_in(&req["pose"]),
+                arm: "right".into(),
+                point: proto::TaskPoint::Hand as i32,
+                convention: proto_convention as i32,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let rows = |r: &[proto::Row]| json!(r.iter().map(|r| r.values.clone()).collect::<Vec<_>>());
+        let p3 = |v: &Option<proto::Vec3>| v.as_ref().map(|v| json!([v.x, v.y, v.z]));
+        assert_eq!(json!(m.dofs), http["dofs"]);
+        assert_eq!(rows(&m.inertia), http["inertia"]);
+        assert_eq!(rows(&m.jacobian), http["jacobian"]);
+        assert_eq!(rows(&m.mobility), http["mobility"]);
+        assert_eq!(json!(m.eigenvalues), http["eigenvalues"]);
+        assert_eq!(json!(m.eigenvectors.iter().map(|v| [v.x, v.y, v.z]).collect::<Vec<_>>()), http["eigenvectors"]);
+        assert_eq!(name(proto::Ellipsoid::try_from(m.ellipsoid), "ellipsoid"), http["ellipsoid"]);
+        assert_eq!(p3(&m.preferred_axis).unwrap(), http["preferred_axis"]);
+        assert_eq!(p3(&m.plane_normal), http.get("plane_normal").cloned());
+        let pos = m.positions.unwrap();
+        assert_eq!(p3(&pos.point).unwrap(), http["positions"]["point"]);
+        assert_eq!(p3(&pos.shoulder).unwrap(), http["positions"]["shoulder"]);
+    }
 
     let list = grpc.list_skeletons(proto::ListSkeletonsRequest {}).await.unwrap().into_inner();
     let http: Value = s.get("/v1/skeletons").await.json().await.unwrap();

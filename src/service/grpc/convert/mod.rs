@@ -91,7 +91,13 @@ pub fn plan_request(r: proto::PlanRequest) -> Result<api::PlanRequest, Problem> 
         .collect();
     let obstacles = r.obstacles.into_iter().enumerate().map(|(i, o)| obstacle(&mut e, i, o)).collect();
     let options = r.options.map(|o| options(&mut e, o));
-    let convention = match proto::Convention::try_from(r.convention) {
+    let convention = convention(&mut e, r.convention);
+    done(e, api::PlanRequest { skeleton, keyframes, obstacles, options, convention })
+}
+
+/// A request's convention (`None`: unspecified, the default).
+fn convention(e: &mut Errors, c: i32) -> Option<Convention> {
+    match proto::Convention::try_from(c) {
         Ok(proto::Convention::Unspecified) => None,
         Ok(proto::Convention::Gltf) => Some(Convention::Gltf),
         Ok(proto::Convention::Unity) => Some(Convention::Unity),
@@ -100,8 +106,7 @@ pub fn plan_request(r: proto::PlanRequest) -> Result<api::PlanRequest, Problem> 
             e.push("convention", "must be CONVENTION_GLTF, CONVENTION_UNITY or CONVENTION_UNREAL");
             None
         }
-    };
-    done(e, api::PlanRequest { skeleton, keyframes, obstacles, options, convention })
+    }
 }
 
 /// An export request: the plan request as the JSON side would have parsed
@@ -159,7 +164,8 @@ pub fn mobility_request(r: proto::MobilityRequest) -> Result<api::MobilityReques
             ""
         }
     };
-    done(e, api::MobilityRequest { skeleton, pose, arm: r.arm, point: point.to_string() })
+    let convention = convention(&mut e, r.convention);
+    done(e, api::MobilityRequest { skeleton, pose, arm: r.arm, point: point.to_string(), convention })
 }
 
 /// Angles are checked by the engine (finite, within limits), with the JSON paths.
