@@ -1325,6 +1325,14 @@ components:
           description: Clamp input angles beyond a DOF's limits to the limit, each with a `clamped_to_limits` warning, instead of rejecting the request (422).
           type: boolean
           default: false
+        include_positions:
+          description: >-
+            Add `positions` to every keyframe and frame of the answer: each
+            joint's origin and each arm's hand and elbow points, in world
+            coordinates of the request's convention and unit, the root
+            placement applied (docs/engines.md "World positions").
+          type: boolean
+          default: false
     BatchRequest:
       type: object
       additionalProperties: false
@@ -1573,6 +1581,41 @@ components:
         rotations:
           description: Local rotation of each joint of `pose` (with `output_rate_hz`).
           $ref: '#/components/schemas/Rotations'
+        positions:
+          description: World positions of the posed figure (with `include_positions`).
+          $ref: '#/components/schemas/WorldPositions'
+    WorldPositions:
+      description: >-
+        World positions of one posed figure (`options.include_positions`):
+        the pose as the answer writes it (joints it does not name at rest),
+        the root placement at its time applied, in the request's convention
+        and unit.
+      type: object
+      additionalProperties: false
+      required: [joints, arms]
+      properties:
+        joints:
+          description: Every joint's origin by name, metres (centimetres under `unreal`).
+          type: object
+          additionalProperties:
+            $ref: '#/components/schemas/Vec3'
+        arms:
+          description: Each arm's task points by arm name.
+          type: object
+          additionalProperties:
+            $ref: '#/components/schemas/ArmPoints'
+    ArmPoints:
+      description: An arm's task points in the world, metres (centimetres under `unreal`).
+      type: object
+      additionalProperties: false
+      required: [hand, elbow]
+      properties:
+        hand:
+          description: The distal end of the hand limb (of the forearm for an arm without a hand), metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
+        elbow:
+          description: The elbow joint's origin, metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
     Correction:
       description: One correction — the dominant collision and the candidates weighed for it.
       type: object
@@ -1709,6 +1752,9 @@ components:
         extra:
           description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames (so never false).
           type: boolean
+        positions:
+          description: World positions of the posed figure (with `include_positions`).
+          $ref: '#/components/schemas/WorldPositions'
     Stats:
       type: object
       additionalProperties: false

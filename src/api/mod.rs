@@ -12,6 +12,7 @@
 pub mod convention;
 pub mod export;
 pub mod import;
+pub mod positions;
 pub mod problem;
 mod read;
 pub mod request;
@@ -25,7 +26,7 @@ pub use request::{
     parse_json, parse_json_within, BatchRequest, KeyframeSpec, MobilityRequest, OptionsSpec, PlanRequest, RootSpec,
     SkeletonRef,
 };
-pub use validate::DEFAULT_CLAMP_TO_LIMITS;
+pub use validate::{DEFAULT_CLAMP_TO_LIMITS, DEFAULT_INCLUDE_POSITIONS};
 
 use crate::core::collision::{unit_quaternion, Obstacle};
 use crate::core::error::{did_you_mean, Errors};
@@ -222,13 +223,16 @@ impl Engine {
     ) -> Result<(Plan, T), Problem> {
         let convention = req.convention.unwrap_or_default();
         let given_roots: Vec<Option<RootSpec>> = req.keyframes.iter().map(|k| k.root.clone()).collect();
-        let Prepared { scene, warnings } = self.prepare(req, started)?;
+        let Prepared { scene, warnings, include_positions } = self.prepare(req, started)?;
         check(&scene)?;
         let outcome = plan(&scene);
         let extra = also(&scene, &outcome);
         let mut p = Plan::from_outcome(&scene.skeleton, &scene.obstacles, outcome);
         p.warnings.splice(0..0, warnings);
         place_answer(&mut p, &scene, &given_roots, convention);
+        if include_positions {
+            positions::attach(&mut p, &scene, convention);
+        }
         convention.answer_out(&mut p);
         p.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok((p, extra))

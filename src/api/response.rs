@@ -3,6 +3,7 @@
 //! typed enum that serialises in snake_case, so JSON and gRPC spell the
 //! same values and a new variant fails to compile on both.
 
+use crate::api::positions::PositionsOut;
 use crate::core::collision::{Obstacle, Other};
 use crate::core::kinematics::joint_rotation;
 use crate::core::mobility::{Ellipsoid, TaskPoint};
@@ -143,6 +144,9 @@ pub struct KeyframeOut {
     /// Local rotations of the joints of `pose` (with `output_rate_hz`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotations: Option<RotationsOut>,
+    /// World positions of the joints and task points (with `include_positions`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub positions: Option<PositionsOut>,
 }
 
 /// One correction: the dominant collision and the candidates weighed.
@@ -275,6 +279,9 @@ pub struct FrameOut {
     /// neighbours keeps the clearance (baked frames only; see docs/contract.md §8).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub extra: bool,
+    /// World positions of the joints and task points (with `include_positions`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub positions: Option<PositionsOut>,
 }
 
 /// Work counters.
@@ -315,6 +322,7 @@ impl Plan {
                 correction: k.correction,
                 root: None,
                 rotations: None,
+                positions: None,
             })
             .collect();
         let corrections = o.corrections.iter().map(|c| CorrectionOut::new(sk, obstacles, c)).collect();
@@ -345,6 +353,7 @@ impl Plan {
                         pose: PoseOut::full(sk, &f.pose),
                         root: None,
                         extra: f.extra,
+                        positions: None,
                     })
                     .collect(),
             ),
@@ -356,6 +365,7 @@ impl Plan {
                         rotations: None,
                         root: None,
                         extra: false,
+                        positions: None,
                     })
                     .collect()
             }),

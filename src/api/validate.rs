@@ -14,6 +14,10 @@ use crate::core::skeleton::LIMIT_SLACK_DEG;
 /// mistake the client hears about (422) unless it asks for clamping.
 pub const DEFAULT_CLAMP_TO_LIMITS: bool = false;
 
+/// Default `options.include_positions`: off, as the positions of every
+/// joint at every frame are most of a large answer.
+pub const DEFAULT_INCLUDE_POSITIONS: bool = false;
+
 /// Obstacles all smaller than this across (metres, the diagonal of the
 /// bounding box) under a centimetre convention suggest a scene in metres:
 /// a forearm is 8 cm thick, so a scene of nothing but things smaller than
@@ -25,6 +29,9 @@ const IMPLAUSIBLY_SMALL_M: f64 = 0.05;
 pub(super) struct Prepared {
     pub(super) scene: Scene,
     pub(super) warnings: Vec<WarningOut>,
+    /// `options.include_positions`: an option of the answer's form, not the
+    /// planner's.
+    pub(super) include_positions: bool,
 }
 
 impl Engine {
@@ -57,6 +64,7 @@ impl Engine {
         // Options that did not read may have asked to clamp: angles are
         // then not held to the limits.
         let clamp = broken.options || spec.clamp_to_limits.unwrap_or(DEFAULT_CLAMP_TO_LIMITS);
+        let include_positions = spec.include_positions.unwrap_or(DEFAULT_INCLUDE_POSITIONS);
         let options = keep(&mut failed, self.options(spec, convention, started));
         let mut warnings = Vec::new();
         let keyframes = match &sk {
@@ -80,7 +88,7 @@ impl Engine {
         };
         warnings.extend(units_suspect(&sk, &placement, &obstacles, convention));
         let scene = Scene { skeleton: sk, keyframes, obstacles, placement, options };
-        Ok(Prepared { scene, warnings })
+        Ok(Prepared { scene, warnings, include_positions })
     }
 
     /// The baked frames an `output_rate_hz` asks for must fit the limit.

@@ -32,5 +32,6 @@ mod service_import;
 mod service_lifecycle;
 mod service_openapi;
 mod service_pool;
+mod service_positions;
 mod service_streaming;
 mod service_viewer;

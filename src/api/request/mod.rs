@@ -149,6 +149,9 @@ pub struct OptionsSpec {
     pub output_rate_hz: Option<f64>,
     /// Clamp input angles beyond a DOF's limits (with a warning) instead of rejecting them.
     pub clamp_to_limits: Option<bool>,
+    /// Add the world positions of the joints and task points to every
+    /// keyframe and frame of the answer, in the request's convention.
+    pub include_positions: Option<bool>,
 }
 
 /// `POST /v1/mobility` body.

@@ -97,6 +97,7 @@ pub(super) fn plan_request(r: &Value) -> proto::PlanRequest {
             include_candidates: opt_b("include_candidates"),
             output_rate_hz: opt_f("output_rate_hz"),
             clamp_to_limits: opt_b("clamp_to_limits"),
+            include_positions: opt_b("include_positions"),
         }),
         convention: match r.get("convention").and_then(Value::as_str) {
             None => proto::Convention::Unspecified,
@@ -131,6 +132,19 @@ pub(super) fn root_out(r: &proto::Root) -> Value {
 
 pub(super) fn rotations_out(r: &BTreeMap<String, proto::Quaternion>) -> Value {
     Value::Object(r.iter().map(|(j, q)| (j.clone(), quaternion(q))).collect())
+}
+
+pub(super) fn positions_out(p: &proto::WorldPositions) -> Value {
+    let v = |v: &Option<proto::Vec3>| {
+        let v = v.as_ref().expect("points are set");
+        json!([v.x, v.y, v.z])
+    };
+    json!({
+        "joints": Value::Object(p.joints.iter().map(|(j, p)| (j.clone(), v(&Some(*p)))).collect()),
+        "arms": Value::Object(
+            p.arms.iter().map(|(a, pts)| (a.clone(), json!({ "hand": v(&pts.hand), "elbow": v(&pts.elbow) }))).collect()
+        ),
+    })
 }
 
 pub(super) fn interval(i: &Option<proto::Interval>) -> Value {
@@ -173,6 +187,9 @@ pub(super) fn proto_plan_json(p: &proto::Plan) -> Value {
                 }
                 if !k.rotations.is_empty() {
                     m.insert("rotations".into(), rotations_out(&k.rotations));
+                }
+                if let Some(p) = &k.positions {
+                    m.insert("positions".into(), positions_out(p));
                 }
                 Value::Object(m)
             })
@@ -264,6 +281,9 @@ pub(super) fn proto_plan_json(p: &proto::Plan) -> Value {
                     }
                     if fr.extra {
                         m.insert("extra".into(), json!(true));
+                    }
+                    if let Some(p) = &fr.positions {
+                        m.insert("positions".into(), positions_out(p));
                     }
                     Value::Object(m)
                 })

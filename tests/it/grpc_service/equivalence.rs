@@ -43,13 +43,15 @@ async fn every_example_plans_over_grpc_as_over_json() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn engine_fields_plan_over_grpc_as_over_json() {
     // Unreal's convention, roots, a clamped angle and frames baked at 4 Hz,
-    // with an extra frame: every new field both ways. No deadline, so that
+    // with an extra frame, world positions: every new field both ways. No deadline, so that
     // a slow machine cannot make the two answers differ.
     let s = TestServer::start(&["--deadline-ms", "600000"]).await;
     let mut grpc = client(&s).await;
     let mut req = engine_scene();
     req["options"]["output_rate_hz"] = json!(4);
+    req["options"]["include_positions"] = json!(true);
     let http: Value = s.post_json("/v1/plan", &req).await.json().await.unwrap();
+    assert!(http["frames"][0]["positions"]["joints"]["pelvis"].is_array(), "{}", http["frames"][0]);
     assert_eq!(http["status"], "collision_free", "{http}");
     assert!(http["keyframes"][0]["root"].is_object() && http["frames"][0]["rotations"].is_object());
     assert!(http["frames"].as_array().unwrap().iter().any(|f| f["extra"] == true), "4 Hz needs an extra frame");

@@ -2,6 +2,7 @@
 //! their protobuf messages, field for field.
 
 use super::*;
+use crate::api::positions::PositionsOut;
 
 fn vec3(a: [f64; 3]) -> proto::Vec3 {
     proto::Vec3 { x: a[0], y: a[1], z: a[2] }
@@ -21,6 +22,18 @@ fn root_out(r: &RootOut) -> proto::Root {
 
 fn rotations_out(r: Option<&RotationsOut>) -> BTreeMap<String, proto::Quaternion> {
     r.iter().flat_map(|r| r.0.iter()).map(|(j, q)| (j.clone(), quaternion(*q))).collect()
+}
+
+fn positions_out(p: Option<&PositionsOut>) -> Option<proto::WorldPositions> {
+    p.map(|p| proto::WorldPositions {
+        joints: p.joints.0.iter().map(|(j, v)| (j.clone(), vec3(*v))).collect(),
+        arms: p
+            .arms
+            .0
+            .iter()
+            .map(|(a, pts)| (a.clone(), proto::ArmPoints { hand: Some(vec3(pts.hand)), elbow: Some(vec3(pts.elbow)) }))
+            .collect(),
+    })
 }
 
 fn warning(w: &WarningOut) -> proto::Warning {
@@ -90,6 +103,7 @@ pub fn plan(p: &Plan) -> proto::Plan {
                 correction: k.correction.map(index),
                 root: k.root.as_ref().map(root_out),
                 rotations: rotations_out(k.rotations.as_ref()),
+                positions: positions_out(k.positions.as_ref()),
             })
             .collect(),
         corrections: p.corrections.iter().map(correction).collect(),
@@ -105,6 +119,7 @@ pub fn plan(p: &Plan) -> proto::Plan {
                 rotations: rotations_out(f.rotations.as_ref()),
                 root: f.root.as_ref().map(root_out),
                 extra: f.extra,
+                positions: positions_out(f.positions.as_ref()),
             })
             .collect(),
         stats: Some(proto::Stats {

@@ -340,6 +340,7 @@ fn options(e: &mut Errors, o: proto::Options) -> api::OptionsSpec {
         include_candidates: o.include_candidates,
         output_rate_hz: f("output_rate_hz", o.output_rate_hz),
         clamp_to_limits: o.clamp_to_limits,
+        include_positions: o.include_positions,
     }
 }
 
