@@ -214,6 +214,9 @@ async fn real_responses_validate_against_the_schemas() {
     let mut sparse = engine_scene();
     sparse["options"]["output_rate_hz"] = json!(4);
     assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &sparse)).await, 200);
+    // World positions on keyframes and baked frames.
+    sparse["options"]["include_positions"] = json!(true);
+    assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &sparse)).await, 200);
     let mut centimetres = scene(17);
     centimetres["obstacles"][0]["position"] = json!([-30.0, 105.0, 45.0]);
     assert_eq!(exchange(&spec, "/v1/plan", s.json_request("/v1/plan", &centimetres)).await, 200);
@@ -222,7 +225,11 @@ async fn real_responses_validate_against_the_schemas() {
     assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &mobility_request())).await, 200);
     let mut elbow = mobility_request();
     elbow["point"] = json!("elbow");
+    elbow["convention"] = json!("unreal");
     assert_eq!(exchange(&spec, "/v1/mobility", s.json_request("/v1/mobility", &elbow)).await, 200);
+    // A content coding the service does not inflate.
+    let deflated = s.json_request("/v1/mobility", &elbow).header("content-encoding", "deflate");
+    assert_eq!(exchange(&spec, "/v1/mobility", deflated).await, 415);
     // A BVH import with the root and clamps (the document's own example).
     let import = spec.operation("/v1/import/bvh", "post")["requestBody"]["content"]["application/json"]["examples"]
         ["with_root"]["value"]
