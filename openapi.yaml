@@ -68,10 +68,15 @@ info:
     grace's remainder as their deadline, and a request that cannot start
     or finish in time is a 503 `shutting-down`.
 
-    **Compression.** JSON answers of 1 KiB or more are gzip-encoded
-    (`Content-Encoding: gzip`) when `Accept-Encoding` accepts gzip; not the
-    streamed batch answer, glTF or BVH files. Limits count the answer
-    before compression.
+    **Compression.** JSON answers of 1 KiB or more, the streamed batch
+    answer (still item by item) and BVH files are encoded in gzip, br or
+    zstd (`Content-Encoding`) as `Accept-Encoding` accepts them (of equal
+    q-values zstd first, then br, then gzip); glTF files are not. Limits
+    count the answer before compression. Request bodies of `POST /v1/*` may
+    be sent with `Content-Encoding: gzip`, `br` or `zstd` (one coding): the
+    body-size limit counts the inflated bytes, so a body that inflates
+    past it is a 413, read no further than the limit; any other coding is
+    a 415 whose `Accept-Encoding` header names the three.
 
     **Connections.** A kept-alive connection waiting for its next request
     stays open for `--keep-alive-timeout-ms` (120 s by default) without a
@@ -148,6 +153,7 @@ paths:
             exclusiveMinimum: 0
             maximum: 1000
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -297,6 +303,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -389,6 +396,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -466,6 +474,7 @@ paths:
       parameters:
         - $ref: '#/components/parameters/RequestId'
       requestBody:
+        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -844,27 +853,57 @@ components:
             status: 408
             detail: the request body did not arrive in time; send it in one go
     TooLarge:
-      description: The body is over `--max-body-bytes` (8 MiB by default).
+      description: >-
+        The body is over `--max-body-bytes` (8 MiB by default); a body sent
+        with a `Content-Encoding` counts its inflated bytes, and reading
+        stops at the limit.
       content:
         application/problem+json:
           schema:
             $ref: '#/components/schemas/Problem'
-          example:
-            type: https://viapoint.dev/problems/body-too-large
-            title: Body too large
-            status: 413
-            detail: the request body is over the limit of 8388608 bytes; split the work (e.g. fewer scenes per batch)
+          examples:
+            plain:
+              value:
+                type: https://viapoint.dev/problems/body-too-large
+                title: Body too large
+                status: 413
+                detail: the request body is over the limit of 8388608 bytes; split the work (e.g. fewer scenes per batch)
+            inflated:
+              value:
+                type: https://viapoint.dev/problems/body-too-large
+                title: Body too large
+                status: 413
+                detail: the request body, inflated from gzip, is over the limit of 8388608 bytes (the limit counts the inflated bytes; reading stopped there); split the work (e.g. fewer scenes per batch)
     UnsupportedMediaType:
-      description: The body is not declared as JSON (`Content-Type` must be `application/json` or `application/*+json`).
+      description: >-
+        The body is not declared as JSON (`Content-Type` must be
+        `application/json` or `application/*+json`; type `unsupported-media-type`),
+        or its `Content-Encoding` is not one coding of gzip, br and zstd
+        (type `unsupported-encoding`; the `Accept-Encoding` header then
+        names the three).
+      headers:
+        Accept-Encoding:
+          description: With `unsupported-encoding`, the codings of request bodies the service inflates.
+          schema:
+            type: string
+            example: gzip, br, zstd
       content:
         application/problem+json:
           schema:
             $ref: '#/components/schemas/Problem'
-          example:
-            type: https://viapoint.dev/problems/unsupported-media-type
-            title: Unsupported media type
-            status: 415
-            detail: 'the body must be JSON, sent with `Content-Type: application/json`; got `text/plain`'
+          examples:
+            media-type:
+              value:
+                type: https://viapoint.dev/problems/unsupported-media-type
+                title: Unsupported media type
+                status: 415
+                detail: 'the body must be JSON, sent with `Content-Type: application/json`; got `text/plain`'
+            encoding:
+              value:
+                type: https://viapoint.dev/problems/unsupported-encoding
+                title: Unsupported content encoding
+                status: 415
+                detail: the body's Content-Encoding `deflate` is not one the service inflates; send it as gzip, br, zstd, one coding only, or uncompressed without a Content-Encoding
     Invalid:
       description: |
         Valid JSON that breaks the contract: NaN or infinite numbers,
@@ -1286,6 +1325,14 @@ components:
           description: Clamp input angles beyond a DOF's limits to the limit, each with a `clamped_to_limits` warning, instead of rejecting the request (422).
           type: boolean
           default: false
+        include_positions:
+          description: >-
+            Add `positions` to every keyframe and frame of the answer: each
+            joint's origin and each arm's hand and elbow points, in world
+            coordinates of the request's convention and unit, the root
+            placement applied (docs/engines.md "World positions").
+          type: boolean
+          default: false
     BatchRequest:
       type: object
       additionalProperties: false
@@ -1323,6 +1370,13 @@ components:
         point:
           description: The task point whose mobility is asked.
           enum: [hand, elbow]
+        convention:
+          description: >-
+            The axes and unit of the answer's world-space numbers (the
+            Jacobian, the mobility matrix, the eigenvectors and axes, the
+            positions; and the inertia's length unit); `gltf` when absent.
+            Joint angles are not converted.
+          enum: [gltf, unity, unreal]
 
     ImportBvhRequest:
       description: A BVH clip, the bone map onto `adult-50th` and the times to take keyframes at. Unknown fields are rejected.
@@ -1527,6 +1581,41 @@ components:
         rotations:
           description: Local rotation of each joint of `pose` (with `output_rate_hz`).
           $ref: '#/components/schemas/Rotations'
+        positions:
+          description: World positions of the posed figure (with `include_positions`).
+          $ref: '#/components/schemas/WorldPositions'
+    WorldPositions:
+      description: >-
+        World positions of one posed figure (`options.include_positions`):
+        the pose as the answer writes it (joints it does not name at rest),
+        the root placement at its time applied, in the request's convention
+        and unit.
+      type: object
+      additionalProperties: false
+      required: [joints, arms]
+      properties:
+        joints:
+          description: Every joint's origin by name, metres (centimetres under `unreal`).
+          type: object
+          additionalProperties:
+            $ref: '#/components/schemas/Vec3'
+        arms:
+          description: Each arm's task points by arm name.
+          type: object
+          additionalProperties:
+            $ref: '#/components/schemas/ArmPoints'
+    ArmPoints:
+      description: An arm's task points in the world, metres (centimetres under `unreal`).
+      type: object
+      additionalProperties: false
+      required: [hand, elbow]
+      properties:
+        hand:
+          description: The distal end of the hand limb (of the forearm for an arm without a hand), metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
+        elbow:
+          description: The elbow joint's origin, metres (centimetres under `unreal`).
+          $ref: '#/components/schemas/Vec3'
     Correction:
       description: One correction — the dominant collision and the candidates weighed for it.
       type: object
@@ -1663,6 +1752,9 @@ components:
         extra:
           description: Off the rate's grid, inserted so that playback between its neighbours keeps the clearance; absent for grid frames (so never false).
           type: boolean
+        positions:
+          description: World positions of the posed figure (with `include_positions`).
+          $ref: '#/components/schemas/WorldPositions'
     Stats:
       type: object
       additionalProperties: false
@@ -1699,7 +1791,11 @@ components:
                 properties:
                   error: { $ref: '#/components/schemas/Problem' }
     MobilityResponse:
-      description: The mobility model at one posture (SI units, joint angles in radians).
+      description: >-
+        The mobility model at one posture (SI units, joint angles in
+        radians), its world-space numbers in the request's convention:
+        world axes as the convention's, lengths in its unit (L: metres, or
+        centimetres under `unreal`). W = J I⁺ Jᵀ holds in every convention.
       type: object
       additionalProperties: false
       required: [dofs, inertia, jacobian, mobility, eigenvalues, eigenvectors, ellipsoid, preferred_axis, positions]
@@ -1709,13 +1805,13 @@ components:
           type: array
           items: { type: string }
         inertia:
-          description: I(q), n×n, kg·m² per rad².
+          description: I(q), n×n, kg·m² per rad² (kg·cm² under `unreal`).
           $ref: '#/components/schemas/Matrix'
         jacobian:
-          description: J, 3×n, metres per radian.
+          description: J, 3×n, metres per radian (centimetres under `unreal`), world axes.
           $ref: '#/components/schemas/Matrix'
         mobility:
-          description: W = J I⁺ Jᵀ, 3×3, 1/kg.
+          description: W = J I⁺ Jᵀ, 3×3, 1/kg, world axes.
           $ref: '#/components/schemas/Matrix'
         eigenvalues:
           description: Of W, ascending, 1/kg.
@@ -1743,9 +1839,9 @@ components:
           additionalProperties: false
           required: [shoulder, elbow, point]
           properties:
-            shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres.' }
-            elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres.' }
-            point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres.' }
+            shoulder: { $ref: '#/components/schemas/Vec3', description: 'Shoulder joint origin, world frame, metres (centimetres under `unreal`).' }
+            elbow: { $ref: '#/components/schemas/Vec3', description: 'Elbow joint origin, world frame, metres (centimetres under `unreal`).' }
+            point: { $ref: '#/components/schemas/Vec3', description: 'The task point, world frame, metres (centimetres under `unreal`).' }
     ImportedClip:
       type: object
       additionalProperties: false
