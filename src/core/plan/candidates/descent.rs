@@ -106,6 +106,13 @@ pub(super) enum Descended {
 /// The objective at one posture, with what its residual was computed in.
 struct Probe {
     r: Vec<f64>,
+    /// Per checked pair: a lower bound of its separation (exact where the
+    /// bounding boxes could not rule it out).
+    gaps: Vec<f64>,
+    /// The farthest any arm limb's capsule end lies from a model DOF's
+    /// joint: a step of `h` radians moves no limb point farther than
+    /// `|h|` times this.
+    lever: f64,
     /// The ellipsoid class the divergence residual used.
     class: Ellipsoid,
     /// The preferred axis (axis) or plane normal (plane), unit.
@@ -235,7 +242,10 @@ impl Generator<'_, '_, '_> {
             for (k, (&d, &h)) in dofs.iter().zip(&steps).enumerate() {
                 let mut p = pose.clone();
                 p[d] += h;
-                let probe = self.probe(&p, Some((here.class, here.axis)), &[], weight);
+                // A pair clear of the penalty by more than the step can move
+                // two limb points together stays at zero, bit for bit.
+                let moved = 2.0 * (h.to_radians().abs() * here.lever * (1.0 + 1e-6) + 1e-12);
+                let probe = self.probe(&p, Some((here.class, here.axis, &here.gaps, moved)), &[], weight);
                 for (row, (a, b)) in jac.iter_mut().zip(probe.r.iter().zip(&here.r)) {
                     row[k] = (a - b) / h.to_radians();
                 }
@@ -310,10 +320,14 @@ impl Generator<'_, '_, '_> {
     /// sign of the posture the Jacobian is taken about, so that a probe's
     /// residual differs from it only by the motion (an eigenvector's sign
     /// is a convention, and a class may change across the probe).
+    ///
+    /// A probe of a Jacobian also gets the probe it differs from: its pairs'
+    /// separations and how far at most the difference moves them, so a pair
+    /// that stays clear of the penalty is not measured again.
     fn probe(
         &mut self,
         pose: &[f64],
-        frame: Option<(Ellipsoid, Vector3<f64>)>,
+        frame: Option<(Ellipsoid, Vector3<f64>, &[f64], f64)>,
         watches: &[Watch],
         weight: f64,
     ) -> Probe {
@@ -328,7 +342,7 @@ impl Generator<'_, '_, '_> {
         let target = setup.target(&self.caps);
         let m = preference(sk, arm, &self.frames, setup.point);
         let (class, reference) = match frame {
-            Some((class, axis)) => (class, Some(axis)),
+            Some((class, axis, ..)) => (class, Some(axis)),
             None => (m.ellipsoid, None),
         };
         let mut axis = match class {
@@ -347,14 +361,34 @@ impl Generator<'_, '_, '_> {
             Ellipsoid::Plane => r.extend([axis.dot(&d), 0.0, 0.0]),
         }
         let threshold = setup.clearance + PENALTY_MARGIN;
-        for pair in setup.pairs {
-            let gap = if pair_distance_lower_bound(pair, &self.caps, setup.obstacles) >= threshold {
+        let mut gaps = Vec::with_capacity(setup.pairs.len());
+        for (p, pair) in setup.pairs.iter().enumerate() {
+            if let Some((.., before, moved)) = frame {
+                if before[p] >= threshold + moved {
+                    gaps.push(before[p] - moved);
+                    r.push(0.0);
+                    continue;
+                }
+            }
+            let lb = pair_distance_lower_bound(pair, &self.caps, setup.obstacles);
+            let gap = if lb >= threshold {
+                gaps.push(lb);
                 0.0
             } else {
                 self.counters.queries += 1;
-                (threshold - pair_separation(pair, &self.caps, setup.obstacles)).max(0.0)
+                let d = pair_separation(pair, &self.caps, setup.obstacles);
+                gaps.push(d);
+                (threshold - d).max(0.0)
             };
             r.push(PENALTY_WEIGHT * gap);
+        }
+        let mut lever: f64 = 0.0;
+        for &l in &arm.limbs {
+            let c = &self.caps[l];
+            for &d in &arm.dofs {
+                let o = self.frames.origin(sk.dof_owner(d).0);
+                lever = lever.max((c.a - o).norm()).max((c.b - o).norm());
+            }
         }
         self.counters.queries += 1;
         let reach = target.separation(&self.caps[setup.limb]);
@@ -366,6 +400,6 @@ impl Generator<'_, '_, '_> {
                 *x = watch_residual(w, *x, weight);
             }
         }
-        Probe { r, class, axis }
+        Probe { r, gaps, lever, class, axis }
     }
 }
