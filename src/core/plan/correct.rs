@@ -42,6 +42,11 @@ impl Planner<'_> {
             Cow::Owned(self.scene.obstacles.iter().map(|o| o.placed(&to_figure)).collect())
         };
         let placement = self.placement.relative_to(&frames.base);
+        // Detection placed the figure at the samples in the world's frame:
+        // where that is the search's, bit for bit, the path check starts
+        // from those placements rather than making them again.
+        let world = frames.base == Isometry3::identity()
+            && self.samples.iter().all(|&t| placement.at(t) == self.placement.at(t));
         let setup = candidates::Setup {
             sk,
             arm,
@@ -74,6 +79,7 @@ impl Planner<'_> {
                 root_levers: &self.root_levers,
                 chains: &self.chains,
             },
+            world.then_some(&self.sampled[..]),
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut check);
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);

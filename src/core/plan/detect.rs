@@ -101,6 +101,7 @@ impl Planner<'_> {
         let mut pose = vec![0.0; self.sk.dof_count];
         let n = self.pairs.len();
         let mut done = self.samples.len();
+        self.sampled.clear();
         for s in 0..self.samples.len() {
             if self.expired() {
                 done = s;
@@ -109,6 +110,7 @@ impl Planner<'_> {
             spline.eval_into(self.samples[s], &mut pose);
             forward_placed_into(self.sk, &pose, self.placement.at(self.samples[s]), &mut frames);
             capsules_into(self.sk, &frames, &mut caps);
+            self.sampled.push((frames.clone(), caps.clone()));
             for i in 0..n {
                 let pair = self.pairs[i];
                 self.sample_distances[s * n + i] = self.distance(&pair, &caps, true);

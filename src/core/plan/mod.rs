@@ -33,7 +33,7 @@ pub mod task;
 pub mod verify;
 pub mod warnings;
 
-use crate::core::collision::{capsules_into, pairs, Pair};
+use crate::core::collision::{capsules_into, pairs, Capsule, Pair};
 use crate::core::kinematics::{chain, forward_placed_into, Frames};
 use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
@@ -108,6 +108,9 @@ pub(crate) struct Planner<'a> {
     /// Lower bounds of each pair's distance at each sample of the last
     /// detection, `[sample · pairs + pair]`: verification starts from them.
     sample_distances: Vec<f64>,
+    /// The figure at each sample of the last detection (frames and
+    /// capsules), for the path checks that would place it there again.
+    sampled: Vec<(Frames, Vec<Capsule>)>,
     /// `[pair][sample interval]`: whether the path check of the last
     /// correction that moved the pair certified it clear over that interval
     /// of the current animation (verification skips those).
@@ -139,6 +142,7 @@ impl<'a> Planner<'a> {
             samples,
             span: last - first,
             sample_distances,
+            sampled: Vec::new(),
             certified,
         }
     }

@@ -256,7 +256,10 @@ impl<'a> PathCheck<'a> {
     /// the correction), over the animation's `samples` and a grid about the
     /// via point. Keyframes within `same` seconds of `t_col` are replaced
     /// rather than added to. `pairs` are the checked pairs that involve the
-    /// arm: only they can change.
+    /// arm: only they can change. `sampled`: the figure at each of
+    /// `samples` (frames and capsules) as detection placed it, when the
+    /// check's frame is the world's, so that those instants are not placed
+    /// again; they must be what the check would compute, bit for bit.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         sk: &'a Skeleton,
@@ -270,6 +273,7 @@ impl<'a> PathCheck<'a> {
         t_col: f64,
         same: f64,
         motion: Motion<'a>,
+        sampled: Option<&[(Frames, Vec<Capsule>)]>,
     ) -> Self {
         let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
@@ -392,13 +396,20 @@ impl<'a> PathCheck<'a> {
                 root_levers.iter().map(|r| lin + ang * r).collect()
             })
             .collect();
+        let sampled = sampled.filter(|known| known.len() == samples.len());
         for i in 0..this.times.len() {
             let t = this.times[i].0;
             let q = spline.eval(t);
-            let mut f = Frames::new(sk);
-            forward_placed_into(sk, &q, placement.at(t), &mut f);
-            let mut c = Vec::new();
-            capsules_into(sk, &f, &mut c);
+            let (f, c) = match sampled.zip(samples.iter().position(|&s| s == t)) {
+                Some((known, s)) => known[s].clone(),
+                None => {
+                    let mut f = Frames::new(sk);
+                    forward_placed_into(sk, &q, placement.at(t), &mut f);
+                    let mut c = Vec::new();
+                    capsules_into(sk, &f, &mut c);
+                    (f, c)
+                }
+            };
             let hits: Vec<bool> = (0..this.pairs.len())
                 .map(|p| {
                     let pair = this.pairs[p];

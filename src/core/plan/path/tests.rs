@@ -110,6 +110,7 @@ impl Fixture {
             0.45,
             1e-3,
             motion,
+            None,
         )
     }
 
