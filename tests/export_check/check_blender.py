@@ -1,7 +1,12 @@
 """Checks BVH exports with Blender's own importer (`bpy` from PyPI, run
 headless) against the JSON answer of the same request.
 
-Usage: python check_blender.py SKELETON.json (PLAN.json FILE.bvh)...
+Usage: python check_blender.py SKELETON.json [--gltf REQUEST.json FILE.glb]... (PLAN.json FILE.bvh)...
+
+Each .glb (`viapoint plan --gltf` of REQUEST.json) is imported with
+`bpy.ops.import_scene.gltf`, Blender's own glTF importer, and must give one
+armature with one bone per joint, the actions `corrected` and `original`,
+and one mesh object per obstacle of the request (named by its id).
 
 For each pair, as in check_bvh.py, PLAN.json is the answer of `viapoint
 plan` with `include_frames` and its samples on the BVH's frames. The file
@@ -87,8 +92,11 @@ def check(bpy, skeleton, plan_path, bvh_path):
     narration = io.StringIO()
     with contextlib.redirect_stdout(narration):
         bpy.ops.wm.read_factory_settings(use_empty=True)
+        # The steps docs/engines.md quotes (tests/it/docs_true.rs holds them equal):
+        # [blender-import-bvh]
         result = bpy.ops.import_anim.bvh(filepath=bvh_path, global_scale=1.0, frame_start=1, use_fps_scale=False,
                                          update_scene_fps=True, update_scene_duration=True)
+        # [end blender-import-bvh]
     if result != {"FINISHED"}:
         return [f"import_anim.bvh answered {result}", narration.getvalue()]
     armatures = [o for o in bpy.context.scene.objects if o.type == "ARMATURE"]
@@ -121,13 +129,55 @@ def check(bpy, skeleton, plan_path, bvh_path):
     return errors
 
 
+def check_gltf(bpy, skeleton, glb_path, obstacles):
+    narration = io.StringIO()
+    with contextlib.redirect_stdout(narration), contextlib.redirect_stderr(narration):
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        # [blender-import-gltf]
+        result = bpy.ops.import_scene.gltf(filepath=glb_path)
+        # [end blender-import-gltf]
+    if result != {"FINISHED"}:
+        return [f"import_scene.gltf answered {result}", narration.getvalue()]
+    errors = []
+    armatures = [o for o in bpy.context.scene.objects if o.type == "ARMATURE"]
+    if len(armatures) != 1:
+        return [f"{len(armatures)} armatures imported"]
+    bones = len(armatures[0].data.bones)
+    if bones != len(skeleton["joints"]):
+        errors.append(f"{bones} bones for {len(skeleton['joints'])} joints")
+    actions = sorted(a.name.split("_")[0] for a in bpy.data.actions)
+    if not {"corrected", "original"} <= set(actions):
+        errors.append(f"actions {actions}, not corrected and original")
+    meshes = {o.name for o in bpy.context.scene.objects if o.type == "MESH"}
+    missing = [o for o in obstacles if o not in meshes]
+    if missing:
+        errors.append(f"no mesh object for obstacles {missing} (meshes {sorted(meshes)})")
+    print(f"{glb_path}: 1 armature of {bones} bones, actions {', '.join(actions)}, {len(obstacles)} obstacle(s)")
+    return errors
+
+
 def main():
     import bpy  # imported here: loading it takes a few seconds
 
     with open(sys.argv[1]) as f:
         skeleton = json.load(f)
-    pairs = sys.argv[2:]
+    args = sys.argv[2:]
+    glbs = []
+    while args and args[0] == "--gltf":
+        glbs.append((args[1], args[2]))
+        args = args[3:]
+    pairs = args
     failed = 0
+    for request_path, glb_path in glbs:
+        with open(request_path) as f:
+            obstacles = [o["id"] for o in json.load(f).get("obstacles", [])]
+        try:
+            errors = check_gltf(bpy, skeleton, glb_path, obstacles)
+        except Exception as e:  # Blender's importer failing is what this checks
+            errors = [f"{type(e).__name__}: {e}"]
+        if errors:
+            failed += 1
+            print(f"{glb_path}: FAILED in Blender {bpy.app.version_string}\n  " + "\n  ".join(errors))
     for plan_path, bvh_path in zip(pairs[::2], pairs[1::2]):
         try:
             errors = check(bpy, skeleton, plan_path, bvh_path)
@@ -136,7 +186,7 @@ def main():
         if errors:
             failed += 1
             print(f"{bvh_path}: FAILED in Blender {bpy.app.version_string}\n  " + "\n  ".join(errors))
-    print(f"{len(pairs) // 2 - failed} passed, {failed} failed (Blender {bpy.app.version_string})")
+    print(f"{len(glbs) + len(pairs) // 2 - failed} passed, {failed} failed (Blender {bpy.app.version_string})")
     return 1 if failed else 0
 
 

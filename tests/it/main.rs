@@ -10,6 +10,7 @@ mod support;
 
 mod cli;
 mod completeness;
+mod docs_true;
 mod engines;
 mod errors_with_paths;
 mod export_bvh;
