@@ -1264,14 +1264,12 @@ components:
           minimum: 2
           default: 20
         clearance:
-          description: Metres a limb must stay away from an obstacle (0 to 1; centimetres, 0 to 100, under `unreal`).
+          description: Metres a limb must stay away from an obstacle (0 to 1; centimetres, 0 to 100, under `unreal`). 0.005 m when absent, in the request's unit (0.5 cm under `unreal`); no schema `default`, since a client sending the metre value under `unreal` would ask for 0.005 cm.
           type: number
           minimum: 0
-          default: 0.005
         proximity:
-          description: Metres (centimetres under `unreal`); a candidate's task extremity must pass within this distance of the obstacle (above `clearance`, at most 2 m).
+          description: Metres (centimetres under `unreal`); a candidate's task extremity must pass within this distance of the obstacle (above `clearance`, at most 2 m). 0.1 m when absent (10 cm under `unreal`; no schema `default`, as for `clearance`).
           type: number
-          default: 0.1
         divergence_limit_deg:
           description: Degrees (0 to 90); the search stops at the first valid candidate at or under it whose path clears, and takes it. The looser the limit, the sooner it stops (the plan's speed knob; a limit the arm cannot meet searches in full). Absent = the most stable candidate, as in the paper.
           type: number
@@ -1403,11 +1401,10 @@ components:
           type: boolean
           default: false
         scale:
-          description: The clip's length unit in metres, for the root's position (1 for metres, 0.01 for centimetres as Mixamo writes, 0.056444 for CMU's); only with `root`.
+          description: The clip's length unit in metres, for the root's position (1 for metres, 0.01 for centimetres as Mixamo writes, 0.056444 for CMU's); only with `root` (a 422 without it), 1 when absent. No schema `default`, which a client would send without `root` too.
           type: number
           exclusiveMinimum: 0
           maximum: 100
-          default: 1
     BoneMap:
       description: How a clip's bones drive the figure's joints (docs/engines.md, "Importing a clip").
       type: object
