@@ -23,6 +23,13 @@ info:
     figure faces +Z, +X is the figure's left (glTF). Quaternions are
     `[x, y, z, w]`.
 
+    **Fields left out.** What the service assumes for an optional field it
+    is not sent is in the field's description ("When absent, …") and in
+    `x-when-absent`, never in a schema `default`: generated clients send a
+    default (or make the field required), and a field's value when absent
+    may depend on the request (a length's on its `convention`). Sending the
+    `x-when-absent` value means the same as leaving the field out.
+
     **gRPC.** The same port answers gRPC (HTTP/2 cleartext) with the same
     contract, field for field: `proto/viapoint/v1/*.proto`, service
     `viapoint.v1.Planner` (see `docs/grpc.md`).
@@ -1111,8 +1118,9 @@ components:
             left-handed, +Z up, the figure faces +X (its left is −Y),
             centimetres. Joint angles and an inline skeleton are not
             converted (a skeleton is always glTF axes and metres).
+            When absent, `gltf`.
           enum: [gltf, unity, unreal]
-          default: gltf
+          x-when-absent: gltf
         skeleton:
           description: A built-in skeleton's name (see `GET /v1/skeletons`) or a full skeleton; `adult-50th` when absent.
           oneOf:
@@ -1259,10 +1267,10 @@ components:
       additionalProperties: false
       properties:
         frames:
-          description: Number of samples over the animation, first and last keyframe included (2 to `--max-frames`, 2000 by default).
+          description: Number of samples over the animation, first and last keyframe included (2 to `--max-frames`, 2000 by default). When absent, `20`.
           type: integer
           minimum: 2
-          default: 20
+          x-when-absent: 20
         clearance:
           description: Metres a limb must stay away from an obstacle (0 to 1; centimetres, 0 to 100, under `unreal`). 0.005 m when absent, in the request's unit (0.5 cm under `unreal`); no schema `default`, since a client sending the metre value under `unreal` would ask for 0.005 cm.
           type: number
@@ -1276,32 +1284,32 @@ components:
           minimum: 0
           maximum: 90
         max_keyframes_inserted:
-          description: Number of via points inserted at most (up to `--max-inserted`, 32 by default).
+          description: Number of via points inserted at most (up to `--max-inserted`, 32 by default). When absent, `8`.
           type: integer
           minimum: 0
-          default: 8
+          x-when-absent: 8
         self_collision:
-          description: Check the arm against the rest of the body.
+          description: Check the arm against the rest of the body. When absent, `true`.
           type: boolean
-          default: true
+          x-when-absent: true
         caution:
-          description: Dimensionless weight, 0 to 1. 1 = the paper's cautious stability criterion; lower values, down to 0, blend in the shortest inertia-weighted path.
+          description: Dimensionless weight, 0 to 1. 1 = the paper's cautious stability criterion; lower values, down to 0, blend in the shortest inertia-weighted path. When absent, `1`.
           type: number
           minimum: 0
           maximum: 1
-          default: 1
+          x-when-absent: 1
         deadline_ms:
           description: Milliseconds of compute for this plan, capped by the server's `--deadline-ms`; past it the plan answers `unresolved` with reason `deadline`.
           type: integer
           minimum: 1
         include_frames:
-          description: Include the sampled frames of the final animation.
+          description: Include the sampled frames of the final animation. When absent, `false`.
           type: boolean
-          default: false
+          x-when-absent: false
         include_candidates:
-          description: Include every candidate weighed in each correction.
+          description: Include every candidate weighed in each correction. When absent, `true`.
           type: boolean
-          default: true
+          x-when-absent: true
         output_rate_hz:
           description: |
             Frames per second (above 0, at most 1000, and at least one frame
@@ -1320,17 +1328,18 @@ components:
           exclusiveMinimum: 0
           maximum: 1000
         clamp_to_limits:
-          description: Clamp input angles beyond a DOF's limits to the limit, each with a `clamped_to_limits` warning, instead of rejecting the request (422).
+          description: Clamp input angles beyond a DOF's limits to the limit, each with a `clamped_to_limits` warning, instead of rejecting the request (422). When absent, `false`.
           type: boolean
-          default: false
+          x-when-absent: false
         include_positions:
           description: >-
             Add `positions` to every keyframe and frame of the answer: each
             joint's origin and each arm's hand and elbow points, in world
             coordinates of the request's convention and unit, the root
             placement applied (docs/engines.md "World positions").
+            When absent, `false`.
           type: boolean
-          default: false
+          x-when-absent: false
     BatchRequest:
       type: object
       additionalProperties: false
@@ -1397,9 +1406,9 @@ components:
           minItems: 1
           items: { type: number }
         root:
-          description: Also give each keyframe its `root`, the figure placed and turned as the clip's root bone (glTF axes, metres).
+          description: Also give each keyframe its `root`, the figure placed and turned as the clip's root bone (glTF axes, metres). When absent, `false`.
           type: boolean
-          default: false
+          x-when-absent: false
         scale:
           description: The clip's length unit in metres, for the root's position (1 for metres, 0.01 for centimetres as Mixamo writes, 0.056444 for CMU's); only with `root` (a 422 without it), 1 when absent. No schema `default`, which a client would send without `root` too.
           type: number
@@ -1412,9 +1421,9 @@ components:
       required: [bones]
       properties:
         root:
-          description: The clip's root bone (a namespace prefix such as `mixamorig:` is ignored); its motion becomes the keyframes' `root`, or is dropped.
+          description: The clip's root bone (a namespace prefix such as `mixamorig:` is ignored); its motion becomes the keyframes' `root`, or is dropped. When absent, `Hips`.
           type: string
-          default: Hips
+          x-when-absent: Hips
         bones:
           description: A viapoint joint (with DOFs) → the clip's bone that drives it.
           type: object

@@ -1,13 +1,15 @@
-//! openapi.yaml as client generators read it: a schema `default` is what
-//! the service assumes when a field is absent, and generated clients send
-//! it (openapi-python-client fills every defaulted field of a model it
-//! builds; any generator sends a defaulted query parameter). So:
+//! openapi.yaml as client generators read it. A schema `default` is
+//! mistranslated by the common ones: openapi-python-client fills every
+//! defaulted field of a model it builds and sends it, any generator sends
+//! a defaulted query parameter on every call, and openapi-typescript 7
+//! makes a defaulted request field required. So:
 //!
-//! - no parameter has a `default` (a client would send it on every call,
-//!   also where the service refuses it);
-//! - every defaulted field of a request, sent with its default, gives the
-//!   answer the service gives without it, in metres (`gltf`) and in
-//!   centimetres (`unreal`, where a length's default is not the metre value);
+//! - no schema and no parameter has a `default`; what the service assumes
+//!   for a field left out is its `x-when-absent` (and in its description);
+//! - every field of a request, sent with its `x-when-absent` value, gives
+//!   the answer the service gives without it, in metres (`gltf`) and in
+//!   centimetres (`unreal`, where a length's value when absent is not the
+//!   metre one: lengths have no `x-when-absent`);
 //! - every `const` is a string: generators write `const: true` as code that
 //!   does not parse (openapi-python-client 0.29's `if extra != Trueand …`).
 //!
@@ -39,18 +41,19 @@ fn objects<'a>(v: &'a Value, at: String, out: &mut Vec<(String, &'a Map<String, 
 }
 
 #[test]
-fn no_parameter_has_a_default() {
+fn no_schema_or_parameter_has_a_default() {
     let d = doc();
     let mut all = Vec::new();
     objects(&d, String::new(), &mut all);
-    // A parameter object: `in` and `name` (in paths or components.parameters).
+    // Examples are values, not schemas: a field of one may be named `default`.
     let offenders: Vec<String> = all
         .iter()
-        .filter(|(_, m)| m.contains_key("in") && m.contains_key("name"))
-        .filter(|(_, m)| m.get("schema").and_then(|s| s.get("default")).is_some() || m.contains_key("default"))
-        .map(|(at, m)| format!("{at} ({})", m["name"]))
+        .filter(|(at, m)| m.contains_key("default") && !at.contains("/examples/") && !at.contains("/example/"))
+        .map(|(at, _)| at.clone())
         .collect();
-    assert!(offenders.is_empty(), "parameters with a default a client would send on every request: {offenders:?}");
+    assert!(offenders.is_empty(), "a `default` generated clients send or require (write x-when-absent): {offenders:?}");
+    let absent = all.iter().filter(|(_, m)| m.contains_key("x-when-absent")).count();
+    assert!(absent >= 10, "the values assumed when absent are stated: {absent}");
 }
 
 #[test]
@@ -74,9 +77,10 @@ fn resolve<'a>(d: &'a Value, s: &'a Value) -> &'a Value {
     }
 }
 
-/// `v` with every absent defaulted property of `schema` filled in, down
-/// through the properties present that are objects; the names filled.
-fn fill_defaults(d: &Value, schema: &Value, v: &mut Value, at: &str, filled: &mut Vec<String>) {
+/// `v` with every absent property of `schema` that has an `x-when-absent`
+/// filled in with it, down through the properties present that are
+/// objects; the names filled.
+fn fill_when_absent(d: &Value, schema: &Value, v: &mut Value, at: &str, filled: &mut Vec<String>) {
     let schema = resolve(d, schema);
     let (Some(props), Some(obj)) = (schema.get("properties").and_then(Value::as_object), v.as_object_mut()) else {
         return;
@@ -84,10 +88,10 @@ fn fill_defaults(d: &Value, schema: &Value, v: &mut Value, at: &str, filled: &mu
     for (name, p) in props {
         let p = resolve(d, p);
         match obj.get_mut(name) {
-            Some(x) if x.is_object() => fill_defaults(d, p, x, &format!("{at}.{name}"), filled),
+            Some(x) if x.is_object() => fill_when_absent(d, p, x, &format!("{at}.{name}"), filled),
             Some(_) => {}
             None => {
-                if let Some(def) = p.get("default") {
+                if let Some(def) = p.get("x-when-absent") {
                     obj.insert(name.clone(), def.clone());
                     filled.push(format!("{at}.{name} = {def}"));
                 }
@@ -100,8 +104,8 @@ fn schema(d: &Value, name: &str) -> Value {
     d["components"]["schemas"][name].clone()
 }
 
-/// The answer to `request` with and without its defaults sent is the same.
-fn same_with_defaults(
+/// The answer to `request` is the same with its `x-when-absent` values sent.
+fn same_when_sent(
     d: &Value,
     what: &str,
     request: Value,
@@ -110,12 +114,12 @@ fn same_with_defaults(
 ) -> Vec<String> {
     let mut sent = request.clone();
     let mut filled = Vec::new();
-    fill_defaults(d, schema, &mut sent, "$", &mut filled);
-    assert!(!filled.is_empty(), "{what}: no default to send");
+    fill_when_absent(d, schema, &mut sent, "$", &mut filled);
+    assert!(!filled.is_empty(), "{what}: no x-when-absent to send");
     if answer(&request) == answer(&sent) {
         return Vec::new();
     }
-    // Name the culprits, one default at a time.
+    // Name the culprits, one value at a time.
     let mut differ = Vec::new();
     for f in &filled {
         let (path, value) = f.split_once(" = ").unwrap();
@@ -134,7 +138,7 @@ fn same_with_defaults(
 }
 
 #[test]
-fn every_request_default_sent_means_what_its_absence_means() {
+fn every_value_when_absent_sent_means_what_leaving_it_out_means() {
     let d = doc();
     let plan = schema(&d, "PlanRequest");
     let answer = |r: &Value| plan_json(&serde_json::to_string(r).unwrap());
@@ -143,22 +147,26 @@ fn every_request_default_sent_means_what_its_absence_means() {
     // Metres: Cy as it ships, with an empty options object to fill.
     let mut cy = example_value("cy_right");
     cy.as_object_mut().unwrap().insert("options".into(), Value::Object(Map::new()));
-    differ.extend(same_with_defaults(&d, "cy_right", cy, &plan, answer));
+    differ.extend(same_when_sent(&d, "cy_right", cy, &plan, answer));
 
-    // Centimetres: the engine scene under `unreal`, its lengths left to their defaults.
+    // Centimetres: the engine scene under `unreal`, its lengths left out.
     let mut unreal = engine_scene();
     let options = unreal["options"].as_object_mut().unwrap();
     options.remove("clearance");
-    differ.extend(same_with_defaults(&d, "unreal engine scene", unreal, &plan, answer));
+    differ.extend(same_when_sent(&d, "unreal engine scene", unreal, &plan, answer));
 
-    // A BVH import without the root (nothing that only goes with the root may have a default).
+    // A BVH import without the root (nothing that only goes with the root may have a value when absent).
     let clip = std::fs::read_to_string(format!("{}/tests/data/mixamo_reach.bvh", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let import = serde_json::json!({ "bvh": clip, "map": "mixamo", "times": [0, 0.5] });
     let imported = |r: &Value| match Engine::default().import_bvh_bytes(&serde_json::to_vec(r).unwrap()) {
         Ok(a) => serde_json::to_value(a).unwrap(),
         Err(p) => serde_json::json!({ "refused": serde_json::to_value(p).unwrap() }),
     };
-    differ.extend(same_with_defaults(&d, "import without root", import, &schema(&d, "ImportBvhRequest"), imported));
+    differ.extend(same_when_sent(&d, "import without root", import, &schema(&d, "ImportBvhRequest"), imported));
 
-    assert!(differ.is_empty(), "defaults that do not mean what their absence means:\n  {}", differ.join("\n  "));
+    assert!(
+        differ.is_empty(),
+        "x-when-absent values that do not mean what leaving the field out means:\n  {}",
+        differ.join("\n  ")
+    );
 }
