@@ -60,6 +60,7 @@ pub const ASSETS: &[Asset] = &[
     asset!("js/scene.js", JS),
     asset!("js/timeline.js", JS),
     asset!("js/gltf.js", JS),
+    asset!("js/panel.js", JS),
     asset!("vendor/three/LICENSE", TEXT),
     asset!("vendor/three/SHA256SUMS", TEXT),
     asset!("vendor/three/build/three.core.min.js", JS),

@@ -23,191 +23,20 @@ written, reduced, into DOCS_DIR.
 """
 
 import argparse
-import io
 import json
 import math
-import os
-import re
 import secrets
-import subprocess
 import sys
-import threading
 import time
-import urllib.error
-import urllib.request
 from pathlib import Path
 
 from PIL import Image
-from selenium import webdriver
-from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
 
-ROOT = Path(__file__).resolve().parents[2]
-WIDTH, HEIGHT = 1280, 800
-PASSED = []
-FAILED = []
-
-
-def check(ok, what):
-    (PASSED if ok else FAILED).append(what)
-    print(("ok   " if ok else "FAIL ") + what, flush=True)
-    return ok
-
-
-# --------------------------------------------------------------- service
-
-
-class Viapoint:
-    def __init__(self, binary, *flags):
-        self.proc = subprocess.Popen(
-            # A debug build on a busy machine can take seconds per plan: a
-            # generous deadline keeps the answers the golden ones.
-            [binary, "serve", "--log-format", "json", "--log", "info", "--deadline-ms", "120000", *flags],
-            env={**os.environ, "VIAPOINT_BIND": "127.0.0.1:0"},
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        self.addr = None
-        deadline = time.time() + 30
-        while time.time() < deadline and self.addr is None:
-            line = self.proc.stderr.readline()
-            if not line:
-                break
-            m = re.search(r'"addr":"([^"]+)"', line)
-            if m:
-                self.addr = m.group(1)
-        if self.addr is None:
-            self.stop()
-            raise SystemExit("the service did not report its address")
-        # Keep draining its log so it never blocks on a full pipe.
-        threading.Thread(target=lambda: [None for _ in self.proc.stderr], daemon=True).start()
-        self.base = f"http://{self.addr}"
-
-    def call(self, path, body=None, token=None):
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.base + path, data=data, method="GET" if body is None else "POST")
-        if body is not None:
-            req.add_header("content-type", "application/json")
-        if token:
-            req.add_header("authorization", f"Bearer {token}")
-        try:
-            with urllib.request.urlopen(req, timeout=180) as r:
-                return r.status, r.read()
-        except urllib.error.HTTPError as e:
-            return e.code, e.read()
-
-    def json(self, path, body=None, token=None):
-        status, raw = self.call(path, body, token)
-        assert status == 200, f"{path}: {status} {raw[:300]!r}"
-        return json.loads(raw)
-
-    def stop(self):
-        """SIGTERM, as an orchestrator would; the exit code (0 after a graceful shutdown)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode
-
-
-# --------------------------------------------------------------- browser
-
-
-def browser():
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = os.environ.get("CHROMIUM", "/usr/bin/chromium")
-    for a in [
-        "--headless=new",
-        "--no-sandbox",
-        "--disable-dev-shm-usage",
-        f"--window-size={WIDTH},{HEIGHT}",
-        # WebGL on the CPU: no GPU on CI.
-        "--use-angle=swiftshader",
-        "--enable-unsafe-swiftshader",
-        "--ignore-gpu-blocklist",
-        "--no-first-run",
-        "--disable-extensions",
-    ]:
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    # Debian's browser and driver only: never let selenium fetch one.
-    os.environ.setdefault("SE_OFFLINE", "true")
-    driver_path = os.environ.get("CHROMEDRIVER", "/usr/bin/chromedriver")
-    d = webdriver.Chrome(service=Service(driver_path), options=opts)
-    d.execute_cdp_cmd(
-        "Emulation.setDeviceMetricsOverride", {"width": WIDTH, "height": HEIGHT, "deviceScaleFactor": 1, "mobile": False}
-    )
-    d.set_script_timeout(60)
-    return d
-
-
-def wait_state(d, states=("ready", "error"), timeout=90):
-    """Waits until the page has finished loading (body[data-state]) and has drawn since."""
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        st = d.execute_script("return document.body.dataset.state")
-        if st in states:
-            # Two animation frames: the last change is on the canvas.
-            d.execute_async_script(
-                "const done = arguments[0]; requestAnimationFrame(() => requestAnimationFrame(() => done()))"
-            )
-            return st
-        time.sleep(0.05)
-    raise AssertionError(f"the page stayed {st!r} for {timeout} s")
-
-
-def console(d, allow=()):
-    """Console errors and warnings since the last call, less those matching `allow`."""
-    bad = []
-    for e in d.get_log("browser"):
-        if e["level"] in ("SEVERE", "WARNING") and not any(a in e["message"] for a in allow):
-            bad.append(f"{e['level']}: {e['message']}")
-    return bad
-
-
-def screenshot(d):
-    return Image.open(io.BytesIO(d.get_screenshot_as_png())).convert("RGB")
-
-
-def canvas_rect(d, cid="view"):
-    r = d.execute_script(f"const r = document.getElementById('{cid}').getBoundingClientRect(); return [r.left, r.top, r.width, r.height]")
-    return r
-
-
-def block(img, x, y, half=3):
-    px = []
-    for dy in range(-half, half + 1):
-        for dx in range(-half, half + 1):
-            xx, yy = int(round(x)) + dx, int(round(y)) + dy
-            if 0 <= xx < img.width and 0 <= yy < img.height:
-                px.append(img.getpixel((xx, yy)))
-    return px
-
-
-def is_figure(p):
-    # COLOURS.figure 0xe0b48a, lit or shaded.
-    r, g, b = p
-    return r > 80 and r > b + 20 and r >= g
-
-
-def is_obstacle(p):
-    r, g, b = p
-    return b > 110 and b > r + 50 and b > g + 20
-
-
-def is_background(p):
-    # COLOURS.background 0x1e2228, or a grid line on it.
-    r, g, b = p
-    return max(r, g, b) < 110 and abs(r - g) < 20 and abs(b - g) < 20
-
-
-def share(pixels, test):
-    return sum(1 for p in pixels if test(p)) / max(1, len(pixels))
-
+from common import (FAILED, HEIGHT, PASSED, ROOT, WIDTH, Viapoint, block, browser, canvas_rect, check, console,
+                    is_background, is_figure, is_obstacle, screenshot, share, wait_state)
+import first_use
 
 # ---------------------------------------------------------------- checks
 
@@ -330,7 +159,12 @@ def click_candidate(d, name, answer, valid):
     """Clicks the dot of a valid (or a discarded) candidate of correction 0, not the selected one, and checks the panel."""
     c = answer["corrections"][0]
     left, top, w, h = canvas_rect(d)
-    pts = d.execute_script("return viapointViewer.state.ghosts.map(g => viapointViewer.project(g.task))")
+    # Discarded candidates are drawn only with "all candidates" on.
+    every = d.execute_script("return document.getElementById('all-ghosts').checked")
+    if not valid and not every:
+        d.find_element(By.ID, "all-ghosts").click()
+        wait_state(d)
+    pts = d.execute_script("return viapointViewer.state.ghosts.map((g, i) => viapointViewer.candidateDot(i))")
     # The dot farthest from any other, inside the canvas: a click on it is
     # unambiguous (the page picks the nearest dot within 10 px). Candidates
     # whose task points coincide (within half a pixel: the grid's swivels and
@@ -344,12 +178,12 @@ def click_candidate(d, name, answer, valid):
         if (cand["status"] == "valid") != valid or i == c["selected"]:
             continue
         s = pts[i]
-        if not (s["visible"] and 20 < s["x"] < w - 20 and 20 < s["y"] < h - 20):
+        if not (s["drawn"] and s["visible"] and 20 < s["x"] < w - 20 and 20 < s["y"] < h - 20):
             continue
-        same = [j for j, p in enumerate(pts) if dist(p, s) < 0.5]
+        same = [j for j, p in enumerate(pts) if p["drawn"] and dist(p, s) < 0.5]
         if c["selected"] in same or any((c["candidates"][j]["status"] == "valid") != valid for j in same):
             continue
-        nearest = min((dist(p, s) for j, p in enumerate(pts) if j not in same), default=math.inf)
+        nearest = min((dist(p, s) for j, p in enumerate(pts) if p["drawn"] and j not in same), default=math.inf)
         if nearest > room:
             chosen, room, group = i, nearest, same
     if chosen is None:
@@ -373,6 +207,9 @@ def click_candidate(d, name, answer, valid):
               f"{name}: its divergence recomputed from /v1/mobility is {dv['viewer']:.4f}°")
     else:
         check(cand["reason"] in panel["text"] and "—" in panel["text"], f"{name}: it shows its reason ({cand['reason'][:40]}…) and no divergence")
+    if not valid and not every:
+        d.find_element(By.ID, "all-ghosts").click()
+        wait_state(d)
     return True
 
 
@@ -642,6 +479,7 @@ def main():
     d = browser()
     svc = Viapoint(args.binary)
     try:
+        first_use.run(d, svc, args.out, args.binary)
         examples_test(d, svc, args.out, args.docs)
         playback_test(d, svc)
         known_posture_test(d, svc)

@@ -2,8 +2,7 @@
 // GLTFLoader: its scenes are shown and its first animation, if any, played
 // on the viewer's clock. Kept apart from the rest of the viewer, which
 // draws the JSON answer of POST /v1/plan: this is the way in for a glTF
-// export of an answer. Not yet exercised by the browser test (no such
-// export ships yet); see docs/viewer.md.
+// export of an answer (`viapoint plan --gltf`), which the browser test opens.
 
 import * as THREE from 'three';
 import { GLTFLoader } from '/viewer/assets/vendor/three/examples/jsm/loaders/GLTFLoader.js';
@@ -13,8 +12,8 @@ let current = null;
 /**
  * Loads the glTF at `url` (an object URL of a dropped file works) into
  * `view` (scene.js's View), replacing any glTF shown before.
- * Resolves to `{ scene, animations, seek(t), duration }`: `seek(t)` poses
- * the first animation at `t` seconds.
+ * Resolves to `{ scene, animations, seek(t), duration, bounds() }`: `seek(t)`
+ * poses the first animation at `t` seconds; the viewer frames `bounds()`.
  */
 export async function loadGltf(url, view) {
   const gltf = await new GLTFLoader().loadAsync(url);
@@ -33,6 +32,13 @@ export async function loadGltf(url, view) {
     scene: gltf.scene,
     animations: gltf.animations,
     duration: clip ? clip.duration : 0,
+    /** The scene's bounding box at its first pose, `{min, max}` as arrays, or null when it is empty. */
+    bounds() {
+      mixer.setTime(0);
+      gltf.scene.updateMatrixWorld(true);
+      const box = new THREE.Box3().setFromObject(gltf.scene);
+      return box.isEmpty() ? null : { min: box.min.toArray(), max: box.max.toArray() };
+    },
     seek(t) {
       mixer.setTime(t);
       view.requestRender();

@@ -8,6 +8,7 @@ import * as M from './model.js';
 import { View, obstacleTriangles } from './scene.js';
 import { Timeline } from './timeline.js';
 import { loadGltf } from './gltf.js';
+import { candidateLines, defaultGhosts, fmt, legend, li, listAnswer } from './panel.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -31,6 +32,7 @@ const state = {
   candidate: -1,
   basePose: null,
   ghosts: [],
+  shownGhosts: [],
   checks: {},
   generation: 0,
   mobilityGeneration: 0,
@@ -89,7 +91,35 @@ async function call(path, body) {
 function busy(on) {
   state.pending += on ? 1 : -1;
   if (state.pending === 0 && document.body.dataset.state === 'loading') document.body.dataset.state = 'ready';
-  if (on) document.body.dataset.state = 'loading';
+  if (on) {
+    document.body.dataset.state = 'loading';
+    delete document.body.dataset.drawn;
+  } else if (state.pending === 0) signalDrawn();
+}
+
+/**
+ * Once nothing is pending and the view has rendered since (two animation
+ * frames: the renderer draws on the first), `body[data-drawn]` holds a
+ * count of the scenes drawn and a `viapoint:drawn` event is sent: tests
+ * and screenshots wait for it, not for time. An error is drawn too (the
+ * page says what went wrong).
+ */
+let drawnCount = 0;
+function signalDrawn() {
+  view.requestRender();
+  requestAnimationFrame(() =>
+    requestAnimationFrame(() => {
+      if (state.pending !== 0 || document.body.dataset.state === 'loading') return;
+      drawnCount += 1;
+      document.body.dataset.drawn = String(drawnCount);
+      window.dispatchEvent(new CustomEvent('viapoint:drawn', { detail: { count: drawnCount, state: document.body.dataset.state } }));
+    }),
+  );
+}
+
+/** The hint over the empty 3D view: shown while there is neither an answer nor a glTF. */
+function showHint() {
+  $('hint').hidden = !!(state.answer || state.gltf);
 }
 
 function showError(err) {
@@ -121,17 +151,6 @@ function clearError() {
 
 function setStatus(text) {
   $('status').textContent = text;
-}
-
-function li(text, cls) {
-  const el = document.createElement('li');
-  el.textContent = text;
-  if (cls) el.className = cls;
-  return el;
-}
-
-function fmt(x, digits = 3) {
-  return x === null || x === undefined ? '—' : Number(x).toFixed(digits);
 }
 
 // --------------------------------------------------------------- feeding
@@ -204,6 +223,10 @@ async function openFile(file) {
       clearError();
       resetAnswer();
       state.gltf = await loadGltf(URL.createObjectURL(file), view);
+      showHint();
+      // The camera on what was opened, from the front (+Z, where the figure faces).
+      const box = state.gltf.bounds();
+      if (box) view.frame(box.min, box.max, -1);
       setStatus(`glTF ${file.name}: ${state.gltf.animations.length} animation(s), ${fmt(state.gltf.duration)} s`);
       state.span = [0, state.gltf.duration > 0 ? state.gltf.duration : 1];
       $('scrub').min = state.span[0];
@@ -254,7 +277,9 @@ function resetAnswer() {
   delete $('candidate').dataset.index;
   $('mobility').textContent = '';
   $('ghost-count').textContent = '';
+  state.shownGhosts = [];
   renderChecks();
+  showHint();
 }
 
 function show(request, answer, spec) {
@@ -271,6 +296,7 @@ function show(request, answer, spec) {
   state.span = state.corrected.span;
   state.checks = {};
   view.setScene(sk, obstacles, state.triangles);
+  showHint();
 
   checkSpline(answer);
 
@@ -283,7 +309,10 @@ function show(request, answer, spec) {
       `${answer.corrections.length} correction(s) · ${s.candidates_evaluated} candidates · ${fmt(s.elapsed_ms, 1)} ms`,
   );
   document.body.dataset.answerStatus = answer.status;
-  listAnswer(answer);
+  listAnswer(answer, (k) => {
+    focusCorrection(k);
+    setTime(answer.corrections[k].time);
+  });
   timeline.set({
     span: state.span,
     keyframes: answer.keyframes,
@@ -400,68 +429,23 @@ function renderChecks() {
   $('checks').textContent = lines.join('\n');
 }
 
-function listAnswer(answer) {
-  const ul = $('corrections');
-  ul.textContent = '';
-  answer.corrections.forEach((c, k) => {
-    const el = li(
-      `#${k} TCol ${fmt(c.time)} s · ${c.arm} ${c.limb} ↔ ${c.obstacle} (${c.task})\n` +
-        `   collision [${fmt(c.interval[0])}, ${fmt(c.interval[1])}] s · via #${c.selected} at ${fmt(c.divergence_deg, 2)}° · ` +
-        `${c.candidates_evaluated} candidates`,
-      'correction',
-    );
-    el.dataset.index = k;
-    el.dataset.time = c.time;
-    el.dataset.obstacle = c.obstacle;
-    el.style.whiteSpace = 'pre-wrap';
-    el.addEventListener('click', () => {
-      focusCorrection(k);
-      setTime(c.time);
-    });
-    ul.append(el);
-  });
-  if (!answer.corrections.length) ul.append(li('none', 'none'));
-
-  const un = $('unresolved');
-  un.textContent = '';
-  for (const u of answer.unresolved) {
-    const el = li(`${u.arm} ${u.limb} ↔ ${u.obstacle} [${fmt(u.interval[0])}, ${fmt(u.interval[1])}] s: ${u.reason}`, 'unresolved');
-    el.dataset.reason = u.reason;
-    un.append(el);
-  }
-  if (!answer.unresolved.length) un.append(li('none', 'none'));
-
-  const wn = $('warnings');
-  wn.textContent = '';
-  for (const w of answer.warnings) {
-    wn.append(li(`${w.kind}: ${w.joint}.${w.dof} in [${fmt(w.interval[0])}, ${fmt(w.interval[1])}] s, worst ${fmt(w.angle, 2)}°`, 'warning'));
-  }
-  if (!answer.warnings.length) wn.append(li('none', 'none'));
-}
-
 // ------------------------------------------------------------ candidates
-
-function legend() {
-  const el = $('legend');
-  const items = [
-    ['valid 0°', M.divergenceColour(0)],
-    ['45°', M.divergenceColour(45)],
-    ['90°', M.divergenceColour(90)],
-    ...Object.entries(M.STATUS_COLOURS),
-  ];
-  el.textContent = '';
-  for (const [name, colour] of items) {
-    const s = document.createElement('span');
-    s.textContent = name;
-    s.style.setProperty('--c', colour);
-    el.append(s);
-  }
-}
 
 function armOf(correction) {
   const arm = state.sk.arms.find((a) => a.name === correction.arm);
   if (!arm) throw new Error(`the skeleton has no arm ${correction.arm}`);
   return arm;
+}
+
+/** The focused correction's ghosts: the default few (panel.js defaultGhosts), or all with *all candidates*. */
+function drawGhosts() {
+  const c = state.correction >= 0 ? state.answer.corrections[state.correction] : null;
+  const keep = c && !$('all-ghosts').checked ? defaultGhosts(c) : null;
+  const shown = state.ghosts.filter((g) => !keep || keep.has(g.index));
+  state.shownGhosts = shown.map((g) => g.index);
+  view.setGhosts(shown);
+  view.showGhosts($('ghosts').checked);
+  $('ghost-shown').textContent = c ? `${shown.length} of ${c.candidates.length} drawn` : '';
 }
 
 function focusCorrection(k) {
@@ -481,8 +465,7 @@ function focusCorrection(k) {
       colour: M.candidateColour(cand),
     };
   });
-  view.setGhosts(state.ghosts);
-  view.showGhosts($('ghosts').checked);
+  drawGhosts();
   for (const el of $('corrections').children) el.classList.toggle('focus', Number(el.dataset.index) === k);
   timeline.setFocus(k);
   const counts = {};
@@ -490,6 +473,7 @@ function focusCorrection(k) {
   $('ghost-count').textContent = Object.entries(counts)
     .map(([s, n]) => `${n} ${s}`)
     .join(' · ');
+  $('ghost-count').dataset.total = c.candidates.length;
   if (c.candidates.length) {
     focusCandidate(c.selected);
   } else {
@@ -513,19 +497,10 @@ function focusCandidate(i) {
   panel.dataset.index = i;
   panel.dataset.status = cand.status;
   panel.dataset.divergence = cand.divergence_deg === null ? '' : String(cand.divergence_deg);
-  const lines = [
-    `candidate #${i} of correction #${state.correction}${i === c.selected ? ' — the chosen via point' : ''}`,
-    `status      ${cand.status}`,
-  ];
-  if (cand.reason) lines.push(`reason      ${cand.reason}`);
-  lines.push(
-    `divergence  ${cand.divergence_deg === null ? '— (not valid by itself)' : `${fmt(cand.divergence_deg, 3)}°`}`,
-    `ellipsoid   ${cand.ellipsoid || '—'}`,
-    `eigenvalues ${cand.eigenvalues ? cand.eigenvalues.map((x) => fmt(x, 4)).join(', ') + ' 1/kg' : '—'}`,
-    `distance    ${fmt(cand.distance, 4)} m (${c.limb} to ${c.obstacle})`,
-  );
-  for (const [j, a] of Object.entries(cand.pose)) lines.push(`${j.padEnd(11)} [${a.map((x) => fmt(x, 2)).join(', ')}]°`);
-  panel.textContent = lines.join('\n');
+  const text = candidateLines(state.sk, arm, c, state.correction, i);
+  panel.dataset.taskLimb = text.taskLimb;
+  panel.dataset.reasonLimb = text.reasonLimb || '';
+  panel.textContent = text.lines.join('\n');
   if (cand.eigenvalues) showMobility(state.correction, i, pose);
   else {
     state.mobilityGeneration++;
@@ -651,6 +626,15 @@ for (const r of document.querySelectorAll('input[name=motion]')) {
   });
 }
 $('ghosts').addEventListener('change', (e) => view.showGhosts(e.target.checked));
+$('all-ghosts').addEventListener('change', () => state.correction >= 0 && drawGhosts());
+// Space plays and pauses, unless typing in a field (or on a button, which Space presses).
+window.addEventListener('keydown', (e) => {
+  if (e.code !== 'Space' && e.key !== ' ') return;
+  const t = e.target;
+  if (t && (t.isContentEditable || ['INPUT', 'TEXTAREA', 'SELECT', 'BUTTON'].includes(t.tagName))) return;
+  e.preventDefault();
+  setPlaying(!state.playing);
+});
 $('close-up').addEventListener('click', () => {
   if (state.mobilityPoint) view.closeUp(state.mobilityPoint, 0.3);
 });
@@ -697,6 +681,9 @@ window.viapointViewer = {
   project: (p) => view.project(p),
   /** The first surface drawn at (x, y) on the canvas (scene.js View.hitAt). */
   hitAt: (x, y) => view.hitAt(x, y),
+  /** Candidate i's dot on the canvas, and whether it is drawn (the ghosts on and i among those shown). */
+  candidateDot: (i) =>
+    Object.assign(view.project(state.ghosts[i].task), { drawn: $('ghosts').checked && state.shownGhosts.includes(i) }),
   /** Where candidate i's dot is drawn on the canvas. */
   candidateOnCanvas: (i) => view.project(state.ghosts[i].task),
   /** World points that must show the figure (its limbs' midpoints) and each obstacle (along its axis). */
@@ -713,6 +700,10 @@ window.viapointViewer = {
   /** CSS pixels across the timeline canvas of a time, and the rows' heights. */
   timelineX: (t) => timeline.x(t),
   timelineRows: () => timeline.rows,
+  /** The time axis's labels as drawn: `[{t, text}]`. */
+  timelineLabels: () => timeline.labels || [],
+  /** Shows candidate i of the focused correction in the panel, as a click on its dot does. */
+  focusCandidate: (i) => focusCandidate(i),
   frames: () => view.frameCount || 0,
   /** The camera back where a new answer puts it. */
   reframe: () => frameCamera(state.answer, state.request.obstacles || []),
@@ -729,6 +720,12 @@ async function start() {
       const o = document.createElement('option');
       o.value = o.textContent = name;
       $('example').append(o);
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.textContent = name;
+      b.dataset.example = name;
+      b.addEventListener('click', () => loadExample(name));
+      $('hint-examples').append(b);
     }
     const wanted = new URLSearchParams(location.search).get('example');
     if (wanted) {

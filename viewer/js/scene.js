@@ -410,17 +410,34 @@ export class View {
     return hit ? { kind: hit.object.userData.kind, name: hit.object.name } : null;
   }
 
-  /** The ghost whose task point is nearest (x, y) on the canvas, within `radius` pixels; -1 if none. */
+  /**
+   * The drawn ghost whose task point is nearest the click ray through
+   * (x, y) on the canvas — by the angle between the ray and the direction
+   * to the point, so a dot is picked where it is seen whatever its depth —
+   * within `radius` pixels' worth of angle; of points the ray passes
+   * equally near, the one nearer the camera. -1 if none.
+   */
   pick(x, y, radius = 10) {
+    if (!this.ghosts || !this.ghosts.visible) return -1;
+    const rect = this.canvas.getBoundingClientRect();
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(new THREE.Vector2((x / rect.width) * 2 - 1, 1 - (y / rect.height) * 2), this.camera);
+    const { origin, direction } = ray.ray;
+    // The angle one pixel spans at the centre of the view.
+    const perPixel = THREE.MathUtils.degToRad(this.camera.fov) / rect.height;
     let best = -1;
-    let bestD = radius;
-    if (!this.ghosts || !this.ghosts.visible) return best;
+    let bestAngle = radius * perPixel;
+    let bestDepth = Infinity;
+    const to = new THREE.Vector3();
     for (const g of this.ghostPoints) {
-      const s = this.project(g.task);
-      const d = Math.hypot(s.x - x, s.y - y);
-      if (s.visible && d <= bestD) {
-        bestD = d;
+      to.set(g.task[0], g.task[1], g.task[2]).sub(origin);
+      const depth = to.dot(direction);
+      if (depth <= 0) continue;
+      const angle = to.angleTo(direction);
+      if (angle < bestAngle - 1e-9 || (Math.abs(angle - bestAngle) <= 1e-9 && depth < bestDepth)) {
         best = g.index;
+        bestAngle = angle;
+        bestDepth = depth;
       }
     }
     return best;
