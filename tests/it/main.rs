@@ -10,6 +10,7 @@ mod support;
 
 mod cli;
 mod completeness;
+mod docs_true;
 mod engines;
 mod errors_with_paths;
 mod export_bvh;
@@ -18,6 +19,7 @@ mod golden;
 mod grpc_contract;
 mod grpc_service;
 mod import_bvh;
+mod openapi_defaults;
 mod openapi_lint;
 mod oracle;
 mod paper;
