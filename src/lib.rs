@@ -13,7 +13,7 @@
 //! - [`core::spline`] — clamped C2 cubic interpolation of keyframes.
 //! - [`core::collision`] — obstacles and capsule distance queries (parry3d).
 //! - [`core::mobility`] — inertia, Jacobian, mobility matrix W, ellipsoid, divergence.
-//! - [`core::plan`] — the pipeline, one stage per file: detect, dominant, task, candidates, select, verify.
+//! - [`core::plan`] — the pipeline, one stage per file: detect, dominant, task, correct, candidates, path, select, verify, warnings, outcome, bake.
 //! - [`core::scene`], [`core::limits`], [`core::error`] — inputs, bounds, errors.
 //!
 //! The contract and its shells:

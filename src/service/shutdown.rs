@@ -40,7 +40,7 @@ use tokio::sync::watch;
 /// runtime's own signal future resolves, a moment later).
 static SIGNALLED: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
-/// Registers [`SIGNALLED`] for SIGTERM and SIGINT: once, by the binary,
+/// Registers `SIGNALLED` for SIGTERM and SIGINT: once, by the binary,
 /// before it serves (an in-process server of the tests is not signalled).
 pub fn flag_signals() {
     #[cfg(unix)]

@@ -8,30 +8,33 @@
 //! every interval checked again, which corrects both halves the recursion
 //! would visit and also any collision the new keyframe causes elsewhere.
 //!
-//! One stage per file, in pipeline order:
-//! - [`detect`] — steps 1–2: samples, colliding intervals;
-//! - [`dominant`] — step 3: the collision to correct first;
-//! - [`task`] — step 4: which extremity to keep clear;
-//! - [`correct`] — steps 4–7 for one collision, in order;
+//! One stage per file, in pipeline order (the stages are private to the
+//! loop but for the three the service reads: [`candidates`]' records,
+//! [`verify`]'s constants and [`bake`]'s frames):
+//! - `detect` — steps 1–2: samples, colliding intervals;
+//! - `dominant` — step 3: the collision to correct first;
+//! - `task` — step 4: which extremity to keep clear;
+//! - `correct` — steps 4–7 for one collision, in order;
 //! - [`candidates`] — step 5: the postures weighed, with their mobility (step 6);
-//! - [`path`] — whether a posture's insertion clears the path;
-//! - [`select`] — step 7: which posture becomes the via point;
+//! - `path` — whether a posture's insertion clears the path;
+//! - `select` — step 7: which posture becomes the via point;
 //! - this file — step 8: insertion and the loop's limits;
 //! - [`verify`] — step 9: continuous-time certificate;
-//! - [`warnings`] — limit overshoots for the animator;
-//! - [`outcome`] — the records the plan returns.
+//! - `warnings` — limit overshoots for the animator;
+//! - `outcome` — the records the plan returns (re-exported here);
+//! - [`bake`] — the answer's frames sampled from the planned keyframes.
 
 pub mod bake;
 pub mod candidates;
-pub mod correct;
-pub mod detect;
-pub mod dominant;
-pub mod outcome;
-pub mod path;
-pub mod select;
-pub mod task;
+mod correct;
+mod detect;
+mod dominant;
+mod outcome;
+mod path;
+mod select;
+mod task;
 pub mod verify;
-pub mod warnings;
+mod warnings;
 
 use crate::core::collision::{capsules_into, pairs, Capsule, Pair};
 use crate::core::kinematics::{chain, forward_placed_into, Frames};

@@ -10,7 +10,7 @@
 //! arms) say how long that takes. Stepping so never skips a contact.
 //!
 //! A (pair, interval) the chosen via point's path check already certified
-//! on this animation is skipped (see [`crate::core::plan::path::Certificate`]
+//! on this animation is skipped (see `path::Certificate`
 //! and docs/method.md §9).
 
 use crate::core::collision::{Capsule, Other, Pair};
@@ -25,7 +25,7 @@ use nalgebra::Isometry3;
 /// fraction of `clearance` apart at every time: all of it. A user who asks
 /// for 5 mm means 5 mm throughout, not at the samples only. (Candidates'
 /// paths are checked with a margin above clearance, see
-/// [`crate::core::plan::path::PATH_MARGIN_FRACTION`], so that a via point's
+/// `path::PATH_MARGIN_FRACTION`, so that a via point's
 /// path can be certified in finite steps.)
 pub const VERIFY_CLEARANCE_FRACTION: f64 = 1.0;
 

@@ -6,7 +6,7 @@
 //! answer or in the trailers after its messages, so it is read there.
 //!
 //! It also moves an answer's share of the memory budget
-//! ([`HeldAnswer`](super::planner::HeldAnswer)) onto its body, so that the
+//! ([`HeldAnswer`]) onto its body, so that the
 //! bytes stay reserved until the answer is sent.
 
 use super::planner::HeldAnswer;

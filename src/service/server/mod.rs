@@ -4,7 +4,7 @@
 //! axum's own `serve` has no header-read or idle timeouts, so connections
 //! are served here with hyper directly (as mini-redis serves its own). Each
 //! connection is in one of three states, each with its own timeout, all
-//! kept by the connection's own timer ([`Activity::deadline`]):
+//! kept by the connection's own timer (`Activity::deadline`):
 //!
 //! - **waiting for a request** (accepted, or the previous answer sent):
 //!   closed after `--keep-alive-timeout-ms` without a byte, so client pools
@@ -37,7 +37,7 @@
 //! hyper's keep-alive) and closes a connection whose peer does not answer
 //! in time: a peer gone without a word is found even while a call is open,
 //! when no timeout of ours runs. Those pings and their answers are not
-//! activity ([`tracked`] tells them apart frame by frame): a live but idle
+//! activity (`tracked` tells them apart frame by frame): a live but idle
 //! peer would otherwise answer them forever and never reach the keep-alive
 //! timeout.
 //!

@@ -28,7 +28,7 @@
 //! the whole arm (all obstacles, and the body when self-collision is on,
 //! with clearance), proximity to the obstacle; then its mobility and
 //! divergence; then, for those that could be chosen, the path its insertion
-//! makes ([`crate::core::plan::path`]).
+//! makes (`path`).
 //!
 //! Arms the closed form cannot solve (custom skeletons with other shoulder
 //! shapes) get the ring of targets reached by damped least squares, with the
@@ -274,7 +274,7 @@ struct Ring {
 
 /// Builds and checks the candidates of one correction. `path` judges the
 /// path a candidate's insertion makes: with `false` the quick check (see
-/// [`crate::core::plan::path::PathCheck::quick`]), called only for
+/// `PathCheck::quick`), called only for
 /// candidates valid by themselves, at most `PATH_CHECK_BUDGET` (120) times
 /// a stage; with `true` the full one, called with a divergence limit for a
 /// candidate about to be accepted, so that the search goes on when its path
