@@ -56,6 +56,13 @@ pub const INDEX_HTML: &[u8] = include_bytes!("../../viewer/index.html");
 pub const ASSETS: &[Asset] = &[
     asset!("style.css", CSS),
     asset!("js/main.js", JS),
+    asset!("js/page.js", JS),
+    asset!("js/feed.js", JS),
+    asset!("js/answer.js", JS),
+    asset!("js/camera.js", JS),
+    asset!("js/candidates.js", JS),
+    asset!("js/checks.js", JS),
+    asset!("js/playback.js", JS),
     asset!("js/model.js", JS),
     asset!("js/scene.js", JS),
     asset!("js/timeline.js", JS),

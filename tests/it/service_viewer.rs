@@ -31,6 +31,13 @@ async fn the_page_its_files_and_the_examples_are_served_open_even_with_a_token()
     // Every file, byte for byte as in the repository.
     for (path, ct) in [
         ("js/main.js", "text/javascript; charset=utf-8"),
+        ("js/page.js", "text/javascript; charset=utf-8"),
+        ("js/feed.js", "text/javascript; charset=utf-8"),
+        ("js/answer.js", "text/javascript; charset=utf-8"),
+        ("js/camera.js", "text/javascript; charset=utf-8"),
+        ("js/candidates.js", "text/javascript; charset=utf-8"),
+        ("js/checks.js", "text/javascript; charset=utf-8"),
+        ("js/playback.js", "text/javascript; charset=utf-8"),
         ("js/gltf.js", "text/javascript; charset=utf-8"),
         ("style.css", "text/css; charset=utf-8"),
         ("vendor/three/build/three.module.min.js", "text/javascript; charset=utf-8"),
