@@ -1,14 +1,14 @@
 """Checks BVH exports with Blender's own importer (`bpy` from PyPI, run
 headless) against the JSON answer of the same request.
 
-Usage: python check_blender.py SKELETON.json [--gltf REQUEST.json FILE.glb]... (PLAN.json FILE.bvh)...
+Usage: python check_blender.py SKELETON.json [--gltf REQUEST.json FILE.glb]... (REQUEST.json PLAN.json FILE.bvh)...
 
 Each .glb (`viapoint plan --gltf` of REQUEST.json) is imported with
 `bpy.ops.import_scene.gltf`, Blender's own glTF importer, and must give one
 armature with one bone per joint, the actions `corrected` and `original`,
 and one mesh object per obstacle of the request (named by its id).
 
-For each pair, as in check_bvh.py, PLAN.json is the answer of `viapoint
+For each triple, as in check_bvh.py, PLAN.json is the answer (of REQUEST.json) of `viapoint
 plan` with `include_frames` and its samples on the BVH's frames. The file
 is imported with `bpy.ops.import_anim.bvh` (scale 1, Blender's default axes:
 BVH's +Y up becomes Blender's +Z up), and then:
@@ -19,7 +19,15 @@ BVH's +Y up becomes Blender's +Z up), and then:
   joint's origin by a forward kinematics written here from the contract
   (each joint turned by its DOFs' rotations in declared order, after its
   offset; the root placed by the frame's `root`) of the answer's angles,
-  to TOLERANCE_M.
+  to TOLERANCE_M;
+- where the answer is `collision_free`, at every frame every limb's
+  capsule, placed by Blender's evaluation of the armature (each bone's pose
+  relative to its rest applied to the limb's segment at rest), keeps the
+  request's `clearance` from every obstacle of a primitive shape (cylinder,
+  sphere, box, capsule), to TOLERANCE_M: the corrected motion is clear in
+  the tool the animator opens it in. The distance from a segment to a
+  convex shape is convex along the segment, so its minimum is found by a
+  ternary search to well under a micrometre.
 
 bpy 4.2 crashes when the interpreter exits, so the script ends with
 `os._exit`, after flushing its output.
@@ -85,9 +93,89 @@ def origins(skeleton, frame):
     return {name: place(name)[0] for name in joints}
 
 
-def check(bpy, skeleton, plan_path, bvh_path):
+def to_blender(v):
+    """BVH's (x, y, z), +Y up, as Blender's (x, −z, y), +Z up."""
+    return (v[0], -v[2], v[1])
+
+
+def point_to_shape(p, obstacle):
+    """Distance from point p (request axes) to a primitive obstacle, or
+    None for a shape this check does not measure."""
+    shape = obstacle["shape"]
+    c = obstacle.get("position", [0.0, 0.0, 0.0])
+    x, y, z, w = obstacle.get("rotation", [0.0, 0.0, 0.0, 1.0])
+    # Into the obstacle's frame: the inverse rotation of p − c.
+    q = (-x, -y, -z, w)
+    local = rotate(q, [p[i] - c[i] for i in range(3)])
+    kind = shape["type"]
+    if kind == "sphere":
+        return math.hypot(*local) - shape["radius"]
+    if kind == "capsule":
+        h = shape["half_height"]
+        along = max(-h, min(h, local[1]))
+        return math.hypot(local[0], local[1] - along, local[2]) - shape["radius"]
+    if kind == "cylinder":
+        radial = math.hypot(local[0], local[2]) - shape["radius"]
+        axial = abs(local[1]) - shape["half_height"]
+        return math.hypot(max(radial, 0.0), max(axial, 0.0)) + min(max(radial, axial), 0.0)
+    if kind == "box":
+        d = [abs(local[i]) - shape["half_extents"][i] for i in range(3)]
+        return math.hypot(*(max(v, 0.0) for v in d)) + min(max(d), 0.0)
+    return None
+
+
+def segment_to_shape(a, b, obstacle):
+    """Smallest distance from segment a–b to the obstacle (convex along it)."""
+    at = lambda s: point_to_shape([a[i] + s * (b[i] - a[i]) for i in range(3)], obstacle)
+    if at(0.0) is None:
+        return None
+    lo, hi = 0.0, 1.0
+    for _ in range(80):
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        if at(m1) <= at(m2):
+            hi = m2
+        else:
+            lo = m1
+    return min(at(0.0), at(1.0), at(0.5 * (lo + hi)))
+
+
+def clearance_in_blender(arm, skeleton, request, scene, frames):
+    """The smallest obstacle distance of any limb capsule at any frame, as
+    Blender places the limbs, with where; None when nothing is measured."""
+    import mathutils
+
+    limbs = skeleton["limbs"]
+    obstacles = request.get("obstacles", [])
+    worst = None
+    for f in range(len(frames)):
+        scene.frame_set(1 + f)
+        for limb in limbs:
+            bone = arm.data.bones[limb["joint"]]
+            pose = arm.pose.bones[limb["joint"]]
+            # A point carried by the bone, from its rest place to its pose.
+            moved = arm.matrix_world @ pose.matrix @ bone.matrix_local.inverted()
+            ends = []
+            for local in (limb["start"], limb["end"]):
+                rest = bone.head_local + mathutils.Vector(to_blender(local))
+                p = moved @ rest
+                # Back to the request's axes: Blender's (x, y, z) is BVH's (x, z, −y).
+                ends.append((p.x, p.z, -p.y))
+            for obstacle in obstacles:
+                d = segment_to_shape(ends[0], ends[1], obstacle)
+                if d is None:
+                    continue
+                d -= limb["radius"]
+                if worst is None or d < worst[0]:
+                    worst = (d, limb["name"], obstacle["id"], f)
+    return worst
+
+
+def check(bpy, skeleton, request_path, plan_path, bvh_path):
     with open(plan_path) as f:
-        frames = json.load(f)["frames"]
+        answer = json.load(f)
+    frames = answer["frames"]
+    with open(request_path) as f:
+        request = json.load(f)
     # The importer narrates every file on stdout: kept for a failure only.
     narration = io.StringIO()
     with contextlib.redirect_stdout(narration):
@@ -125,7 +213,16 @@ def check(bpy, skeleton, plan_path, bvh_path):
             worst = max(worst, math.dist((head.x, head.y, head.z), (x, -z, y)))
     if worst > TOLERANCE_M:
         errors.append(f"a bone head {worst * 1000:.4f} mm from the answer's forward kinematics")
-    print(f"{bvh_path}: {len(bones)} bones, {keys} frames, bone heads within {worst * 1000:.4f} mm")
+    clear = ""
+    if answer.get("status") == "collision_free":
+        clearance = request.get("options", {}).get("clearance", 0.005)
+        closest = clearance_in_blender(arm, skeleton, request, scene, frames)
+        if closest is not None:
+            d, limb, obstacle, f = closest
+            clear = f", limbs at least {d * 1000:.2f} mm from the obstacles ({limb} to {obstacle} at frame {f})"
+            if d < clearance - TOLERANCE_M:
+                errors.append(f"{limb} within {d * 1000:.3f} mm of {obstacle} at frame {f}, under the clearance")
+    print(f"{bvh_path}: {len(bones)} bones, {keys} frames, bone heads within {worst * 1000:.4f} mm{clear}")
     return errors
 
 
@@ -166,7 +263,7 @@ def main():
     while args and args[0] == "--gltf":
         glbs.append((args[1], args[2]))
         args = args[3:]
-    pairs = args
+    triples = args
     failed = 0
     for request_path, glb_path in glbs:
         with open(request_path) as f:
@@ -178,15 +275,15 @@ def main():
         if errors:
             failed += 1
             print(f"{glb_path}: FAILED in Blender {bpy.app.version_string}\n  " + "\n  ".join(errors))
-    for plan_path, bvh_path in zip(pairs[::2], pairs[1::2]):
+    for request_path, plan_path, bvh_path in zip(triples[::3], triples[1::3], triples[2::3]):
         try:
-            errors = check(bpy, skeleton, plan_path, bvh_path)
+            errors = check(bpy, skeleton, request_path, plan_path, bvh_path)
         except Exception as e:  # Blender's importer failing is what this checks
             errors = [f"{type(e).__name__}: {e}"]
         if errors:
             failed += 1
             print(f"{bvh_path}: FAILED in Blender {bpy.app.version_string}\n  " + "\n  ".join(errors))
-    print(f"{len(glbs) + len(pairs) // 2 - failed} passed, {failed} failed (Blender {bpy.app.version_string})")
+    print(f"{len(glbs) + len(triples) // 3 - failed} passed, {failed} failed (Blender {bpy.app.version_string})")
     return 1 if failed else 0
 
 
