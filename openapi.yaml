@@ -76,9 +76,9 @@ info:
     or finish in time is a 503 `shutting-down`.
 
     **Compression.** JSON answers of 1 KiB or more, the streamed batch
-    answer (still item by item) and BVH files are encoded in gzip, br or
-    zstd (`Content-Encoding`) as `Accept-Encoding` accepts them (of equal
-    q-values zstd first, then br, then gzip); glTF files are not. Limits
+    answer (still item by item), BVH and glTF files are encoded in gzip,
+    br or zstd (`Content-Encoding`) as `Accept-Encoding` accepts them (of
+    equal q-values zstd first, then br, then gzip). Limits
     count the answer before compression. Request bodies of `POST /v1/*` may
     be sent with `Content-Encoding: gzip`, `br` or `zstd` (one coding): the
     body-size limit counts the inflated bytes, so a body that inflates

@@ -8,8 +8,9 @@
 //! diagnostics; gzip-encoded it is 38 KB. Only what gains is compressed:
 //!
 //! - JSON answers (`application/json`, `application/problem+json`) of at
-//!   least [`MIN_BYTES`], and BVH files (text); glTF files are binary, the
-//!   viewer's files are left as they are;
+//!   least [`MIN_BYTES`], BVH files (text) and glTF files (binary, but
+//!   their JSON chunk and sampled animation shrink: Cy's 138 KB file to
+//!   31 KB by gzip); the viewer's files are left as they are;
 //! - the streamed batch answer too: the encoder emits what it has whenever
 //!   the answer's next piece is not ready yet (async-compression flushes
 //!   its encoder each time its input is pending), so every item that is
@@ -77,7 +78,7 @@ impl Predicate for CompressJson {
     {
         let text = response.headers().get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).is_some_and(|v| {
             let media = v.split(';').next().unwrap_or("").trim();
-            ["application/json", "application/problem+json", "application/x-bvh"]
+            ["application/json", "application/problem+json", "application/x-bvh", "model/gltf-binary"]
                 .iter()
                 .any(|t| media.eq_ignore_ascii_case(t))
         });

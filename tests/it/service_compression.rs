@@ -81,7 +81,12 @@ impl Inflater {
 
     /// Ends the stream (checking it is whole) and returns its text.
     async fn finish(self) -> String {
-        let bytes = match self {
+        String::from_utf8(self.finish_bytes().await).expect("UTF-8 text")
+    }
+
+    /// Ends the stream (checking it is whole) and returns its bytes.
+    async fn finish_bytes(self) -> Vec<u8> {
+        match self {
             Inflater::Gzip(mut d) => {
                 d.shutdown().await.unwrap();
                 d.into_inner()
@@ -94,8 +99,7 @@ impl Inflater {
                 d.shutdown().await.unwrap();
                 d.into_inner()
             }
-        };
-        String::from_utf8(bytes).expect("UTF-8 text")
+        }
     }
 }
 
@@ -104,6 +108,13 @@ async fn decode(coding: &str, bytes: &[u8]) -> String {
     let mut d = Inflater::new(coding);
     d.feed(bytes).await;
     d.finish().await
+}
+
+/// `bytes` decoded from `coding`.
+async fn decode_bytes(coding: &str, bytes: &[u8]) -> Vec<u8> {
+    let mut d = Inflater::new(coding);
+    d.feed(bytes).await;
+    d.finish_bytes().await
 }
 
 fn header<'a>(res: &'a reqwest::Response, name: &str) -> Vec<&'a str> {
@@ -153,7 +164,7 @@ async fn a_plan_answer_is_encoded_as_the_client_accepts() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bvh_is_compressed_and_grpc_web_gltf_and_tiny_answers_are_not() {
+async fn bvh_and_gltf_are_compressed_and_grpc_web_and_tiny_answers_are_not() {
     let s = TestServer::start(&[]).await;
     let req = example_value("cy_right");
     // A BVH file is text: compressed.
@@ -171,17 +182,24 @@ async fn bvh_is_compressed_and_grpc_web_gltf_and_tiny_answers_are_not() {
     assert_eq!(header(&res, "content-encoding"), ["zstd"]);
     assert_eq!(decode("zstd", &res.bytes().await.unwrap()).await, plain);
 
-    // A glTF file is binary: as it was.
-    let res = s
-        .json_request("/v1/plan", &req)
-        .header("accept", "model/gltf-binary")
-        .header("accept-encoding", "gzip, br, zstd")
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(res.status(), 200);
-    assert!(header(&res, "content-encoding").is_empty());
-    assert_eq!(&res.bytes().await.unwrap()[..4], b"glTF");
+    // A glTF file: compressed too, and whole once decoded (its header's
+    // length is the file's).
+    for coding in ["gzip", "br", "zstd"] {
+        let res = s
+            .json_request("/v1/plan", &req)
+            .header("accept", "model/gltf-binary")
+            .header("accept-encoding", coding)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(res.status(), 200);
+        assert_eq!(header(&res, "content-encoding"), [coding]);
+        let sent = res.bytes().await.unwrap();
+        let glb = decode_bytes(coding, &sent).await;
+        assert_eq!(&glb[..4], b"glTF", "{coding}");
+        assert_eq!(u32::from_le_bytes(glb[8..12].try_into().unwrap()) as usize, glb.len(), "{coding}");
+        assert!(sent.len() * 2 < glb.len(), "{coding}: {} bytes sent for {}", sent.len(), glb.len());
+    }
 
     // Tiny answers gain nothing.
     let res = s.client.get(s.url("/healthz")).header("accept-encoding", "gzip").send().await.unwrap();
