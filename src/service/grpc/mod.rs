@@ -29,6 +29,7 @@ use crate::service::app::AppState;
 use crate::service::settings::Settings;
 use axum::http::{header, HeaderMap};
 use tokio::sync::watch;
+use tonic::codec::CompressionEncoding;
 use tonic_health::server::HealthReporter;
 use tonic_health::ServingStatus;
 
@@ -84,7 +85,15 @@ impl Grpc {
             // ones are (`--max-answer-bytes` and the memory budget, in the
             // planner): tonic's own cap would only refuse an answer already
             // computed, as an OUT_OF_RANGE of the whole call.
-            .max_encoding_message_size(usize::MAX);
+            .max_encoding_message_size(usize::MAX)
+            // Message compression as the client asks (`grpc-encoding`,
+            // `grpc-accept-encoding`): gzip or zstd. The decoding cap above
+            // counts the inflated message (tonic stops inflating at it, a
+            // RESOURCE_EXHAUSTED), so a compressed bomb costs no memory.
+            .accept_compressed(CompressionEncoding::Gzip)
+            .accept_compressed(CompressionEncoding::Zstd)
+            .send_compressed(CompressionEncoding::Gzip)
+            .send_compressed(CompressionEncoding::Zstd);
         let reflection = || {
             tonic_reflection::server::Builder::configure()
                 .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)

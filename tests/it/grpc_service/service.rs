@@ -215,3 +215,30 @@ async fn a_message_that_is_not_protobuf_is_invalid_argument() {
     }
     s.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn messages_compress_either_way_and_a_compressed_bomb_is_refused() {
+    use tonic::codec::CompressionEncoding;
+    let s = TestServer::start(&["--max-body-bytes", "65536"]).await;
+    let zero = |mut a: proto::Plan| {
+        if let Some(stats) = a.stats.as_mut() {
+            stats.elapsed_ms = 0.0;
+        }
+        a
+    };
+    let plain = zero(client(&s).await.plan(plan_request(&scene(0))).await.unwrap().into_inner());
+    for (coding, name) in [(CompressionEncoding::Gzip, "gzip"), (CompressionEncoding::Zstd, "zstd")] {
+        let mut grpc = client(&s).await.send_compressed(coding).accept_compressed(coding);
+        let res = grpc.plan(plan_request(&scene(0))).await.expect("a compressed call is planned");
+        assert_eq!(res.metadata().get("grpc-encoding").and_then(|v| v.to_str().ok()), Some(name), "answered in {name}");
+        assert_eq!(zero(res.into_inner()), plain, "{name}: the same answer");
+        // 4 MiB of one character inflates past the 64 KiB cap: refused
+        // while inflating, before it is held.
+        let mut bomb = plan_request(&scene(0));
+        bomb.skeleton =
+            Some(proto::SkeletonRef { skeleton: Some(proto::skeleton_ref::Skeleton::Name("0".repeat(4 << 20))) });
+        let err = grpc.plan(bomb).await.expect_err("a bomb is refused");
+        assert_eq!(err.code(), Code::ResourceExhausted, "{name}: {err:?}");
+    }
+    s.shutdown().await;
+}
