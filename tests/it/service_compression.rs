@@ -359,29 +359,21 @@ async fn the_body_limit_counts_the_inflated_bytes() {
         body.resize(n, b' ');
         body
     };
+    let post = |coding: &'static str, body: Vec<u8>| {
+        s.client
+            .post(s.url("/v1/plan"))
+            .header("content-type", "application/json")
+            .header("content-encoding", coding)
+            .body(body)
+            .send()
+    };
     for coding in CODINGS {
         let under = encode(coding, &padded(65536)).await;
         assert!(under.len() < 16 * 1024, "{coding}: {} bytes", under.len());
-        let res = s
-            .client
-            .post(s.url("/v1/plan"))
-            .header("content-type", "application/json")
-            .header("content-encoding", coding)
-            .body(under)
-            .send()
-            .await
-            .unwrap();
+        let res = post(coding, under).await.unwrap();
         assert_eq!(res.status(), 200, "{coding}: 65536 bytes inflated are within the limit");
         let over = encode(coding, &padded(65537)).await;
-        let res = s
-            .client
-            .post(s.url("/v1/plan"))
-            .header("content-type", "application/json")
-            .header("content-encoding", coding)
-            .body(over)
-            .send()
-            .await
-            .unwrap();
+        let res = post(coding, over).await.unwrap();
         let p = expect_problem(res, 413).await;
         assert_eq!(p["type"], "https://viapoint.dev/problems/body-too-large", "{p}");
         let detail = p["detail"].as_str().unwrap();

@@ -71,7 +71,7 @@ impl Placed {
             let moved = (self.basis * h.to_radians()).abs() * (far(&self.caps[0]) + other);
             most = most.max(moved);
         }
-        most * (1.0 + 1e-6) + 1e-12
+        with_rounding(most)
     }
 
     /// The pair's capsules with the arm's limbs among them turned by
@@ -188,14 +188,20 @@ impl PathCheck<'_> {
     fn moved_since(&self, pair: Pair, old: &Placed, via: &[f64; 4]) -> f64 {
         let mut moved = 0.0;
         for (k, &d) in self.arm.dofs.iter().enumerate() {
-            let lever = self.levers[pair.limb][d]
-                + match pair.other {
-                    Other::Limb(b) => self.levers[b][d],
-                    Other::Obstacle(_) => 0.0,
-                };
-            moved += (old.basis * (via[k] - old.at[k]).to_radians()).abs() * lever;
+            moved += (old.basis * (via[k] - old.at[k]).to_radians()).abs() * self.pair_lever(pair, d);
         }
-        moved * (1.0 + 1e-6) + 1e-12
+        with_rounding(moved)
+    }
+
+    /// How far a turn of one radian about model DOF `d` can move the
+    /// pair's two sides apart or together: the arm limb's lever, plus the
+    /// other limb's where the other side is a limb (zero off the arm).
+    fn pair_lever(&self, pair: Pair, d: usize) -> f64 {
+        self.levers[pair.limb][d]
+            + match pair.other {
+                Other::Limb(b) => self.levers[b][d],
+                Other::Obstacle(_) => 0.0,
+            }
     }
 
     /// Places watched place `w` on `trial` (the via point at `via`).
@@ -335,14 +341,9 @@ impl PathCheck<'_> {
     fn step_reach(&self, pair: Pair, basis: f64, steps: &[f64]) -> f64 {
         let mut most: f64 = 0.0;
         for (&d, &h) in self.arm.dofs.iter().zip(steps) {
-            let lever = self.levers[pair.limb][d]
-                + match pair.other {
-                    Other::Limb(b) => self.levers[b][d],
-                    Other::Obstacle(_) => 0.0,
-                };
-            most = most.max((basis * h.to_radians()).abs() * lever);
+            most = most.max((basis * h.to_radians()).abs() * self.pair_lever(pair, d));
         }
-        most * (1.0 + 1e-6) + 1e-12
+        with_rounding(most)
     }
 
     /// Sets the scratch capsules of `pair`'s limbs to the trial at instant
@@ -402,4 +403,10 @@ impl PathCheck<'_> {
 /// The via point's arm model DOF values in `pose`, padded to four.
 fn place_via(arm: &Arm, pose: &[f64]) -> [f64; 4] {
     std::array::from_fn(|k| arm.dofs.get(k).map_or(0.0, |&d| pose[d]))
+}
+
+/// A bound on a distance's move with a little added for the rounding of
+/// the distances it is compared with.
+fn with_rounding(bound: f64) -> f64 {
+    bound * (1.0 + 1e-6) + 1e-12
 }
