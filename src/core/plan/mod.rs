@@ -11,6 +11,7 @@
 //! One stage per file, in pipeline order (the stages are private to the
 //! loop but for the three the service reads: [`candidates`]' records,
 //! [`verify`]'s constants and [`bake`]'s frames):
+//! - `apart` — the self-collision pairs out of the arms' reach, left out;
 //! - `detect` — steps 1–2: samples, colliding intervals;
 //! - `dominant` — step 3: the collision to correct first;
 //! - `task` — step 4: which extremity to keep clear;
@@ -24,6 +25,7 @@
 //! - `outcome` — the records the plan returns (re-exported here);
 //! - [`bake`] — the answer's frames sampled from the planned keyframes.
 
+mod apart;
 pub mod bake;
 pub mod candidates;
 mod correct;
@@ -123,7 +125,8 @@ pub(crate) struct Planner<'a> {
 impl<'a> Planner<'a> {
     fn new(scene: &'a Scene) -> Self {
         let sk = &*scene.skeleton;
-        let pairs = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
+        let all = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
+        let pairs = apart::within_reach(sk, &scene.keyframes, all, scene.options.clearance);
         let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let levers = verify::lever_arms(sk, &chains);
         let root_levers = verify::root_lever_arms(sk, &chains);

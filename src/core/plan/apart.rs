@@ -1,0 +1,139 @@
+//! Self-collision pairs that no posture of the arm can bring near (see
+//! docs/method.md §5, "Pairs out of reach"): checking them costs every
+//! stage of a plan, at every instant, and can never change an answer.
+//!
+//! A pair (arm limb `a`, body limb `b`) is out of reach when `b` is fixed
+//! relative to the frame the arm hangs from for the whole plan — no DOF
+//! between them moves in the keyframes, and none of them is a model DOF a
+//! correction may change — and `b` lies farther from the shoulder than `a`
+//! can reach from it in any posture, by [`APART_MARGIN`] beyond twice the
+//! clearance: further than any threshold a stage measures a pair against.
+
+use crate::core::collision::{Capsule, Other, Pair};
+use crate::core::kinematics::{chain, forward};
+use crate::core::scene::Keyframe;
+use crate::core::skeleton::Skeleton;
+
+/// How far beyond twice the clearance (metres) a pair must stay whatever
+/// the arm does to be left out: the stages' thresholds are at most
+/// `clearance` plus a tenth of it, or plus half a millimetre.
+pub const APART_MARGIN: f64 = 0.01;
+
+/// `pairs` without the self-collision pairs out of reach of their arm over
+/// the animation of `keyframes` (see the module docs), in their order.
+pub fn within_reach(sk: &Skeleton, keyframes: &[Keyframe], pairs: Vec<Pair>, clearance: f64) -> Vec<Pair> {
+    let Some(first) = keyframes.first() else { return pairs };
+    // DOFs the plan never moves: the same in every keyframe, and no arm's
+    // model DOF (only those does a correction change).
+    let fixed: Vec<bool> = (0..sk.dof_count)
+        .map(|d| {
+            keyframes.iter().all(|k| k.pose[d].to_bits() == first.pose[d].to_bits())
+                && !sk.arms.iter().any(|arm| arm.dofs.contains(&d))
+        })
+        .collect();
+    let joint_fixed = |j: usize| {
+        let joint = &sk.joints[j];
+        (joint.first_dof..joint.first_dof + joint.dofs.len()).all(|d| fixed[d])
+    };
+    let frames = forward(sk, &first.pose);
+    pairs
+        .into_iter()
+        .filter(|pair| {
+            let Other::Limb(b) = pair.other else { return true };
+            let Some(arm) = sk.arm_of_limb(pair.limb).map(|i| &sk.arms[i]) else { return true };
+            let Some(reach) = reach_from(sk, arm.shoulder, pair.limb) else { return true };
+            let Some(above) = sk.joints[arm.shoulder].parent else { return true };
+            // The joints between the arm's frame and b's, below where their
+            // chains meet: b is fixed relative to the arm's frame when none moves.
+            let (up, down) = (chain(sk, above), chain(sk, sk.limbs[b].joint));
+            let common = up.iter().zip(&down).take_while(|(x, y)| x == y).count();
+            if !up[common..].iter().chain(&down[common..]).all(|&j| joint_fixed(j)) {
+                return true;
+            }
+            let o = frames.origin(arm.shoulder);
+            let shoulder = Capsule { a: o, b: o, r: 0.0 };
+            let gap = shoulder.distance(&Capsule::of(&sk.limbs[b], &frames.joint[sk.limbs[b].joint]));
+            gap - reach < 2.0 * clearance + APART_MARGIN
+        })
+        .collect()
+}
+
+/// How far any point of limb `l` can be from joint `shoulder`'s origin in
+/// any posture: the offsets of the joints below it down to the limb's,
+/// then the limb's own farthest point and radius. `None` when the limb
+/// does not hang below that joint.
+fn reach_from(sk: &Skeleton, shoulder: usize, l: usize) -> Option<f64> {
+    let limb = &sk.limbs[l];
+    let chain = chain(sk, limb.joint);
+    let at = chain.iter().position(|&j| j == shoulder)?;
+    let below: f64 = chain[at + 1..].iter().map(|&j| sk.joints[j].offset.norm()).sum();
+    Some(below + limb.start.coords.norm().max(limb.end.coords.norm()) + limb.radius)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::collision::pairs;
+    use crate::core::skeleton::builtin;
+    use crate::core::testing::Rng;
+
+    fn keyframe(sk: &Skeleton, time: f64, set: &[(usize, f64)]) -> Keyframe {
+        let mut pose = vec![0.0; sk.dof_count];
+        for &(d, v) in set {
+            pose[d] = v;
+        }
+        Keyframe { time, pose, given: Vec::new() }
+    }
+
+    #[test]
+    fn a_pair_left_out_stays_apart_in_every_posture_of_the_arm() {
+        // Postures drawn across every arm's model DOFs' ranges: no pair left
+        // out comes within twice the clearance plus the margin, and some
+        // pairs are left out (the legs' far limbs), else this tests nothing.
+        let sk = builtin("adult-50th").unwrap();
+        let keys = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[])];
+        let all = pairs(&sk, 0, true);
+        let kept = within_reach(&sk, &keys, all.clone(), 0.005);
+        let out: Vec<Pair> = all.iter().copied().filter(|p| !kept.contains(p)).collect();
+        assert!(out.len() >= 8, "only {} pairs left out", out.len());
+        let mut rng = Rng(3);
+        for _ in 0..4000 {
+            let mut pose = vec![0.0; sk.dof_count];
+            for arm in &sk.arms {
+                for &d in &arm.dofs {
+                    let (j, k) = sk.dof_owner(d);
+                    let dof = &sk.joints[j].dofs[k];
+                    pose[d] = dof.min_deg + (dof.max_deg - dof.min_deg) * rng.next();
+                }
+            }
+            let f = forward(&sk, &pose);
+            for p in &out {
+                let Other::Limb(b) = p.other else { panic!("only self-collision pairs are left out") };
+                let cap = |l: usize| Capsule::of(&sk.limbs[l], &f.joint[sk.limbs[l].joint]);
+                let d = cap(p.limb).distance(&cap(b));
+                assert!(d >= 2.0 * 0.005 + APART_MARGIN, "{} – {} at {d}", sk.limbs[p.limb].name, sk.limbs[b].name);
+            }
+        }
+    }
+
+    #[test]
+    fn a_body_that_moves_keeps_its_pairs() {
+        // The right knee bends between the keyframes: the right shank and
+        // foot are no longer fixed relative to the arms' frames.
+        let sk = builtin("adult-50th").unwrap();
+        let knee = sk.joints.iter().position(|j| j.name == "r_knee").unwrap();
+        let d = sk.joints[knee].first_dof;
+        let still = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[])];
+        let bent = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[(d, 40.0)])];
+        let all = pairs(&sk, 1, true);
+        let shank =
+            |ps: &[Pair]| ps.iter().filter(|p| matches!(p.other, Other::Limb(b) if sk.limbs[b].joint == knee)).count();
+        assert_eq!(shank(&within_reach(&sk, &still, all.clone(), 0.005)), 0, "still, the shank is out of reach");
+        assert!(shank(&within_reach(&sk, &bent, all.clone(), 0.005)) > 0, "bending, it is checked");
+        let kept = within_reach(&sk, &bent, all.clone(), 0.005);
+        assert!(
+            all.iter().filter(|p| matches!(p.other, Other::Obstacle(_))).all(|p| kept.contains(p)),
+            "obstacle pairs stay"
+        );
+    }
+}
