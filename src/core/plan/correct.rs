@@ -7,7 +7,7 @@ use crate::core::kinematics::forward_placed;
 use crate::core::plan::candidates::{self, Status};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::outcome::Correction;
-use crate::core::plan::path::{Certificate, Motion, PathCheck};
+use crate::core::plan::path::{Certificate, Motion, PathCheck, Sampled};
 use crate::core::plan::{Planner, SAME_TIME_FRACTION};
 use crate::core::skeleton::Arm;
 use crate::core::spline::Spline;
@@ -79,7 +79,7 @@ impl Planner<'_> {
                 root_levers: &self.root_levers,
                 chains: &self.chains,
             },
-            world.then_some(&self.sampled[..]),
+            world.then(|| Sampled { placements: &self.sampled, moving: self.moving.as_deref() }),
         );
         let mut search = candidates::generate(&setup, &mut self.counters, &mut check);
         let selected = self.select(&mut search, arm_index, t_col, spline, &mut check);

@@ -2,9 +2,12 @@
 //! interpolated animation and find where each checked pair comes closer
 //! than `clearance`, grouped into intervals of consecutive colliding samples.
 
-use crate::core::collision::{capsules_into, pair_distance, pair_distance_lower_bound, pair_separation, Capsule, Pair};
-use crate::core::kinematics::{forward_placed_into, Frames};
+use crate::core::collision::{
+    capsules_into, pair_distance, pair_distance_lower_bound, pair_separation, Capsule, Other, Pair,
+};
+use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::plan::Planner;
+use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 
 /// A run of consecutive colliding samples of one pair.
@@ -37,6 +40,24 @@ impl Interval {
 pub fn sample_times(first: f64, last: f64, frames: usize) -> Vec<f64> {
     let n = frames.max(2);
     (0..n).map(|i| if i == n - 1 { last } else { first + (last - first) * i as f64 / (n - 1) as f64 }).collect()
+}
+
+/// The joints, in forward-kinematics order, whose frames `spline` moves
+/// relative to the figure's placement: those with a DOF on their chain
+/// that is not constant over it. A constant DOF's spline is its value bit
+/// for bit (every coefficient but the first is zero: the keyframes'
+/// differences are exactly zero), so every other joint's frame is the same
+/// at every instant.
+pub fn moving_joints(sk: &Skeleton, spline: &Spline) -> Vec<usize> {
+    let dof_moves: Vec<bool> =
+        (0..sk.dof_count).map(|d| (0..spline.segments()).any(|seg| spline.max_speed(seg, d) != 0.0)).collect();
+    let mut moves = vec![false; sk.joints.len()];
+    for &j in &sk.fk_order {
+        let joint = &sk.joints[j];
+        moves[j] = joint.parent.is_some_and(|p| moves[p])
+            || (joint.first_dof..joint.first_dof + joint.dofs.len()).any(|d| dof_moves[d]);
+    }
+    sk.fk_order.iter().copied().filter(|&j| moves[j]).collect()
 }
 
 /// Groups per-sample distances of one pair into colliding intervals:
@@ -96,24 +117,58 @@ impl Planner<'_> {
     /// records each sample's distances for verification. When the deadline
     /// passes, the intervals found so far and an unfinished marker.
     pub(super) fn detect(&mut self, spline: &Spline) -> Vec<Interval> {
-        let mut frames = Frames::new(self.sk);
+        let sk = self.sk;
+        let mut frames = Frames::new(sk);
         let mut caps = Vec::new();
-        let mut pose = vec![0.0; self.sk.dof_count];
+        let mut pose = vec![0.0; sk.dof_count];
         let n = self.pairs.len();
         let mut done = self.samples.len();
         self.sampled.clear();
+        // With the figure's placement still, the joints the spline does not
+        // move keep their first sample's frames, and a pair of limbs that
+        // neither moves (or a limb that does not, against an obstacle)
+        // keeps its distance.
+        self.moving = (!self.placement.is_moving()).then(|| moving_joints(sk, spline));
+        let still_limb: Vec<bool> = match &self.moving {
+            Some(moving) => sk.limbs.iter().map(|l| !moving.contains(&l.joint)).collect(),
+            None => vec![false; sk.limbs.len()],
+        };
+        let still_pair: Vec<bool> = self
+            .pairs
+            .iter()
+            .map(|p| {
+                still_limb[p.limb]
+                    && match p.other {
+                        Other::Limb(b) => still_limb[b],
+                        Other::Obstacle(_) => true,
+                    }
+            })
+            .collect();
         for s in 0..self.samples.len() {
             if self.expired() {
                 done = s;
                 break;
             }
             spline.eval_into(self.samples[s], &mut pose);
-            forward_placed_into(self.sk, &pose, self.placement.at(self.samples[s]), &mut frames);
-            capsules_into(self.sk, &frames, &mut caps);
+            match self.moving.as_deref() {
+                Some(moving) if s > 0 => {
+                    forward_subtree(sk, &pose, &mut frames, moving);
+                    for (l, limb) in sk.limbs.iter().enumerate() {
+                        if !still_limb[l] {
+                            caps[l] = Capsule::of(limb, &frames.joint[limb.joint]);
+                        }
+                    }
+                }
+                _ => {
+                    forward_placed_into(sk, &pose, self.placement.at(self.samples[s]), &mut frames);
+                    capsules_into(sk, &frames, &mut caps);
+                }
+            }
             self.sampled.push((frames.clone(), caps.clone()));
-            for i in 0..n {
+            for (i, &still) in still_pair.iter().enumerate() {
                 let pair = self.pairs[i];
-                self.sample_distances[s * n + i] = self.distance(&pair, &caps, true);
+                self.sample_distances[s * n + i] =
+                    if s > 0 && still { self.sample_distances[i] } else { self.distance(&pair, &caps, true) };
             }
         }
         let clearance = self.scene.options.clearance;
@@ -175,6 +230,33 @@ mod tests {
         assert_eq!(iv.len(), 2);
         assert_eq!((iv[0].start, iv[0].end, iv[0].outer), (0.0, 0.0, (0.0, 0.25)));
         assert_eq!((iv[1].start, iv[1].end, iv[1].outer), (0.75, 1.0, (0.5, 1.0)));
+    }
+
+    #[test]
+    fn the_joints_a_spline_leaves_still_keep_their_frames_bit_for_bit() {
+        // The right arm moves, and the thorax's DOF bends between the
+        // keyframes here too: the frames from the first instant with only
+        // the moving joints recomputed are forward kinematics of the whole
+        // figure, to the bit, at instants across the span.
+        use crate::core::kinematics::forward;
+        let mut scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], &[]);
+        let sk = std::sync::Arc::clone(&scene.skeleton);
+        let thorax = sk.joint_index("thorax").unwrap();
+        scene.keyframes[1].pose[sk.joints[thorax].first_dof] = 10.0;
+        let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
+        let spline = Spline::interpolate(&[0.0, 1.0], &poses);
+        let moving = moving_joints(&sk, &spline);
+        let name = |j: usize| sk.joints[j].name.as_str();
+        assert!(moving.iter().any(|&j| name(j) == "r_elbow") && moving.iter().any(|&j| name(j) == "l_elbow"));
+        assert!(!moving.iter().any(|&j| name(j) == "r_knee" || name(j) == "pelvis"), "{moving:?}");
+        let mut frames = forward(&sk, &spline.eval(0.0));
+        for k in 1..=16 {
+            let q = spline.eval(k as f64 / 16.0);
+            forward_subtree(&sk, &q, &mut frames, &moving);
+            let full = forward(&sk, &q);
+            assert_eq!(frames.joint, full.joint, "at {}", k as f64 / 16.0);
+            assert_eq!(frames.dof_axis, full.dof_axis, "at {}", k as f64 / 16.0);
+        }
     }
 
     #[test]

@@ -116,6 +116,9 @@ pub(crate) struct Planner<'a> {
     /// The figure at each sample of the last detection (frames and
     /// capsules), for the path checks that would place it there again.
     sampled: Vec<(Frames, Vec<Capsule>)>,
+    /// The joints the last detection's spline moves (forward-kinematics
+    /// order), when the placement stands still; `None` when it moves.
+    moving: Option<Vec<usize>>,
     /// `[pair][sample interval]`: whether the path check of the last
     /// correction that moved the pair certified it clear over that interval
     /// of the current animation (verification skips those).
@@ -149,6 +152,7 @@ impl<'a> Planner<'a> {
             span: last - first,
             sample_distances,
             sampled: Vec::new(),
+            moving: None,
             certified,
         }
     }

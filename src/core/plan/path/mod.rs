@@ -24,7 +24,7 @@ pub use certificate::Certificate;
 use crate::core::collision::{
     capsules_into, pair_distance_lower_bound, pair_separation, Capsule, Obstacle, Other, Pair,
 };
-use crate::core::kinematics::{forward_placed_into, Frames};
+use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
@@ -72,6 +72,18 @@ pub struct Motion<'a> {
     /// Per limb: its joints from the root down (see
     /// [`crate::core::kinematics::chain`]), to place one limb alone.
     pub chains: &'a [Vec<usize>],
+}
+
+/// The figure as detection placed it, for a path check in the world's
+/// frame (see [`PathCheck::new`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Sampled<'s> {
+    /// At each sample: the frames and capsules.
+    pub placements: &'s [(Frames, Vec<Capsule>)],
+    /// The joints the animation moves, forward-kinematics order, when the
+    /// placement stands still: every other joint's frame is the same at
+    /// any instant as at the samples.
+    pub moving: Option<&'s [usize]>,
 }
 
 /// What inserting a candidate would do to the path.
@@ -273,7 +285,7 @@ impl<'a> PathCheck<'a> {
         t_col: f64,
         same: f64,
         motion: Motion<'a>,
-        sampled: Option<&[(Frames, Vec<Capsule>)]>,
+        sampled: Option<Sampled<'_>>,
     ) -> Self {
         let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
@@ -396,13 +408,25 @@ impl<'a> PathCheck<'a> {
                 root_levers.iter().map(|r| lin + ang * r).collect()
             })
             .collect();
-        let sampled = sampled.filter(|known| known.len() == samples.len());
+        let sampled = sampled.filter(|known| known.placements.len() == samples.len());
         for i in 0..this.times.len() {
             let t = this.times[i].0;
             let q = spline.eval(t);
-            let (f, c) = match sampled.zip(samples.iter().position(|&s| s == t)) {
-                Some((known, s)) => known[s].clone(),
-                None => {
+            let known = sampled.map(|k| k.placements);
+            let (f, c) = match (known.zip(samples.iter().position(|&s| s == t)), sampled) {
+                (Some((known, s)), _) => known[s].clone(),
+                // Between the samples, only the joints the animation moves.
+                (None, Some(Sampled { placements: [(f0, c0), ..], moving: Some(moving) })) => {
+                    let (mut f, mut c) = (f0.clone(), c0.clone());
+                    forward_subtree(sk, &q, &mut f, moving);
+                    for (l, limb) in sk.limbs.iter().enumerate() {
+                        if moving.contains(&limb.joint) {
+                            c[l] = Capsule::of(limb, &f.joint[limb.joint]);
+                        }
+                    }
+                    (f, c)
+                }
+                _ => {
                     let mut f = Frames::new(sk);
                     forward_placed_into(sk, &q, placement.at(t), &mut f);
                     let mut c = Vec::new();
