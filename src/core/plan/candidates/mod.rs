@@ -427,6 +427,13 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
     /// The extremity target a description names: on the circle (shifted by
     /// `shift`) in direction `φ`, `gap` beyond the obstacle's surface.
     fn goal(&self, p: &Params) -> Point3<f64> {
+        self.goal_beyond(self.surface(p), p)
+    }
+
+    /// Where the direction of `p` (its `φ` and tilt) leaves the obstacle's
+    /// surface, with the direction: what every gap and swivel of that
+    /// direction shares.
+    fn surface(&self, p: &Params) -> (Point3<f64>, Vector3<f64>) {
         let r = &self.ring;
         let c = r.centre;
         let u = (r.u0 * p.phi.cos() + r.u1 * p.phi.sin()) * p.tilt.cos() + r.normal * p.tilt.sin();
@@ -440,13 +447,23 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             Some(toi) => origin - u * toi,
             None => c,
         };
+        (surface, u)
+    }
+
+    /// The target `p`'s gap beyond where its direction leaves the surface
+    /// (see [`Generator::surface`]).
+    fn goal_beyond(&self, (surface, u): (Point3<f64>, Vector3<f64>), p: &Params) -> Point3<f64> {
         let band = self.setup.proximity - self.setup.clearance;
-        surface + u * (r.radius + self.setup.clearance + p.gap.clamp(0.0, 1.0) * band)
+        surface + u * (self.ring.radius + self.setup.clearance + p.gap.clamp(0.0, 1.0) * band)
     }
 
     /// The postures a description names (up to two elbow branches for the hand).
     fn solve(&self, ik: &ArmIk, p: &Params) -> (Point3<f64>, Vec<ArmAngles>) {
-        let goal = self.goal(p);
+        self.solve_for(ik, self.goal(p), p)
+    }
+
+    /// [`Generator::solve`] with the target `goal` that `p` names.
+    fn solve_for(&self, ik: &ArmIk, goal: Point3<f64>, p: &Params) -> (Point3<f64>, Vec<ArmAngles>) {
         let sols = match self.setup.point {
             TaskPoint::Hand => ik
                 .flexions_for_reach((goal - ik.shoulder()).norm())

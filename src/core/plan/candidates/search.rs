@@ -15,6 +15,8 @@ impl Generator<'_, '_, '_> {
         };
         for k in alternating(DIRECTIONS) {
             let phi = TAU * k as f64 / DIRECTIONS as f64;
+            // One ray to the surface per direction.
+            let surface = self.surface(&Params { phi, gap: 0.0, swivel: 0.0, tilt: 0.0 });
             for &gap in &GAPS {
                 for s in alternating(SWIVELS) {
                     if self.stop() {
@@ -22,7 +24,7 @@ impl Generator<'_, '_, '_> {
                     }
                     let swivel = swivel_star + self.side * TAU * s as f64 / SWIVELS as f64;
                     let p = Params { phi, gap, swivel, tilt: 0.0 };
-                    let (goal, sols) = self.solve(ik, &p);
+                    let (goal, sols) = self.solve_for(ik, self.goal_beyond(surface, &p), &p);
                     for a in sols {
                         self.add(&a, goal, Some(p));
                     }
