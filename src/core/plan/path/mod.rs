@@ -257,6 +257,12 @@ pub struct PathCheck<'a> {
     watched: screen::Watched,
     /// The limbs outside the arm that the checked pairs read.
     body_limbs: Vec<usize>,
+    /// The frame the arm hangs from, when it is the same at every instant
+    /// (the placement and every joint above the shoulder stand still).
+    still_above: Option<nalgebra::Isometry3<f64>>,
+    /// Per limb: whether its capsule is the same at every instant (none
+    /// the arm carries).
+    still_limbs: Vec<bool>,
     /// Scratch.
     work_frames: Frames,
     work_caps: Vec<Capsule>,
@@ -366,6 +372,8 @@ impl<'a> PathCheck<'a> {
             cleared: Vec::new(),
             watched: screen::Watched::default(),
             body_limbs,
+            still_above: None,
+            still_limbs: vec![false; sk.limbs.len()],
             work_frames: Frames::new(sk),
             work_caps: Vec::new(),
             work_pose: vec![0.0; sk.dof_count],
@@ -450,6 +458,20 @@ impl<'a> PathCheck<'a> {
         }
         // Every limb's capsule, for the midpoints that place only a pair's.
         this.work_caps.clone_from(&this.caps[0]);
+        // What the animation leaves still is placed at any instant as at
+        // the first: the arm's frame above the shoulder, the still limbs.
+        if let Some(moving) = sampled.and_then(|k| k.moving) {
+            // (Not the limbs the arm carries, however still before: a trial moves them.)
+            this.still_limbs = (0..sk.limbs.len())
+                .map(|l| !moving.contains(&sk.limbs[l].joint) && !chains[l].contains(&arm.shoulder))
+                .collect();
+            if !this.above_shoulder.iter().any(|j| moving.contains(j)) {
+                this.still_above = Some(match this.above_shoulder.last() {
+                    Some(&j) => this.frames[0].joint[j],
+                    None => this.frames[0].base,
+                });
+            }
+        }
         this
     }
 

@@ -76,9 +76,22 @@ impl PathCheck<'_> {
         self.trial_arm_into_pose(trial, t);
         let base = self.placement.at(t);
         for l in pair_limbs(pair) {
-            let iso = chain_frame(sk, &self.work_pose, &self.chains[l], base);
-            self.work_caps[l] = Capsule::of(&sk.limbs[l], &iso);
+            self.work_caps[l] = self.still_capsule(l).unwrap_or_else(|| {
+                let iso = match (self.still_above, self.arm.limbs.contains(&l)) {
+                    // The same fold from the frame it reaches above the shoulder.
+                    (Some(above), true) => {
+                        chain_frame(sk, &self.work_pose, &self.chains[l][self.above_shoulder.len()..], above)
+                    }
+                    _ => chain_frame(sk, &self.work_pose, &self.chains[l], base),
+                };
+                Capsule::of(&sk.limbs[l], &iso)
+            });
         }
+    }
+
+    /// Limb `l`'s capsule when it is the same at every instant.
+    pub(super) fn still_capsule(&self, l: usize) -> Option<Capsule> {
+        self.still_limbs[l].then(|| self.caps[0][l])
     }
 
     /// A lower bound of the pair's distance at the scratch capsules: the

@@ -362,7 +362,10 @@ impl PathCheck<'_> {
         let above = match (checked, self.above_shoulder.last()) {
             (Some(i), Some(&j)) => self.frames[i].joint[j],
             (Some(i), None) => self.frames[i].base,
-            (None, _) => chain_frame(sk, &self.work_pose, &self.above_shoulder, self.placement.at(t)),
+            (None, _) => match self.still_above {
+                Some(above) => above,
+                None => chain_frame(sk, &self.work_pose, &self.above_shoulder, self.placement.at(t)),
+            },
         };
         match self.above_shoulder.last() {
             Some(&j) => self.work_frames.joint[j] = above,
@@ -383,7 +386,9 @@ impl PathCheck<'_> {
             } else {
                 match checked {
                     Some(i) => self.caps[i][l],
-                    None => Capsule::of(limb, &chain_frame(sk, &self.work_pose, &self.chains[l], self.placement.at(t))),
+                    None => self.still_capsule(l).unwrap_or_else(|| {
+                        Capsule::of(limb, &chain_frame(sk, &self.work_pose, &self.chains[l], self.placement.at(t)))
+                    }),
                 }
             };
         }

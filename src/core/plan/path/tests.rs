@@ -53,9 +53,14 @@ struct Fixture {
 
 impl Fixture {
     fn new(obstacles: &[crate::core::collision::ObstacleSpec]) -> Self {
+        Self::moving([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], obstacles)
+    }
+
+    /// The right arm from `from` to `to` (its model DOFs) past `obstacles`.
+    fn moving(from: [f64; 4], to: [f64; 4], obstacles: &[crate::core::collision::ObstacleSpec]) -> Self {
         use crate::core::kinematics::chain;
         use crate::core::plan::verify::{lever_arms, root_lever_arms};
-        let scene = crate::core::testing::arm_scene([20.0, 20.0, 0.0, 30.0], [60.0, -20.0, 40.0, 60.0], obstacles);
+        let scene = crate::core::testing::arm_scene(from, to, obstacles);
         let sk = &*scene.skeleton;
         let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
@@ -67,13 +72,17 @@ impl Fixture {
 
     /// The Cy-like scene's pole (the example's cylinder) in the arm's way.
     fn pole() -> Self {
+        Self::new(&Self::pole_spec())
+    }
+
+    fn pole_spec() -> Vec<crate::core::collision::ObstacleSpec> {
         use crate::core::collision::{ObstacleSpec, ShapeSpec};
-        Self::new(&[ObstacleSpec {
+        vec![ObstacleSpec {
             id: "pole".into(),
             shape: ShapeSpec::Cylinder { radius: 0.04, half_height: 0.5 },
             position: [-0.2, 0.987, 0.4015],
             rotation: None,
-        }])
+        }]
     }
 
     /// Every pair the right arm is in, the body's included.
@@ -91,6 +100,12 @@ impl Fixture {
     /// The check of a via point at 0.45 s against the first obstacle,
     /// over `pairs`.
     fn check(&self, pairs: &[Pair]) -> PathCheck<'_> {
+        self.check_with(pairs, None)
+    }
+
+    /// [`Fixture::check`] given the placements at the samples (and which
+    /// joints move), as detection hands them over.
+    fn check_with<'s>(&'s self, pairs: &[Pair], sampled: Option<Sampled<'s>>) -> PathCheck<'s> {
         let motion = Motion {
             placement: &self.scene.placement,
             levers: &self.levers,
@@ -110,8 +125,22 @@ impl Fixture {
             0.45,
             1e-3,
             motion,
-            None,
+            sampled,
         )
+    }
+
+    /// The figure at each sample, placed whole, as detection places it.
+    fn placements(&self) -> Vec<(Frames, Vec<Capsule>)> {
+        let sk = &*self.scene.skeleton;
+        self.samples
+            .iter()
+            .map(|&t| {
+                let f = crate::core::kinematics::forward(sk, &self.spline.eval(t));
+                let mut c = Vec::new();
+                capsules_into(sk, &f, &mut c);
+                (f, c)
+            })
+            .collect()
     }
 
     /// A via posture at 0.45 s with the arm's model DOFs drawn across their range.
@@ -320,4 +349,43 @@ fn watched_differences_from_the_linearised_motion_are_those_of_full_placements()
     }
     assert!(bounded > 50, "only {bounded} watched places were bounded rather than placed");
     assert!(skipped > 50, "only {skipped} watched places were left out below the floor");
+}
+
+#[test]
+fn a_check_from_detection_s_placements_judges_as_one_that_places_everything() {
+    // The arm is still before the correction (a correction of an arm that
+    // rests against the pole): every trial moves limbs the animation left
+    // still. From detection's placements, with only the moving joints
+    // recomputed between the samples and the still ones reused, the
+    // verdicts are those of a check that places the whole figure itself.
+    use crate::core::plan::detect::moving_joints;
+    let fx = Fixture::moving([40.0, 30.0, 0.0, 60.0], [40.0, 30.0, 0.0, 60.0], &Fixture::pole_spec());
+    for fx in [fx, Fixture::pole()] {
+        let pairs = fx.arm_pairs();
+        let placements = fx.placements();
+        let moving = moving_joints(&fx.scene.skeleton, &fx.spline);
+        let mut own = fx.check(&pairs);
+        let mut given = fx.check_with(&pairs, Some(Sampled { placements: &placements, moving: Some(&moving) }));
+        let mut rng = crate::core::testing::Rng(11);
+        let mut clear = 0;
+        for _ in 0..40 {
+            let pose = fx.random_pose(&mut rng);
+            let verdict = own.check(&pose);
+            clear += usize::from(verdict == PathVerdict::Clear);
+            assert_eq!(given.check(&pose), verdict);
+            assert_eq!(given.quick(&pose), own.quick(&pose));
+            // Between the checked instants too: every pair's limbs where
+            // the certificate's midpoints place them.
+            let trial = own.trial(&pose);
+            let t = rng.next();
+            for &pair in &pairs {
+                own.place_pair_at(&trial, t, pair);
+                given.place_pair_at(&trial, t, pair);
+                for l in place::pair_limbs(pair) {
+                    assert_eq!(given.work_caps[l], own.work_caps[l], "limb {l} at {t}");
+                }
+            }
+        }
+        assert!(clear > 0 && clear < 40, "{clear} of 40 clear: the trials test both verdicts");
+    }
 }
