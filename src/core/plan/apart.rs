@@ -10,7 +10,7 @@
 //! clearance: further than any threshold a stage measures a pair against.
 
 use crate::core::collision::{Capsule, Other, Pair};
-use crate::core::kinematics::{chain, forward};
+use crate::core::kinematics::forward;
 use crate::core::scene::Keyframe;
 use crate::core::skeleton::Skeleton;
 
@@ -21,7 +21,15 @@ pub const APART_MARGIN: f64 = 0.01;
 
 /// `pairs` without the self-collision pairs out of reach of their arm over
 /// the animation of `keyframes` (see the module docs), in their order.
-pub fn within_reach(sk: &Skeleton, keyframes: &[Keyframe], pairs: Vec<Pair>, clearance: f64) -> Vec<Pair> {
+/// `chains`: each limb's joints from the root down
+/// ([`crate::core::kinematics::chain`]).
+pub fn within_reach(
+    sk: &Skeleton,
+    chains: &[Vec<usize>],
+    keyframes: &[Keyframe],
+    pairs: Vec<Pair>,
+    clearance: f64,
+) -> Vec<Pair> {
     let Some(first) = keyframes.first() else { return pairs };
     // DOFs the plan never moves: the same in every keyframe, and no arm's
     // model DOF (only those does a correction change).
@@ -41,12 +49,13 @@ pub fn within_reach(sk: &Skeleton, keyframes: &[Keyframe], pairs: Vec<Pair>, cle
         .filter(|pair| {
             let Other::Limb(b) = pair.other else { return true };
             let Some(arm) = sk.arm_of_limb(pair.limb).map(|i| &sk.arms[i]) else { return true };
-            let Some(reach) = reach_from(sk, arm.shoulder, pair.limb) else { return true };
-            let Some(above) = sk.joints[arm.shoulder].parent else { return true };
+            let Some(reach) = reach_from(sk, &chains[pair.limb], arm.shoulder, pair.limb) else { return true };
             // The joints between the arm's frame and b's, below where their
             // chains meet: b is fixed relative to the arm's frame when none moves.
-            let (up, down) = (chain(sk, above), chain(sk, sk.limbs[b].joint));
-            let common = up.iter().zip(&down).take_while(|(x, y)| x == y).count();
+            let a_chain = &chains[pair.limb];
+            let up = &a_chain[..a_chain.iter().position(|&j| j == arm.shoulder).unwrap_or(0)];
+            let down = &chains[b];
+            let common = up.iter().zip(down).take_while(|(x, y)| x == y).count();
             if !up[common..].iter().chain(&down[common..]).all(|&j| joint_fixed(j)) {
                 return true;
             }
@@ -58,13 +67,12 @@ pub fn within_reach(sk: &Skeleton, keyframes: &[Keyframe], pairs: Vec<Pair>, cle
         .collect()
 }
 
-/// How far any point of limb `l` can be from joint `shoulder`'s origin in
-/// any posture: the offsets of the joints below it down to the limb's,
+/// How far any point of limb `l` (its joints from the root down, `chain`)
+/// can be from joint `shoulder`'s origin in any posture: the offsets of the joints below it down to the limb's,
 /// then the limb's own farthest point and radius. `None` when the limb
 /// does not hang below that joint.
-fn reach_from(sk: &Skeleton, shoulder: usize, l: usize) -> Option<f64> {
+fn reach_from(sk: &Skeleton, chain: &[usize], shoulder: usize, l: usize) -> Option<f64> {
     let limb = &sk.limbs[l];
-    let chain = chain(sk, limb.joint);
     let at = chain.iter().position(|&j| j == shoulder)?;
     let below: f64 = chain[at + 1..].iter().map(|&j| sk.joints[j].offset.norm()).sum();
     Some(below + limb.start.coords.norm().max(limb.end.coords.norm()) + limb.radius)
@@ -74,6 +82,11 @@ fn reach_from(sk: &Skeleton, shoulder: usize, l: usize) -> Option<f64> {
 mod tests {
     use super::*;
     use crate::core::collision::pairs;
+    use crate::core::kinematics::chain;
+
+    fn chains(sk: &Skeleton) -> Vec<Vec<usize>> {
+        sk.limbs.iter().map(|l| chain(sk, l.joint)).collect()
+    }
     use crate::core::skeleton::builtin;
     use crate::core::testing::Rng;
 
@@ -93,7 +106,7 @@ mod tests {
         let sk = builtin("adult-50th").unwrap();
         let keys = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[])];
         let all = pairs(&sk, 0, true);
-        let kept = within_reach(&sk, &keys, all.clone(), 0.005);
+        let kept = within_reach(&sk, &chains(&sk), &keys, all.clone(), 0.005);
         let out: Vec<Pair> = all.iter().copied().filter(|p| !kept.contains(p)).collect();
         assert!(out.len() >= 8, "only {} pairs left out", out.len());
         let mut rng = Rng(3);
@@ -128,9 +141,13 @@ mod tests {
         let all = pairs(&sk, 1, true);
         let shank =
             |ps: &[Pair]| ps.iter().filter(|p| matches!(p.other, Other::Limb(b) if sk.limbs[b].joint == knee)).count();
-        assert_eq!(shank(&within_reach(&sk, &still, all.clone(), 0.005)), 0, "still, the shank is out of reach");
-        assert!(shank(&within_reach(&sk, &bent, all.clone(), 0.005)) > 0, "bending, it is checked");
-        let kept = within_reach(&sk, &bent, all.clone(), 0.005);
+        assert_eq!(
+            shank(&within_reach(&sk, &chains(&sk), &still, all.clone(), 0.005)),
+            0,
+            "still, the shank is out of reach"
+        );
+        assert!(shank(&within_reach(&sk, &chains(&sk), &bent, all.clone(), 0.005)) > 0, "bending, it is checked");
+        let kept = within_reach(&sk, &chains(&sk), &bent, all.clone(), 0.005);
         assert!(
             all.iter().filter(|p| matches!(p.other, Other::Obstacle(_))).all(|p| kept.contains(p)),
             "obstacle pairs stay"

@@ -128,9 +128,9 @@ pub(crate) struct Planner<'a> {
 impl<'a> Planner<'a> {
     fn new(scene: &'a Scene) -> Self {
         let sk = &*scene.skeleton;
-        let all = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
-        let pairs = apart::within_reach(sk, &scene.keyframes, all, scene.options.clearance);
         let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+        let all = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
+        let pairs = apart::within_reach(sk, &chains, &scene.keyframes, all, scene.options.clearance);
         let levers = verify::lever_arms(sk, &chains);
         let root_levers = verify::root_lever_arms(sk, &chains);
         let first = scene.keyframes[0].time;
