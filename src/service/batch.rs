@@ -152,7 +152,7 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn answers_come_back_in_item_order_and_a_panic_fails_only_its_item() {
         let pool = Pool::new(2, 8, Arc::new(Metrics::new(2, 8)));
-        let ticket = pool.admit().unwrap();
+        let ticket = pool.admit(None).await.unwrap();
         // Later items finish first.
         let job = |_, ms: u64| {
             std::thread::sleep(Duration::from_millis(ms));
@@ -167,7 +167,7 @@ mod tests {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn an_answer_is_handed_out_while_a_later_item_still_runs() {
         let pool = Pool::new(2, 8, Arc::new(Metrics::new(2, 8)));
-        let ticket = pool.admit().unwrap();
+        let ticket = pool.admit(None).await.unwrap();
         // Item 1 runs until the test lets it go.
         let (release, wait) = std::sync::mpsc::channel::<()>();
         let wait = Arc::new(std::sync::Mutex::new(wait));

@@ -15,8 +15,10 @@ use crate::core::error::did_you_mean;
 use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 
-/// `Retry-After` of a 503, seconds: a plan takes from milliseconds to a few
-/// seconds, so one second is a fair first back-off.
+/// `Retry-After` of a 503 other than a full pool's (whose own is computed
+/// from the line ahead, [`crate::service::pool::Overloaded`]), seconds: a
+/// plan takes from milliseconds to a few seconds, so one second is a fair
+/// first back-off.
 pub const RETRY_AFTER_SECONDS: u32 = 1;
 
 /// The media type of every error body.
@@ -60,8 +62,13 @@ pub enum ApiError {
     /// 415: the body comes in a content coding the service does not inflate
     /// (`Accept-Encoding` names those it does).
     UnsupportedEncoding(String),
-    /// 503: the worker pool and its queue are full; retry after a second.
-    Overloaded,
+    /// 503: the worker pool, its queue and the waiting room are full, or no
+    /// place came within the longest wait; retry after `retry_after`
+    /// seconds (the line ahead's estimated time).
+    Overloaded {
+        /// `Retry-After`, seconds.
+        retry_after: u32,
+    },
     /// 503: the memory budget of bodies and answers in flight is spent.
     OverBudget {
         /// The budget, bytes.
@@ -167,11 +174,14 @@ impl ApiError {
                     }
                 },
             ),
-            ApiError::Overloaded => Problem::new(
+            ApiError::Overloaded { retry_after } => Problem::new(
                 503,
                 "overloaded",
                 "Overloaded",
-                format!("every worker is busy and the queue is full; retry after {RETRY_AFTER_SECONDS} s"),
+                format!(
+                    "every worker is busy and the queue and waiting room are full, or no place came within the \
+                     longest wait; retry after {retry_after} s"
+                ),
             ),
             ApiError::OverBudget { total } => Problem::new(
                 503,
@@ -207,8 +217,8 @@ impl From<Problem> for ApiError {
 }
 
 impl From<crate::service::pool::Overloaded> for ApiError {
-    fn from(_: crate::service::pool::Overloaded) -> Self {
-        ApiError::Overloaded
+    fn from(o: crate::service::pool::Overloaded) -> Self {
+        ApiError::Overloaded { retry_after: o.retry_after }
     }
 }
 
@@ -226,7 +236,10 @@ impl IntoResponse for ApiError {
             ApiError::Unauthorized { .. } => {
                 res.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
             }
-            ApiError::Overloaded | ApiError::OverBudget { .. } | ApiError::Draining | ApiError::ShutDown => {
+            ApiError::Overloaded { retry_after } => {
+                res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(retry_after));
+            }
+            ApiError::OverBudget { .. } | ApiError::Draining | ApiError::ShutDown => {
                 res.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(RETRY_AFTER_SECONDS));
             }
             ApiError::Problem(p) if p.status == 503 => {

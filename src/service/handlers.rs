@@ -101,7 +101,8 @@ fn to_json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     serde_json::to_vec(v).expect("answers serialise")
 }
 
-/// Admits a request (503 when the pool is full) and runs `job` on a worker
+/// Admits a request (after a wait in the waiting room, or 503 when there
+/// is no place within its bounds) and runs `job` on a worker
 /// with the engine, arming the test panic hook when enabled. (The test
 /// delay hook is the job's to apply, where its computing begins: [`Delay`].)
 async fn on_pool<T: Send + 'static>(
@@ -109,7 +110,7 @@ async fn on_pool<T: Send + 'static>(
     headers: &HeaderMap,
     job: impl FnOnce(&Engine) -> T + Send + 'static,
 ) -> Result<Result<T, Panicked>, ApiError> {
-    let ticket = s.pool.admit()?;
+    let ticket = s.pool.admit(None).await?;
     let engine = s.engine.clone();
     let panic = PanicAt::from_headers(s.test_hooks, headers).job();
     Ok(ticket
@@ -228,7 +229,8 @@ pub async fn batch(
     connection: Option<Extension<ConnectionActivity>>,
     JsonBody(body, hold): JsonBody,
 ) -> Result<Response, ApiError> {
-    let ticket = s.pool.admit()?;
+    // A wait in the waiting room ends at shutdown's answer-by moment too.
+    let ticket = s.shutdown.in_time(s.pool.admit(None)).await??;
     let engine = s.engine.clone();
     let max_frames = s.max_answer_frames;
     let whole = body.clone();

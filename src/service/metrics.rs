@@ -120,8 +120,11 @@ pub struct Metrics {
     pub queue_depth: Gauge,
     /// Workers computing right now.
     pub busy_workers: Gauge,
-    /// Requests refused with 503 because the pool was full.
+    /// Requests refused with 503 because the pool was full: the waiting
+    /// room full, or no place within the longest wait.
     pub rejected: Counter,
+    /// Requests in the waiting room, waiting for an admission place.
+    pub waiting: Gauge,
     /// Plans by outcome (batch items count one each).
     pub plans: Family<OutcomeLabels, Counter>,
     /// Collisions left unresolved, by reason.
@@ -147,6 +150,7 @@ impl Metrics {
         );
         let (queue_depth, busy_workers) = (Gauge::default(), Gauge::default());
         let (rejected, candidates) = (Counter::default(), Counter::default());
+        let waiting = Gauge::default();
         let plans = Family::<OutcomeLabels, Counter>::default();
         let unresolved = Family::<ReasonLabels, Counter>::default();
         let capacity_workers: Gauge = Gauge::default();
@@ -171,6 +175,11 @@ impl Metrics {
         registry.register("pool_queue_depth", "Admitted jobs waiting for a worker", queue_depth.clone());
         registry.register("pool_busy_workers", "Workers computing right now", busy_workers.clone());
         registry.register("pool_rejected", "Requests answered 503 because the pool was full", rejected.clone());
+        registry.register(
+            "pool_waiting",
+            "Requests in the waiting room, in arrival order, for an admission place",
+            waiting.clone(),
+        );
         registry.register("plans", "Plans by outcome: collision_free, unresolved, invalid, failed", plans.clone());
         registry.register(
             "plan_unresolved",
@@ -192,6 +201,7 @@ impl Metrics {
             queue_depth,
             busy_workers,
             rejected,
+            waiting,
             plans,
             unresolved,
             candidates,

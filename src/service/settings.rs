@@ -25,9 +25,22 @@ pub struct Settings {
     #[arg(long, env = "VIAPOINT_WORKERS", default_value_t = default_workers(), value_parser = count(1))]
     pub workers: usize,
 
-    /// Requests admitted to wait for a busy worker; past that the answer is 503 at once.
+    /// Requests admitted to wait for a busy worker; past that a request
+    /// waits in the waiting room for a place.
     #[arg(long, env = "VIAPOINT_QUEUE", default_value_t = 64, value_parser = count(0))]
     pub queue: usize,
+
+    /// Requests that wait, in arrival order, for a place when every worker
+    /// and queue place is taken; past that the answer is 503 at once. 0:
+    /// no waiting room.
+    #[arg(long, env = "VIAPOINT_WAITING_ROOM", default_value_t = 256, value_parser = count(0))]
+    pub waiting_room: usize,
+
+    /// The longest a request waits in the waiting room for a place,
+    /// milliseconds; then the answer is 503 with a `Retry-After` computed
+    /// from the line ahead.
+    #[arg(long, env = "VIAPOINT_MAX_WAIT_MS", default_value_t = 5_000, value_parser = millis(1))]
+    pub max_wait_ms: u64,
 
     /// Largest request body, bytes; larger bodies are answered 413.
     #[arg(long, env = "VIAPOINT_MAX_BODY_BYTES", default_value_t = 8 * 1024 * 1024, value_parser = count(1))]
@@ -239,6 +252,11 @@ impl Settings {
     /// See `--header-timeout-ms`.
     pub fn header_timeout(&self) -> Duration {
         Duration::from_millis(self.header_timeout_ms)
+    }
+
+    /// See `--max-wait-ms`.
+    pub fn max_wait(&self) -> Duration {
+        Duration::from_millis(self.max_wait_ms)
     }
 
     /// See `--body-timeout-ms`.

@@ -315,7 +315,7 @@ async fn real_responses_validate_against_the_schemas() {
     s.shutdown().await;
 
     // 503: one worker, no queue, its plan held on it by the delay test hook.
-    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0", "--waiting-room", "0"]).await;
     let post = s.held_request("/v1/plan", &scene(17), HOLD);
     let busy = tokio::spawn(async move { post.send().await.unwrap().status() });
     until_busy(&s).await;

@@ -1,5 +1,8 @@
-//! The worker pool under pressure: overload answers 503 at once with
-//! Retry-After while every admitted request is still answered correctly;
+//! The worker pool under pressure: without a waiting room, overload answers
+//! 503 at once with Retry-After while every admitted request is still
+//! answered correctly; with one, requests that wait are served in arrival
+//! order, a wait is bounded, and a client that honours `Retry-After` is
+//! served on its first try while others resend without pause;
 //! the compute deadline reaches the planner; a panic fails only its own
 //! request; batch items run in parallel.
 //!
@@ -8,8 +11,8 @@
 //! loaded the machine is.
 
 use crate::support::{
-    expect_problem, mobility_request, reference, scene, until_busy, until_queued, zero_elapsed, TestServer,
-    DELAY_HEADER, HOLD,
+    expect_problem, mobility_request, reference, scene, until_busy, until_queued, until_waiting, zero_elapsed,
+    TestServer, DELAY_HEADER, HOLD,
 };
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
@@ -25,7 +28,19 @@ fn answer(post: reqwest::RequestBuilder) -> tokio::task::JoinHandle<(u16, String
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_refused_at_once_and_admitted_work_completes() {
     // A generous deadline, so that the held plan is not cut short by it.
-    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "1", "--deadline-ms", "120000"]).await;
+    // No waiting room: a request that finds no place is refused at once.
+    let s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "1",
+        "--queue",
+        "1",
+        "--waiting-room",
+        "0",
+        "--deadline-ms",
+        "120000",
+    ])
+    .await;
     let req = scene(3);
     let expected = reference(&req);
     // The pool full: one plan held on the worker, one queued behind it.
@@ -68,6 +83,123 @@ async fn overload_is_refused_at_once_and_admitted_work_completes() {
     );
     // Once the burst is over the service takes work again.
     assert_eq!(s.post_json("/v1/plan", &scene(5)).await.status(), 200);
+    s.shutdown().await;
+}
+
+/// How long each waiting request is held once it has its worker, so that
+/// the answers of requests served one after the other on one worker arrive
+/// at least this far apart, whatever the machine's speed.
+const STEP: Duration = Duration::from_millis(300);
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn requests_that_wait_are_served_in_arrival_order_within_the_rooms_bounds() {
+    // Waits longer than the held plan's HOLD.
+    let s = TestServer::start(&[
+        "--test-hooks",
+        "--workers",
+        "1",
+        "--queue",
+        "0",
+        "--waiting-room",
+        "3",
+        "--max-wait-ms",
+        "60000",
+    ])
+    .await;
+    let req = scene(3);
+    let expected = reference(&req);
+    // The one place taken by a held plan; three more wait, each sent once
+    // the one before it is seen waiting (so their arrival order is known).
+    let first = answer(s.held_request("/v1/plan", &req, HOLD));
+    until_busy(&s).await;
+    let mut waiting = Vec::new();
+    for k in 0..3u64 {
+        let post = s.held_request("/v1/plan", &req, STEP);
+        waiting.push(tokio::spawn(async move {
+            let res = post.send().await.unwrap();
+            (Instant::now(), res.status().as_u16(), res.text().await.unwrap())
+        }));
+        until_waiting(&s, k + 1).await;
+    }
+    // The room full: the next is refused at once, with a Retry-After.
+    let sent = Instant::now();
+    let res = s.json_request("/v1/plan", &req).send().await.unwrap();
+    assert!(sent.elapsed() < HOLD, "refused only after {:?}", sent.elapsed());
+    let retry_after: u64 = res.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+    assert!((1..=60).contains(&retry_after), "Retry-After {retry_after}");
+    assert_eq!(expect_problem(res, 503).await["type"], json!("https://viapoint.dev/problems/overloaded"));
+    // Served in the order they came: one worker, each held STEP.
+    let (status, text) = first.await.unwrap();
+    assert_eq!(status, 200, "{text}");
+    let mut done = Vec::new();
+    for w in waiting {
+        let (at, status, text) = w.await.unwrap();
+        assert_eq!(status, 200, "{text}");
+        assert!(zero_elapsed(&text) == expected, "a plan that waited differs from the CLI's answer");
+        done.push(at);
+    }
+    for pair in done.windows(2) {
+        assert!(pair[1] >= pair[0] + STEP / 2, "answered out of arrival order: {done:?}");
+    }
+    let metrics = s.get("/metrics").await.text().await.unwrap();
+    assert!(metrics.contains("viapoint_pool_rejected_total 1"), "{metrics}");
+    assert!(metrics.contains("viapoint_pool_waiting 0"), "{metrics}");
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wait_is_bounded_and_answered_with_a_retry_after() {
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0", "--max-wait-ms", "200"]).await;
+    let held = answer(s.held_request("/v1/plan", &scene(3), HOLD));
+    until_busy(&s).await;
+    let sent = Instant::now();
+    let res = s.json_request("/v1/plan", &scene(4)).send().await.unwrap();
+    let waited = sent.elapsed();
+    assert!(waited >= Duration::from_millis(200) && waited < HOLD, "answered after {waited:?}");
+    assert!(res.headers().contains_key("retry-after"));
+    expect_problem(res, 503).await;
+    assert_eq!(held.await.unwrap().0, 200);
+    s.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_honours_retry_after_is_served_while_others_resend_at_once() {
+    // One worker, no queue: four clients that resend the moment they are
+    // answered (each plan held STEP on the worker) keep it busy for good.
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0", "--waiting-room", "8"]).await;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut greedy = Vec::new();
+    for _ in 0..4 {
+        let (post, stop) = (s.held_request("/v1/plan", &scene(3), STEP), stop.clone());
+        greedy.push(tokio::spawn(async move {
+            let mut statuses = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::SeqCst) {
+                statuses.push(post.try_clone().unwrap().send().await.unwrap().status().as_u16());
+            }
+            statuses
+        }));
+    }
+    until_waiting(&s, 3).await;
+    // A patient client: waits Retry-After after each 503. In line behind
+    // the others, it is served on its first try.
+    let mut tries = 0;
+    let plan = loop {
+        tries += 1;
+        let res = s.json_request("/v1/plan", &scene(4)).send().await.unwrap();
+        if res.status() == 200 {
+            break res.text().await.unwrap();
+        }
+        assert_eq!(res.status(), 503);
+        assert!(tries < 5, "still refused after {tries} tries");
+        let secs: u64 = res.headers()["retry-after"].to_str().unwrap().parse().unwrap();
+        tokio::time::sleep(Duration::from_secs(secs)).await;
+    };
+    assert_eq!(tries, 1, "served on its first try");
+    assert!(zero_elapsed(&plan) == reference(&scene(4)));
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    for g in greedy {
+        assert!(g.await.unwrap().iter().all(|&status| status == 200), "every greedy request was served too");
+    }
     s.shutdown().await;
 }
 

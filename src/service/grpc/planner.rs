@@ -238,7 +238,7 @@ impl Planner for PlannerService {
         let delay = Delay::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit()?;
+            let ticket = self.state.pool.admit(call.deadline).await?;
             let msg = req.into_inner();
             let (engine, budget) = (self.state.engine.clone(), self.state.budget.clone());
             let (cap, max_frames) = (self.state.max_answer_bytes, self.state.max_answer_frames);
@@ -266,7 +266,7 @@ impl Planner for PlannerService {
         let delay = DelayAt::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit()?;
+            let ticket = self.state.pool.admit(call.deadline).await?;
             let requests = req.into_inner().requests;
             batch::check_envelope(requests.len(), self.state.engine.limits())?;
             // Frames × scenes is refused before any planning, as over JSON.
@@ -373,7 +373,7 @@ impl Planner for PlannerService {
         let call = Call::begin(&self.state, &req, "Mobility");
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit()?;
+            let ticket = self.state.pool.admit(call.deadline).await?;
             let (engine, msg, panic) = (self.state.engine.clone(), req.into_inner(), call.panic.job());
             let job = move || -> Result<proto::MobilityResponse, Failure> {
                 PanicAt::trigger(panic);
@@ -390,7 +390,7 @@ impl Planner for PlannerService {
         let call = Call::begin(&self.state, &req, "Export");
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit()?;
+            let ticket = self.state.pool.admit(call.deadline).await?;
             let (engine, msg, deadline, panic) =
                 (self.state.engine.clone(), req.into_inner(), call.deadline, call.panic.job());
             let (budget, cap) = (self.state.budget.clone(), self.state.max_answer_bytes);
@@ -514,7 +514,7 @@ async fn scene_answer(
     let result = async {
         let msg =
             scene.request.ok_or_else(|| Failure::from(Problem::field("request", "required: the scene to plan")))?;
-        let ticket = state.pool.admit()?;
+        let ticket = state.pool.admit(deadline).await?;
         run_plan(state, &ticket, msg, deadline, panic, Delay::default()).await
     }
     .await;

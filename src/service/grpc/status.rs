@@ -32,7 +32,10 @@ pub enum Failure {
     /// The engine's verdict (422, 400).
     Problem(Problem),
     /// The pool is full.
-    Overloaded,
+    Overloaded {
+        /// When to retry, seconds (`Retry-After`).
+        retry_after: u32,
+    },
     /// The memory budget cannot hold the answer.
     OverBudget {
         /// The budget, bytes.
@@ -69,8 +72,8 @@ impl From<Problem> for Failure {
 }
 
 impl From<Overloaded> for Failure {
-    fn from(_: Overloaded) -> Self {
-        Failure::Overloaded
+    fn from(o: Overloaded) -> Self {
+        Failure::Overloaded { retry_after: o.retry_after }
     }
 }
 
@@ -95,7 +98,7 @@ impl Failure {
     pub fn problem(&self) -> Problem {
         match self {
             Failure::Problem(p) => p.clone(),
-            Failure::Overloaded => ApiError::Overloaded.problem(),
+            Failure::Overloaded { retry_after } => ApiError::Overloaded { retry_after: *retry_after }.problem(),
             Failure::OverBudget { total } => ApiError::OverBudget { total: *total }.problem(),
             Failure::Unauthorized { sent } => ApiError::Unauthorized { sent: *sent }.problem(),
             Failure::UnknownSkeleton { name, known } => {
@@ -131,7 +134,12 @@ impl Failure {
             Failure::Problem(p) if p.status == 400 || p.status == 422 => invalid_argument(p),
             Failure::Problem(p) if p.status == 503 => Status::unavailable(p.detail.clone()),
             Failure::Problem(p) => Status::unknown(p.detail.clone()),
-            Failure::Overloaded | Failure::OverBudget { .. } => Status::with_error_details(
+            Failure::Overloaded { retry_after } => Status::with_error_details(
+                Code::ResourceExhausted,
+                p.detail,
+                ErrorDetails::with_retry_info(Some(Duration::from_secs(u64::from(*retry_after)))),
+            ),
+            Failure::OverBudget { .. } => Status::with_error_details(
                 Code::ResourceExhausted,
                 p.detail,
                 ErrorDetails::with_retry_info(Some(Duration::from_secs(u64::from(RETRY_AFTER_SECONDS)))),
@@ -311,7 +319,7 @@ mod tests {
 
     #[test]
     fn overload_is_resource_exhausted_with_retry_info() {
-        let s = Failure::Overloaded.status();
+        let s = Failure::Overloaded { retry_after: 1 }.status();
         assert_eq!(s.code(), Code::ResourceExhausted);
         assert_eq!(s.get_error_details().retry_info().and_then(|r| r.retry_delay), Some(Duration::from_secs(1)));
     }

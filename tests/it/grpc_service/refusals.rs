@@ -241,7 +241,8 @@ async fn answer_frames_over_the_limit_are_refused_before_planning() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn overload_is_resource_exhausted_at_once() {
-    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0"]).await;
+    // No waiting room: refused at once.
+    let s = TestServer::start(&["--test-hooks", "--workers", "1", "--queue", "0", "--waiting-room", "0"]).await;
     let mut grpc = client(&s).await;
     // The one worker holds a plan sent over gRPC.
     let mut busy_client = grpc.clone();

@@ -22,7 +22,7 @@ pub mod server;
 pub use scenes::{cylinder_scene, engine_scene, mobility_request, placed_scene, scene};
 pub use server::{
     expect_problem, raw_exchange, read_answer, sigterm, spawn_binary, until_busy, until_queued, until_refused,
-    ServiceClient, TestServer, DELAY_HEADER, HOLD,
+    until_waiting, ServiceClient, TestServer, DELAY_HEADER, HOLD,
 };
 
 use serde_json::Value;

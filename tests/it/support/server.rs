@@ -80,12 +80,22 @@ impl ServiceClient {
 
     /// Jobs admitted and waiting for a worker, as `/metrics` reports them.
     pub async fn queued(&self) -> u64 {
+        self.gauge("viapoint_pool_queue_depth").await
+    }
+
+    /// Requests in the waiting room, not yet admitted, as `/metrics` reports them.
+    pub async fn waiting(&self) -> u64 {
+        self.gauge("viapoint_pool_waiting").await
+    }
+
+    /// A gauge of `/metrics` without labels.
+    async fn gauge(&self, name: &str) -> u64 {
         let metrics = self.get("/metrics").await.text().await.expect("metrics text");
         metrics
             .lines()
-            .find_map(|l| l.strip_prefix("viapoint_pool_queue_depth "))
+            .find_map(|l| l.strip_prefix(name).and_then(|rest| rest.strip_prefix(' ')))
             .and_then(|v| v.trim().parse().ok())
-            .unwrap_or_else(|| panic!("no queue depth in the metrics:\n{metrics}"))
+            .unwrap_or_else(|| panic!("no {name} in the metrics:\n{metrics}"))
     }
 }
 
@@ -248,6 +258,15 @@ pub async fn until_queued(s: &ServiceClient, n: u64) {
     let started = Instant::now();
     while s.queued().await != n {
         assert!(started.elapsed() < Duration::from_secs(30), "{n} jobs never queued");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+/// Waits until `n` requests wait in the waiting room; panics after 30 s.
+pub async fn until_waiting(s: &ServiceClient, n: u64) {
+    let started = Instant::now();
+    while s.waiting().await != n {
+        assert!(started.elapsed() < Duration::from_secs(30), "{n} requests never waited");
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
 }
