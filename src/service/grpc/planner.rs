@@ -8,12 +8,13 @@
 //! same envelope check and fan-out as HTTP batch items
 //! ([`batch`]); stream scenes share the workers alike.
 //!
-//! `Plan` and `PlanBatch` answers have the JSON answers' bounds
-//! ([`budget`](crate::service::budget)): the sampled frames they would hold
-//! are checked before any planning (`--max-answer-frames`), and their
-//! encoded bytes are held within `--max-answer-bytes` (a batch's items
-//! charged in request order) and reserved from the memory budget until the
-//! answer is sent ([`HeldAnswer`]).
+//! `Plan`, `PlanBatch` and `PlanStream` answers have the JSON answers'
+//! bounds ([`budget`](crate::service::budget)): the sampled frames they
+//! would hold are checked before any planning (`--max-answer-frames`), and
+//! their encoded bytes are held within `--max-answer-bytes` (a batch's
+//! items charged in request order, each stream scene's answer on its own)
+//! and reserved from the memory budget until the answer is sent
+//! ([`HeldAnswer`], [`HeldStream`]).
 
 use super::convert;
 use super::proto::{self, planner_server::Planner};
@@ -34,7 +35,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinSet;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{error, Instrument};
 
@@ -102,6 +102,26 @@ fn plan_job(
     Ok((convert::plan(&plan), Outcome::of_plan(&plan)))
 }
 
+/// One plan on a worker within the JSON answer's bounds, as `Plan` and each
+/// `PlanStream` scene answer: too many sampled frames is refused before any
+/// planning (and counted as an invalid plan); the answer is sized before
+/// tonic encodes it, so one over `cap` is never encoded, and its bytes are
+/// reserved from `budget` while held.
+fn bounded_plan_job(
+    engine: &Engine,
+    msg: proto::PlanRequest,
+    deadline: Option<Instant>,
+    panic: bool,
+    delay: Delay,
+    (cap, max_frames, budget): (usize, u64, &crate::service::budget::MemoryBudget),
+) -> Result<((proto::Plan, Hold), Outcome), Failure> {
+    let scanned = Scanned { body: answer_shape(&msg), ..Scanned::default() };
+    check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
+    let (plan, outcome) = plan_job(engine, msg, deadline, panic, delay)?;
+    let hold = reserve_within(plan.encoded_len(), cap, budget)?;
+    Ok(((plan, hold), outcome))
+}
+
 /// One export on a worker: the plan request converted, planned and
 /// written by the HTTP export's own path ([`Engine::export_request`]).
 fn export_job(
@@ -123,7 +143,8 @@ fn export_job(
     Ok((response, Outcome::of_plan(&exports.plan)))
 }
 
-/// Runs one plan on the pool and counts its outcome.
+/// Runs one plan on the pool within the answer's bounds
+/// ([`bounded_plan_job`]) and counts its outcome.
 async fn run_plan(
     state: &AppState,
     ticket: &Ticket,
@@ -131,9 +152,11 @@ async fn run_plan(
     deadline: Option<Instant>,
     panic: bool,
     delay: Delay,
-) -> Result<proto::Plan, Failure> {
-    let engine = state.engine.clone();
-    settle_plan(state, ticket.run(move || plan_job(&engine, msg, deadline, panic, delay)).await)
+) -> Result<(proto::Plan, Hold), Failure> {
+    let (engine, budget) = (state.engine.clone(), state.budget.clone());
+    let (cap, max_frames) = (state.max_answer_bytes, state.max_answer_frames);
+    let job = move || bounded_plan_job(&engine, msg, deadline, panic, delay, (cap, max_frames, &budget));
+    settle_plan(state, ticket.run(job).await)
 }
 
 /// What became of a plan job (or an export) on the pool: its answer, or
@@ -239,22 +262,7 @@ impl Planner for PlannerService {
         let work = async {
             call.authorize()?;
             let ticket = self.state.pool.admit(call.deadline).await?;
-            let msg = req.into_inner();
-            let (engine, budget) = (self.state.engine.clone(), self.state.budget.clone());
-            let (cap, max_frames) = (self.state.max_answer_bytes, self.state.max_answer_frames);
-            let (deadline, panic) = (call.deadline, call.panic.job());
-            let job = move || {
-                // Too many frames is refused before any planning (and
-                // counted as an invalid plan), as over JSON.
-                let scanned = Scanned { body: answer_shape(&msg), ..Scanned::default() };
-                check_answer_frames(engine.answer_frames(&scanned, None), max_frames, "options.frames")?;
-                let (plan, outcome) = plan_job(&engine, msg, deadline, panic, delay)?;
-                // Sized before tonic encodes it: an answer over the cap is
-                // never encoded, and its bytes are reserved while held.
-                let hold = reserve_within(plan.encoded_len(), cap, &budget)?;
-                Ok(((plan, hold), outcome))
-            };
-            settle_plan(&self.state, ticket.run(job).await)
+            run_plan(&self.state, &ticket, req.into_inner(), call.deadline, call.panic.job(), delay).await
         };
         let result = work.instrument(call.span.clone()).await;
         finish_held(&call, &self.state, result)
@@ -344,6 +352,7 @@ impl Planner for PlannerService {
         }
         let window = self.stream_window();
         let (tx, rx) = mpsc::channel(window);
+        let answers = HeldStream { rx, taken: Hold::default() };
         let driver = StreamDriver {
             state: self.state.clone(),
             inbound: req.into_inner(),
@@ -353,7 +362,7 @@ impl Planner for PlannerService {
             panic: call.panic,
             stop: self.stop.clone(),
         };
-        let mut res = Response::new(Box::pin(ReceiverStream::new(rx)) as PlanStreamOut);
+        let mut res = Response::new(Box::pin(answers) as PlanStreamOut);
         call.tag(res.metadata_mut());
         let (span, state) = (call.span.clone(), self.state.clone());
         tokio::spawn(
@@ -435,7 +444,7 @@ impl Planner for PlannerService {
 struct StreamDriver {
     state: AppState,
     inbound: Streaming<proto::PlanStreamRequest>,
-    tx: mpsc::Sender<Result<proto::PlanStreamResponse, Status>>,
+    tx: mpsc::Sender<(Result<proto::PlanStreamResponse, Status>, Hold)>,
     /// Scenes planned or waiting at once; past it the stream is not read,
     /// so HTTP/2 flow control holds the client back.
     window: usize,
@@ -459,9 +468,9 @@ impl StreamDriver {
             }
             tokio::select! {
                 Some(joined) = in_flight.join_next(), if !in_flight.is_empty() => {
-                    let answer: proto::PlanStreamResponse =
+                    let (answer, hold): (proto::PlanStreamResponse, Hold) =
                         joined.expect("stream tasks do not panic and are not aborted");
-                    if self.tx.send(Ok(answer)).await.is_err() {
+                    if self.tx.send((Ok(answer), hold)).await.is_err() {
                         // The client went away: dropping the set cancels what still waits.
                         return Err(Failure::Cancelled);
                     }
@@ -489,26 +498,30 @@ impl StreamDriver {
             }
         }
         if let Some(f) = failure {
-            let _ = self.tx.send(Err(f.status())).await;
+            let _ = self.tx.send((Err(f.status()), Hold::default())).await;
             return Err(f);
         }
         if stopping && !inbound_done {
             let f = Failure::Draining;
-            let _ = self.tx.send(Err(f.status())).await;
+            let _ = self.tx.send((Err(f.status()), Hold::default())).await;
             return Err(f);
         }
         Ok(())
     }
 }
 
-/// One scene of a stream: admitted on its own, then planned.
+/// One scene of a stream: admitted on its own, then planned within a
+/// `Plan`'s bounds ([`bounded_plan_job`]): its answer, and the share of the
+/// memory budget it holds until sent ([`HeldStream`]). A scene over a bound
+/// is an error result with the problem `Plan` would fail with: 422
+/// (`options.frames`, `answer-too-large`), 503 when the budget is spent.
 async fn scene_answer(
     state: &AppState,
     index: u64,
     scene: proto::PlanStreamRequest,
     deadline: Option<Instant>,
     panic: bool,
-) -> proto::PlanStreamResponse {
+) -> (proto::PlanStreamResponse, Hold) {
     use proto::plan_stream_response::Result as R;
     let id = scene.id;
     let result = async {
@@ -518,9 +531,38 @@ async fn scene_answer(
         run_plan(state, &ticket, msg, deadline, panic, Delay::default()).await
     }
     .await;
-    let result = match result {
-        Ok(plan) => R::Plan(plan),
-        Err(f) => R::Error(item_problem(&f, "a stream scene")),
+    let (result, hold) = match result {
+        Ok((plan, hold)) => (R::Plan(plan), hold),
+        Err(f) => (R::Error(item_problem(&f, "a stream scene")), Hold::default()),
     };
-    proto::PlanStreamResponse { id, index, result: Some(result) }
+    (proto::PlanStreamResponse { id, index, result: Some(result) }, hold)
+}
+
+/// The answers of a stream as tonic reads them: each keeps its share of
+/// the memory budget until tonic asks for the next, by when it has been
+/// encoded into tonic's send buffer (as a streamed batch's pieces are kept
+/// until hyper asks for the next, `streamed`). What a stream holds at once
+/// is bounded by its window of scenes and the channel's as many answers,
+/// each within the cap.
+struct HeldStream {
+    rx: mpsc::Receiver<(Result<proto::PlanStreamResponse, Status>, Hold)>,
+    /// The share of the answer tonic took last.
+    taken: Hold,
+}
+
+impl tokio_stream::Stream for HeldStream {
+    type Item = Result<proto::PlanStreamResponse, Status>;
+
+    fn poll_next(mut self: Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<Option<Self::Item>> {
+        // tonic asks for more: the answer it took before is encoded.
+        self.taken = Hold::default();
+        match self.rx.poll_recv(cx) {
+            std::task::Poll::Ready(Some((answer, hold))) => {
+                self.taken = hold;
+                std::task::Poll::Ready(Some(answer))
+            }
+            std::task::Poll::Ready(None) => std::task::Poll::Ready(None),
+            std::task::Poll::Pending => std::task::Poll::Pending,
+        }
+    }
 }

@@ -188,6 +188,69 @@ async fn batch_items_are_charged_against_the_answer_cap_in_request_order() {
     s.shutdown().await;
 }
 
+/// `PlanStream` answers are held to a `Plan`'s bounds, scene by scene (before,
+/// they had none): one over `--max-answer-bytes` is the `answer-too-large`
+/// error result, one over `--max-answer-frames` the 422 at `options.frames`
+/// before any planning, and the others are plans. Two workers give a
+/// window of four scenes and a channel of four answers: with the one tonic
+/// took, nine answers held at most, and the memory budget is that much; a
+/// stream of 24 that fit is answered in full, so each answer's bytes are
+/// given back once it is sent.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_answers_are_held_to_a_plans_bounds() {
+    let mut big = scene(1);
+    big["options"]["include_frames"] = true.into();
+    big["options"]["frames"] = 1000.into();
+    let plan = viapoint::api::Engine::default().plan_bytes(big.to_string().as_bytes()).unwrap();
+    let one = prost::Message::encoded_len(&viapoint::service::grpc::convert::plan(&plan));
+    // An answer of 1 000 frames fits, one of 1 400 does not.
+    let cap = one * 5 / 4;
+    assert!(cap >= 64 * 1024, "the cap's least value is 64 KiB; an answer is only {one} bytes");
+    let s = TestServer::start(&[
+        "--workers",
+        "2",
+        "--max-answer-bytes",
+        &cap.to_string(),
+        "--max-inflight-bytes",
+        &(9 * one + 64 * 1024).to_string(),
+        "--max-answer-frames",
+        "1500",
+    ])
+    .await;
+    let mut grpc = client(&s).await;
+    let mut bigger = big.clone();
+    bigger["options"]["frames"] = 1400.into();
+    let mut framed = big.clone();
+    framed["options"]["frames"] = 1600.into();
+    let mut scenes = vec![("over-cap", plan_request(&bigger)), ("over-frames", plan_request(&framed))];
+    scenes.extend((0..24).map(|k| (["fits-a", "fits-b", "fits-c"][k % 3], plan_request(&big))));
+    let outbound = tokio_stream::iter(
+        scenes.into_iter().map(|(id, request)| proto::PlanStreamRequest { id: id.into(), request: Some(request) }),
+    );
+    let mut inbound = grpc.plan_stream(outbound).await.unwrap().into_inner();
+    let mut kinds = BTreeMap::<String, Vec<String>>::new();
+    while let Some(a) = inbound.message().await.expect("the stream ends with OK") {
+        let kind = match a.result.unwrap() {
+            proto::plan_stream_response::Result::Plan(_) => "plan".to_string(),
+            proto::plan_stream_response::Result::Error(p) => {
+                format!(
+                    "{} {} {}",
+                    p.status,
+                    p.r#type.rsplit('/').next().unwrap(),
+                    p.errors.first().map_or("", |e| &e.path)
+                )
+            }
+        };
+        kinds.entry(a.id).or_default().push(kind);
+    }
+    assert_eq!(kinds["over-cap"], ["422 answer-too-large "]);
+    assert_eq!(kinds["over-frames"], ["422 invalid-request options.frames"]);
+    for fits in ["fits-a", "fits-b", "fits-c"] {
+        assert_eq!(kinds[fits], vec!["plan"; 8], "{kinds:?}");
+    }
+    s.shutdown().await;
+}
+
 /// Frames × scenes over `--max-answer-frames` is refused before any
 /// planning, over gRPC as over JSON and in the same words: `PlanBatch` at
 /// `requests` (its items, each held 5 s by the test hook if planned, are
