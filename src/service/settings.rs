@@ -32,8 +32,13 @@ pub struct Settings {
 
     /// Requests that wait, in arrival order, for a place when every worker
     /// and queue place is taken; past that the answer is 503 at once. 0:
-    /// no waiting room.
-    #[arg(long, env = "VIAPOINT_WAITING_ROOM", default_value_t = 256, value_parser = count(0))]
+    /// no waiting room. A waiting request holds only its connection and its
+    /// body's share of the memory budget, so the default is set above the
+    /// connections clients keep open at once: while every request in flight
+    /// finds room, none is refused before its wait is over, and a client
+    /// that retries is served in its turn, not outrun by ones that resend
+    /// at once (BENCHMARKS.md "Retry fairness").
+    #[arg(long, env = "VIAPOINT_WAITING_ROOM", default_value_t = 1024, value_parser = count(0))]
     pub waiting_room: usize,
 
     /// The longest a request waits in the waiting room for a place,
