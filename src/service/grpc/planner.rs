@@ -143,6 +143,25 @@ fn export_job(
     Ok((response, Outcome::of_plan(&exports.plan)))
 }
 
+/// Admits a call to the pool (after a wait in the waiting room, within its
+/// gRPC deadline), unless shutdown's answer-by moment comes first.
+async fn admit(state: &AppState, deadline: Option<Instant>) -> Result<Ticket, Failure> {
+    match state.shutdown.in_time(state.pool.admit(deadline)).await {
+        Ok(admitted) => Ok(admitted?),
+        Err(_) => Err(Failure::ShutDown),
+    }
+}
+
+/// A unary call's work, answered `UNAVAILABLE` (the JSON side's 503
+/// `shutting-down`) if it is still without its answer at shutdown's
+/// answer-by moment; its worker finishes in the background.
+async fn in_time<T>(
+    state: &AppState,
+    work: impl std::future::Future<Output = Result<T, Failure>>,
+) -> Result<T, Failure> {
+    state.shutdown.in_time(work).await.unwrap_or(Err(Failure::ShutDown))
+}
+
 /// Runs one plan on the pool within the answer's bounds
 /// ([`bounded_plan_job`]) and counts its outcome.
 async fn run_plan(
@@ -261,10 +280,10 @@ impl Planner for PlannerService {
         let delay = Delay::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit(call.deadline).await?;
+            let ticket = admit(&self.state, call.deadline).await?;
             run_plan(&self.state, &ticket, req.into_inner(), call.deadline, call.panic.job(), delay).await
         };
-        let result = work.instrument(call.span.clone()).await;
+        let result = in_time(&self.state, work.instrument(call.span.clone())).await;
         finish_held(&call, &self.state, result)
     }
 
@@ -274,7 +293,7 @@ impl Planner for PlannerService {
         let delay = DelayAt::from_headers(self.state.test_hooks, req.metadata().as_ref());
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit(call.deadline).await?;
+            let ticket = admit(&self.state, call.deadline).await?;
             let requests = req.into_inner().requests;
             batch::check_envelope(requests.len(), self.state.engine.limits())?;
             // Frames × scenes is refused before any planning, as over JSON.
@@ -320,13 +339,37 @@ impl Planner for PlannerService {
                 }
             };
             let mut answers = batch::fan_out(&ticket, call.panic, requests, job, settle);
+            // The items hold the admission place from here on.
+            drop(ticket);
             // The cap is charged in request order, whichever item finished
             // first, so the same request always gives the same items: one
             // that does not fit in what is left is the `answer-too-large`
             // problem, its bytes given back (a later, smaller one may fit).
+            // At shutdown's answer-by moment, each item still without its
+            // answer is the 503 `shutting-down` problem, and the message
+            // goes with what is done, as the HTTP batch ends its answer.
             let (mut cap, mut hold) = (AnswerCap::new(max), Hold::default());
-            let mut results = Vec::with_capacity(answers.count());
-            while let Some(answer) = answers.next().await {
+            let count = answers.count();
+            let mut results = Vec::with_capacity(count);
+            let late = self.state.shutdown.answer_by_passed();
+            tokio::pin!(late);
+            let mut past_answer_by = false;
+            for _ in 0..count {
+                let answer = if past_answer_by {
+                    answers.next_now()
+                } else {
+                    tokio::select! {
+                        answer = answers.next() => answer,
+                        () = &mut late => {
+                            past_answer_by = true;
+                            answers.next_now()
+                        }
+                    }
+                };
+                let Some(answer) = answer else {
+                    results.push(ItemResult::refused(&Failure::ShutDown).result);
+                    continue;
+                };
                 if answer.capped && cap.charge(answer.bytes).is_err() {
                     results.push(ItemResult::refused(&Failure::from(AnswerRefused::TooLarge(max))).result);
                     continue;
@@ -382,7 +425,7 @@ impl Planner for PlannerService {
         let call = Call::begin(&self.state, &req, "Mobility");
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit(call.deadline).await?;
+            let ticket = admit(&self.state, call.deadline).await?;
             let (engine, msg, panic) = (self.state.engine.clone(), req.into_inner(), call.panic.job());
             let job = move || -> Result<proto::MobilityResponse, Failure> {
                 PanicAt::trigger(panic);
@@ -391,7 +434,7 @@ impl Planner for PlannerService {
             };
             ticket.run(job).await?
         };
-        let result = work.instrument(call.span.clone()).await;
+        let result = in_time(&self.state, work.instrument(call.span.clone())).await;
         call.finish(&self.state, result)
     }
 
@@ -399,7 +442,7 @@ impl Planner for PlannerService {
         let call = Call::begin(&self.state, &req, "Export");
         let work = async {
             call.authorize()?;
-            let ticket = self.state.pool.admit(call.deadline).await?;
+            let ticket = admit(&self.state, call.deadline).await?;
             let (engine, msg, deadline, panic) =
                 (self.state.engine.clone(), req.into_inner(), call.deadline, call.panic.job());
             let (budget, cap) = (self.state.budget.clone(), self.state.max_answer_bytes);
@@ -412,7 +455,7 @@ impl Planner for PlannerService {
             };
             settle_plan(&self.state, ticket.run(job).await)
         };
-        let result = work.instrument(call.span.clone()).await;
+        let result = in_time(&self.state, work.instrument(call.span.clone())).await;
         finish_held(&call, &self.state, result)
     }
 
@@ -527,10 +570,10 @@ async fn scene_answer(
     let result = async {
         let msg =
             scene.request.ok_or_else(|| Failure::from(Problem::field("request", "required: the scene to plan")))?;
-        let ticket = state.pool.admit(deadline).await?;
+        let ticket = admit(state, deadline).await?;
         run_plan(state, &ticket, msg, deadline, panic, Delay::default()).await
-    }
-    .await;
+    };
+    let result = in_time(state, result).await;
     let (result, hold) = match result {
         Ok((plan, hold)) => (R::Plan(plan), hold),
         Err(f) => (R::Error(item_problem(&f, "a stream scene")), Hold::default()),

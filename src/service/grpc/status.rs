@@ -9,7 +9,7 @@
 //! | missing or wrong bearer token | `UNAUTHENTICATED` | 401 |
 //! | no built-in skeleton of that name | `NOT_FOUND` | 404 |
 //! | the call's deadline passed before a worker took it | `DEADLINE_EXCEEDED` | (504) |
-//! | shutting down (an open stream) | `UNAVAILABLE` | 503 |
+//! | shutting down (an open stream; no answer by the grace's answer-by moment) | `UNAVAILABLE` | 503 |
 //! | a bug (a panic) | `INTERNAL`, nothing internal sent | 500 |
 
 use crate::api::problem::Problem;
@@ -57,6 +57,9 @@ pub enum Failure {
     Deadline,
     /// Shutdown began while a stream was open.
     Draining,
+    /// Shutdown's answer-by moment came before this call (or batch item) had
+    /// its answer.
+    ShutDown,
     /// A bug; the text is logged, never sent.
     Internal(String),
     /// The client went away.
@@ -111,6 +114,7 @@ impl Failure {
                 "the call's deadline passed before a worker could take this plan",
             ),
             Failure::Draining => ApiError::Draining.problem(),
+            Failure::ShutDown => ApiError::ShutDown.problem(),
             Failure::Internal(_) => Problem::internal(),
             Failure::Cancelled => Problem::new(499, "cancelled", "Cancelled", "the client went away"),
             Failure::Stream(s) => Problem::new(400, "bad-stream", "Bad stream", s.message().to_string()),
@@ -150,6 +154,7 @@ impl Failure {
             Failure::Draining => Status::unavailable(
                 "the service is shutting down: every scene read was answered; send the rest to another instance",
             ),
+            Failure::ShutDown => Status::unavailable(p.detail),
             Failure::Internal(_) => Status::internal(p.detail),
             Failure::Cancelled => Status::cancelled(p.detail),
             Failure::Stream(s) => s.clone(),

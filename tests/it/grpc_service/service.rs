@@ -164,6 +164,58 @@ async fn shutdown_ends_open_streams_with_unavailable_after_answering_what_was_re
     drop(tx);
 }
 
+/// At shutdown's answer-by moment a `PlanBatch` answers as the HTTP batch
+/// does: the items done are in the message, each one still computing is
+/// the error result 503 `shutting-down`, and the call ends within the
+/// grace (before, it waited for every item, past the grace, until the
+/// connection was closed). As in the HTTP batch's test, the held item must
+/// be computing with its own deadline before the signal, which the hold's
+/// log line tells: hence the binary, in a process of its own.
+#[test]
+fn at_shutdown_a_batch_item_still_computing_is_a_503_result_and_the_call_ends_in_time() {
+    let grace = Duration::from_secs(2);
+    let (mut child, addr, logs) = crate::support::spawn_binary(&[
+        ("VIAPOINT_TEST_HOOKS", "true"),
+        ("VIAPOINT_WORKERS", "2"),
+        ("VIAPOINT_DEADLINE_MS", "120000"),
+        ("VIAPOINT_SHUTDOWN_DRAIN_MS", "0"),
+        ("VIAPOINT_SHUTDOWN_GRACE_MS", &grace.as_millis().to_string()),
+    ]);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (results, took) = runtime.block_on(async {
+        let channel = Channel::from_shared(format!("http://{addr}")).unwrap().connect().await.unwrap();
+        let mut grpc = PlannerClient::new(channel);
+        let mut req =
+            Request::new(proto::BatchRequest { requests: vec![plan_request(&scene(1)), plan_request(&scene(2))] });
+        req.metadata_mut().insert(DELAY_HEADER, "1:30000".parse().unwrap());
+        let call = tokio::spawn(async move { grpc.plan_batch(req).await });
+        // Item 1 held on its worker with its deadline set, item 0 planned;
+        // then shutdown begins.
+        let held = logs.until("held by the test hook");
+        assert_eq!(held["fields"]["hold_ms"], 30000, "{held}");
+        let service = crate::support::ServiceClient::at(addr);
+        let started = Instant::now();
+        while !service.get("/metrics").await.text().await.unwrap().contains("viapoint_plans_total{") {
+            assert!(started.elapsed() < Duration::from_secs(30), "item 0 was never planned");
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        crate::support::sigterm(&child);
+        let signalled = Instant::now();
+        let answer = tokio::time::timeout(grace + Duration::from_secs(1), call)
+            .await
+            .expect("the call ends within the grace period")
+            .unwrap()
+            .expect("the batch is answered, not failed");
+        (answer.into_inner().results, signalled.elapsed())
+    });
+    assert!(took < grace, "the call ended {took:?} after the signal, past the grace of {grace:?}");
+    assert_eq!(results.len(), 2, "{results:?}");
+    assert!(matches!(results[0].result, Some(proto::batch_result::Result::Plan(_))), "{results:?}");
+    let Some(proto::batch_result::Result::Error(p)) = &results[1].result else { panic!("{results:?}") };
+    assert_eq!((p.status, p.r#type.as_str()), (503, "https://viapoint.dev/problems/shutting-down"), "{p:?}");
+    assert_eq!(child.wait().unwrap().code(), Some(0), "graceful shutdown exits 0");
+}
+
 /// A Plan whose message is not protobuf (30 bytes of 0xff, framed as
 /// gRPC-Web) is the client's mistake: `INVALID_ARGUMENT` saying so, not the
 /// `INTERNAL` that docs/grpc.md keeps for our bugs; the next call is
