@@ -31,7 +31,9 @@
 //! peer's frames between requests (its keep-alive pings, settings) keep an
 //! idle connection open like a request would, up to the keep-alive timeout
 //! after the last one; a gRPC answer counts as in flight until its last
-//! byte (an open `PlanStream` is not idle).
+//! byte (an open `PlanStream` is not idle). An HTTP/2 connection that times
+//! out is sent `GOAWAY` and closed gracefully (within [`GOAWAY_WAIT`]),
+//! as at shutdown, so the peer knows to open a new one for its next call.
 //!
 //! The service pings HTTP/2 peers itself (`--http2-keep-alive-interval-ms`,
 //! hyper's keep-alive) and closes a connection whose peer does not answer
@@ -206,11 +208,14 @@ async fn connection(
     let conn = builder.serve_connection(io, service);
     tokio::pin!(conn);
     let mut closing = false;
+    // Once an HTTP/2 connection timed out: when it is closed if its peer
+    // has not let it close gracefully by then.
+    let mut close_by: Option<Instant> = None;
     loop {
         // Created before the deadline is read, so that no change between
         // the two is missed (a stored permit wakes it at once).
         let moved = activity.changed.notified();
-        let deadline = activity.deadline(&limits);
+        let deadline = close_by.map(|at| (at, "GOAWAY")).or_else(|| activity.deadline(&limits));
         tokio::select! {
             res = conn.as_mut() => {
                 if let Err(e) = res {
@@ -229,10 +234,32 @@ async fn connection(
             // sent, a computation ended): read it again.
             () = moved => {}
             () = until(deadline.map(|(at, _)| at)) => {
+                if let Some(at) = close_by {
+                    if at <= Instant::now() {
+                        debug!(%peer, "no graceful close after GOAWAY: closing the connection");
+                        return;
+                    }
+                    continue;
+                }
                 // Bytes that moved meanwhile put the deadline later: only a
                 // deadline still passed closes the connection.
                 if let Some((at, timeout)) = activity.deadline(&limits) {
                     if at <= Instant::now() {
+                        // HTTP/2 says goodbye with GOAWAY, so that the peer
+                        // knows no stream of it was lost and opens a new
+                        // connection for its next call instead of sending
+                        // it into a closed one. hyper sends it, with a ping,
+                        // and closes once the peer has answered and no
+                        // stream is open; a peer that does not, within
+                        // `GOAWAY_WAIT`, is closed on. HTTP/1.1 has no such
+                        // word: closing is how an idle one is told.
+                        if activity.http2.load(Ordering::Relaxed) && !closing {
+                            debug!(%peer, timeout, "connection timed out: GOAWAY");
+                            closing = true;
+                            conn.as_mut().graceful_shutdown();
+                            close_by = Some(Instant::now() + GOAWAY_WAIT);
+                            continue;
+                        }
                         debug!(%peer, timeout, "connection timed out: closing it");
                         return;
                     }
@@ -258,6 +285,12 @@ impl Drop for OpenConnection {
         self.0.open_connections.dec();
     }
 }
+
+/// How long an HTTP/2 connection that timed out is given to close after its
+/// `GOAWAY`: hyper closes it once the peer has answered the ping sent with
+/// it, a round trip; a peer that has not answered within a second is gone,
+/// or holds a stream it will not finish.
+const GOAWAY_WAIT: Duration = Duration::from_secs(1);
 
 /// `Keep-Alive` (RFC 2068 §19.7.1.1), which the `http` crate has no constant for.
 const KEEP_ALIVE: HeaderName = HeaderName::from_static("keep-alive");

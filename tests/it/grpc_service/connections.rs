@@ -96,3 +96,54 @@ async fn the_services_own_pings_do_not_hold_an_idle_connection_open() {
     grpc.plan(plan_request(&scene(0))).await.expect("the channel connects again");
     s.shutdown().await;
 }
+
+/// An idle HTTP/2 connection is told goodbye at the keep-alive timeout: a
+/// raw HTTP/2 client that answers the service's SETTINGS and pings, then
+/// sends nothing, is sent `GOAWAY` (`NO_ERROR`) before the connection
+/// closes, so a client knows that no call of it was lost and connects
+/// again (before, the connection was closed without a word).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_http2_connection_is_sent_goaway_before_it_is_closed() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let s = TestServer::start(&["--keep-alive-timeout-ms", "1000", "--http2-keep-alive-interval-ms", "0"]).await;
+    let mut tcp = tokio::net::TcpStream::connect(s.addr).await.unwrap();
+    let mut hello = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n".to_vec();
+    // An empty SETTINGS frame.
+    hello.extend_from_slice(&[0, 0, 0, 0x4, 0, 0, 0, 0, 0]);
+    tcp.write_all(&hello).await.unwrap();
+    let started = Instant::now();
+    let (mut got, mut frames) = (Vec::new(), Vec::new());
+    let mut buf = [0u8; 4096];
+    // Until the service closes the connection; each whole frame read is
+    // answered as a live peer would: SETTINGS and PING acknowledged.
+    while let Ok(Ok(n @ 1..)) = tokio::time::timeout(Duration::from_secs(10), tcp.read(&mut buf)).await {
+        got.extend_from_slice(&buf[..n]);
+        while got.len() >= 9 {
+            let len = u32::from_be_bytes([0, got[0], got[1], got[2]]) as usize;
+            if got.len() < 9 + len {
+                break;
+            }
+            let frame: Vec<u8> = got.drain(..9 + len).collect();
+            let (kind, flags, payload) = (frame[3], frame[4], frame[9..].to_vec());
+            match (kind, flags & 1) {
+                (0x4, 0) => tcp.write_all(&[0, 0, 0, 0x4, 1, 0, 0, 0, 0]).await.unwrap(),
+                (0x6, 0) => {
+                    let mut ack = vec![0, 0, 8, 0x6, 1, 0, 0, 0, 0];
+                    ack.extend_from_slice(&payload);
+                    tcp.write_all(&ack).await.unwrap();
+                }
+                _ => {}
+            }
+            frames.push((kind, flags, payload, started.elapsed()));
+        }
+    }
+    let took = started.elapsed();
+    let kinds: Vec<(u8, u8)> = frames.iter().map(|f| (f.0, f.1)).collect();
+    let goaway =
+        frames.iter().find(|f| f.0 == 0x7).unwrap_or_else(|| panic!("no GOAWAY; frames (type, flags): {kinds:?}"));
+    // Last stream id (none), then the error code: NO_ERROR.
+    assert_eq!(&goaway.2[4..8], &[0, 0, 0, 0], "GOAWAY's error code; frames: {kinds:?}");
+    assert!(goaway.3 >= Duration::from_millis(1000), "GOAWAY before the keep-alive timeout: {:?}", goaway.3);
+    assert!(took < Duration::from_secs(5), "closed only after {took:?}; frames (type, flags): {kinds:?}");
+    s.shutdown().await;
+}
