@@ -55,8 +55,10 @@ info:
     elsewhere it is a 422: leave an optional field out to take its default.
 
     **Capacity.** Plans compute on a bounded worker pool (one worker per
-    core by default) behind a bounded queue; when both are full the answer
-    is 503 with `Retry-After` at once. Each plan has a compute deadline
+    core by default) behind a bounded queue; when both are full a request
+    waits in a bounded waiting room, served in arrival order, for at most
+    `--max-wait-ms`; past the room or the wait the answer is 503 with a
+    `Retry-After` estimated from the line ahead. Each plan has a compute deadline
     (`--deadline-ms`, 10 s by default; `options.deadline_ms` can lower it);
     a plan that reaches it answers `unresolved` with reason `deadline`.
 
@@ -788,7 +790,7 @@ components:
       schema:
         type: string
     RetryAfter:
-      description: Seconds to wait before retrying.
+      description: Seconds to wait before retrying (for a full pool, the time the requests waiting ahead should take to be admitted, 1–60 s).
       schema:
         type: integer
         minimum: 1
@@ -959,7 +961,7 @@ components:
             status: 500
             detail: the request could not be completed; it has been logged and did not affect other requests
     Overloaded:
-      description: Every worker is busy and the admission queue is full (`overloaded`), or the service is shutting down and this request could not be started or finished within its shutdown grace period (`shutting-down`). Retry after `Retry-After` seconds (on another instance when shutting down).
+      description: Every worker is busy and the admission queue and waiting room are full, or no place came within the longest wait (`overloaded`; `Retry-After` is the line's estimated time, 1–60 s), or the service is shutting down and this request could not be started or finished within its shutdown grace period (`shutting-down`). Retry after `Retry-After` seconds (on another instance when shutting down).
       headers:
         Retry-After:
           $ref: '#/components/headers/RetryAfter'
@@ -971,7 +973,7 @@ components:
             type: https://viapoint.dev/problems/overloaded
             title: Overloaded
             status: 503
-            detail: every worker is busy and the queue is full; retry after 1 s
+            detail: every worker is busy and the queue and waiting room are full, or no place came within the longest wait; retry after 1 s
 
   examples:
     Plan:
