@@ -8,7 +8,11 @@ warms the service up, then runs wrk with rotate.lua once per row of RUNS:
 - cy-c64: the Cy-like scenes on 64 connections (the throughput target);
 - mix-batch16, cy-batch16: /v1/plan/batch, 16 scenes a request;
 - overload: the mix paced at about four times the capacity that mix-c64
-  measured, on more connections than the service admits.
+  measured, on more connections than the service admits;
+- retry-fairness: 200 connections (--fairness-connections) resending the
+  slowest example the moment they are answered, for 30 s, while two more
+  clients post the same scene and count their tries per answer: one waits
+  the `Retry-After` of each 503, the other 20 ms (fairness()).
 
 For each run it reports answers and plans per second, per-status counts and
 latency percentiles (from rotate.lua), the service's CPU time per plan and
@@ -22,6 +26,7 @@ requests (MAX_REQUESTS). Only loopback addresses are accepted.
 """
 
 import argparse
+import http.client
 import json
 import os
 import re
@@ -258,6 +263,136 @@ def measure(args, proc, name, bodies, path, conns, seconds, scenes_per_request=1
     return row
 
 
+class RetryingClient(threading.Thread):
+    """One client posting `body` in a loop on one kept-alive connection; after
+    a 503 it waits the answer's Retry-After (`wait_s` None) or `wait_s`
+    seconds, then sends again. Counts the tries each answer took and the
+    time from its first try to the answer."""
+
+    def __init__(self, base, path, body, wait_s, token):
+        super().__init__(daemon=True)
+        u = urllib.parse.urlsplit(base)
+        self.host, self.port, self.path, self.body, self.wait_s = u.hostname, u.port, path, body, wait_s
+        self.headers = {"Content-Type": "application/json"}
+        if token:
+            self.headers["Authorization"] = "Bearer " + token
+        self.stop = threading.Event()
+        self.answers = []          # (tries, seconds from the first try to the answer)
+        self.retry_after = {}      # Retry-After values seen, and how often
+        self.pending_tries = 0     # tries of the answer still missing when the run ended
+        self.errors, self.other = 0, {}
+
+    def run(self):
+        conn = http.client.HTTPConnection(self.host, self.port, timeout=60)
+        tries, first = 0, None
+        while not self.stop.is_set():
+            if first is None:
+                first = time.perf_counter()
+            tries += 1
+            try:
+                conn.request("POST", self.path, self.body, self.headers)
+                r = conn.getresponse()
+                r.read()
+            except (OSError, http.client.HTTPException):
+                self.errors += 1
+                conn.close()
+                conn = http.client.HTTPConnection(self.host, self.port, timeout=60)
+                continue
+            if r.status == 200:
+                self.answers.append((tries, time.perf_counter() - first))
+                tries, first = 0, None
+            elif r.status == 503:
+                ra = r.getheader("Retry-After", "1")
+                self.retry_after[ra] = self.retry_after.get(ra, 0) + 1
+                self.stop.wait(float(ra) if self.wait_s is None else self.wait_s)
+            else:
+                self.other[r.status] = self.other.get(r.status, 0) + 1
+        self.pending_tries = tries
+        conn.close()
+
+    def summary(self):
+        tries = sorted(t for t, _ in self.answers)
+        waits = sorted(s for _, s in self.answers)
+        total = sum(tries) + self.pending_tries
+        pick = (lambda xs, q: xs[min(len(xs) - 1, int(q * len(xs)))] if xs else None)
+        return {"answers": len(self.answers), "tries": total,
+                "tries_per_answer": round(total / len(self.answers), 2) if self.answers else None,
+                "tries_max": max(tries + [self.pending_tries]) if tries or self.pending_tries else 0,
+                "tries_p50": pick(tries, 0.5), "tries_p99": pick(tries, 0.99),
+                "unanswered_tries_at_end": self.pending_tries,
+                "time_to_answer_p50_s": round(pick(waits, 0.5), 3) if waits else None,
+                "time_to_answer_max_s": round(waits[-1], 3) if waits else None,
+                "retry_after_seen": self.retry_after, "socket_errors": self.errors, "other_statuses": self.other}
+
+
+def fairness(args, proc, conns):
+    """Retry fairness under sustained overload: `conns` wrk connections resend
+    the slowest example the moment they are answered (a 503 included), for
+    --fairness-seconds; meanwhile one client honours Retry-After and another
+    waits 20 ms after each 503 (the issue's starving client), each on its
+    own connection, counting its tries per answer."""
+    quiet = wait_quiet(args.max_wait)
+    path = "/v1/plan"
+    body = json.dumps(json.load(open(args.fairness_body)), separators=(",", ":"))
+    bodies = os.path.join(args.out, "fairness.jsonl")
+    with open(bodies, "w") as f:
+        f.write((body + "\n") * 16)
+    before = metrics(args.url)
+    clients = {"honours Retry-After": RetryingClient(args.url, path, body, None, args.token),
+               "waits 20 ms": RetryingClient(args.url, path, body, 0.02, args.token)}
+    result = {}
+
+    def load():
+        result["wrk"] = wrk(args.url, bodies, path, conns, args.fairness_seconds, 10_000_000, 0, args.token)
+
+    loader = threading.Thread(target=load, daemon=True)
+    t0 = time.time()
+    loader.start()
+    # The overload established first (every connection has sent).
+    time.sleep(1)
+    for c in clients.values():
+        c.start()
+    # The clients stop when the load's connections do (wrk's own -d runs
+    # a few seconds longer, idle, as a backstop): counted under load only.
+    time.sleep(max(0.0, t0 + args.fairness_seconds - time.time()))
+    for c in clients.values():
+        c.stop.set()
+    for c in clients.values():
+        c.join()
+    loader.join()
+    res, text, client_cpu, cmd = result["wrk"]
+    served = delta(metrics(args.url), before)
+    ready = json.loads(get(args.url + "/readyz"))
+    statuses = res["statuses"]
+    row = {"name": f"retry-fairness-c{conns}", "command": cmd, "connections": conns, "conditions": quiet,
+           "scene": os.path.relpath(args.fairness_body, os.path.dirname(HERE)), "active_s": res["active_s"],
+           "places": ready["workers"] + ready["queue"], "load_statuses": statuses,
+           "load_plans_per_s": statuses.get("200", {}).get("count", 0) / res["active_s"],
+           "rejected_by_service": served["rejected"],
+           "clients": {name: c.summary() for name, c in clients.items()}, "client_cpu_s": client_cpu,
+           "wrk_output": text}
+    ok, shed = statuses.get("200", {}), statuses.get("503", {})
+    print(f"{row['name']:<12} load: 200 {ok.get('count', 0)} (p50 {ok.get('p50_ms')} p99 {ok.get('p99_ms')} ms), "
+          f"503 {shed.get('count', 0)} | " + " | ".join(
+              f"{name}: {s['answers']} answers in {s['tries']} tries ({s['tries_per_answer']} per answer, "
+              f"max {s['tries_max']}), answered within {s['time_to_answer_max_s']} s"
+              for name, s in row["clients"].items()), flush=True)
+    return row
+
+
+def fairness_markdown(rows):
+    out = ["", "Retry fairness (tries per answer of one more client while the load's connections resend at once):", "",
+           "| run | load conns | load 200 (p50 / p99 ms) | load 503 | client | answers | tries | tries per answer | max tries | slowest answer (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ok, shed = r["load_statuses"].get("200", {}), r["load_statuses"].get("503", {}).get("count", 0)
+        for name, s in r["clients"].items():
+            out.append(f"| {r['name']} | {r['connections']} | {ok.get('count', 0)} ({ok.get('p50_ms')} / "
+                       f"{ok.get('p99_ms')}) | {shed} | {name} | {s['answers']} | {s['tries']} | "
+                       f"{s['tries_per_answer']} | {s['tries_max']} | {s['time_to_answer_max_s']} |")
+    return "\n".join(out) + "\n"
+
+
 def line_of(r):
     s = r["statuses"]
     ok = s.get("200", {})
@@ -301,29 +436,8 @@ def machine():
     return f"{os.cpu_count()} × {model}, {mem / 1024 / 1024:.0f} GiB, Linux {os.uname().release}"
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--url", default="http://127.0.0.1:8080")
-    ap.add_argument("--pid", type=int, help="the service's process id, for CPU and memory figures")
-    ap.add_argument("--out", default=os.path.join(HERE, "out"))
-    ap.add_argument("--seconds", type=float, default=15, help="length of each measured run")
-    ap.add_argument("--max-requests", type=int, default=200_000, help="cap of requests of each run")
-    ap.add_argument("--max-wait", type=float, default=300, help="seconds to wait for compilers to finish")
-    ap.add_argument("--overload-factors", default="4", help="comma-separated multiples of capacity to offer")
-    ap.add_argument("--capacity", type=float, help="plans/s to overload from (default: what mix-c64 measured)")
-    ap.add_argument("--quick", action="store_true", help="3-second runs and fewer scenes: a smoke test")
-    ap.add_argument("--only", help="comma-separated run names")
-    ap.add_argument("--token", default=os.environ.get("VIAPOINT_API_TOKEN", ""))
-    args = ap.parse_args()
-    u = urllib.parse.urlsplit(args.url)
-    if u.hostname not in LOOPBACK:
-        sys.exit(f"refusing to load {u.hostname}: the load test targets loopback only")
-    args.url = args.url.rstrip("/")
-    if args.quick:
-        args.seconds = 3
-    os.makedirs(args.out, exist_ok=True)
-    proc = Process(args.pid) if args.pid else None
-
+def prepare_scenes(args):
+    """Generates the scenes (gen_scenes.py) and the batch bodies, and warms the service up."""
     gen = [sys.executable, os.path.join(HERE, "gen_scenes.py"), "--url", args.url, "--out", args.out]
     if args.quick:
         gen += ["--mix", "128", "--cy", "64"]
@@ -343,11 +457,46 @@ def main():
 
     print("== warm-up (not reported)", flush=True)
     wrk(args.url, mix, "/v1/plan", 16, 3, args.max_requests, 0, args.token)
+    return scenes, mix, cy, mix_b, cy_b
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--url", default="http://127.0.0.1:8080")
+    ap.add_argument("--pid", type=int, help="the service's process id, for CPU and memory figures")
+    ap.add_argument("--out", default=os.path.join(HERE, "out"))
+    ap.add_argument("--seconds", type=float, default=15, help="length of each measured run")
+    ap.add_argument("--max-requests", type=int, default=200_000, help="cap of requests of each run")
+    ap.add_argument("--max-wait", type=float, default=300, help="seconds to wait for compilers to finish")
+    ap.add_argument("--overload-factors", default="4", help="comma-separated multiples of capacity to offer")
+    ap.add_argument("--capacity", type=float, help="plans/s to overload from (default: what mix-c64 measured)")
+    ap.add_argument("--quick", action="store_true", help="3-second runs and fewer scenes: a smoke test")
+    ap.add_argument("--only", help="comma-separated run names")
+    ap.add_argument("--token", default=os.environ.get("VIAPOINT_API_TOKEN", ""))
+    ap.add_argument("--fairness-connections", default="200",
+                    help="comma-separated connection counts of the retry-fairness runs")
+    ap.add_argument("--fairness-seconds", type=float, default=30, help="length of each retry-fairness run")
+    ap.add_argument("--fairness-body", default=os.path.join(os.path.dirname(HERE), "examples", "cz_left.json"),
+                    help="the scene of the retry-fairness runs (default: the slowest example)")
+    args = ap.parse_args()
+    u = urllib.parse.urlsplit(args.url)
+    if u.hostname not in LOOPBACK:
+        sys.exit(f"refusing to load {u.hostname}: the load test targets loopback only")
+    args.url = args.url.rstrip("/")
+    if args.quick:
+        args.seconds = 3
+    os.makedirs(args.out, exist_ok=True)
+    proc = Process(args.pid) if args.pid else None
+
+    only = set(args.only.split(",")) if args.only else None
+    # The retry-fairness runs post one example: no scenes to generate.
+    scenes, mix, cy, mix_b, cy_b = None, None, None, None, None
+    if not only or only - {"retry-fairness"}:
+        scenes, mix, cy, mix_b, cy_b = prepare_scenes(args)
 
     runs = [("mix-c1", mix, "/v1/plan", 1, 1), ("cy-c1", cy, "/v1/plan", 1, 1), ("mix-c16", mix, "/v1/plan", 16, 1),
             ("mix-c64", mix, "/v1/plan", 64, 1), ("cy-c64", cy, "/v1/plan", 64, 1),
             ("mix-batch16", mix_b, "/v1/plan/batch", 4, 16), ("cy-batch16", cy_b, "/v1/plan/batch", 4, 16)]
-    only = set(args.only.split(",")) if args.only else None
     rows = []
     for name, bodies, path, conns, per in runs:
         if only and name not in only:
@@ -382,10 +531,17 @@ def main():
                   f"{row['overload']['queue_drain_at_capacity_ms']:.0f} ms", flush=True)
             rows.append(row)
 
-    result = {"machine": machine(), "url": args.url, "scenes": scenes, "runs": rows}
+    fair = []
+    if not only or "retry-fairness" in only:
+        if args.quick:
+            args.fairness_seconds = 5
+        for conns in [int(c) for c in args.fairness_connections.split(",")]:
+            fair.append(fairness(args, proc, conns))
+
+    result = {"machine": machine(), "url": args.url, "scenes": scenes, "runs": rows, "retry_fairness": fair}
     with open(os.path.join(args.out, "results.json"), "w") as f:
         json.dump(result, f, indent=2, default=str)
-    md = markdown(rows, result["machine"])
+    md = markdown(rows, result["machine"]) + (fairness_markdown(fair) if fair else "")
     with open(os.path.join(args.out, "summary.md"), "w") as f:
         f.write(md)
     print("\n== summary (also in " + os.path.join(args.out, "summary.md") + ")\n" + md)
