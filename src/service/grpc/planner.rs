@@ -14,7 +14,7 @@
 //! their encoded bytes are held within `--max-answer-bytes` (a batch's
 //! items charged in request order, each stream scene's answer on its own)
 //! and reserved from the memory budget until the answer is sent
-//! ([`HeldAnswer`], [`HeldStream`]).
+//! ([`HeldAnswer`], `HeldStream`).
 
 use super::convert;
 use super::proto::{self, planner_server::Planner};

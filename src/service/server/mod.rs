@@ -32,7 +32,7 @@
 //! idle connection open like a request would, up to the keep-alive timeout
 //! after the last one; a gRPC answer counts as in flight until its last
 //! byte (an open `PlanStream` is not idle). An HTTP/2 connection that times
-//! out is sent `GOAWAY` and closed gracefully (within [`GOAWAY_WAIT`]),
+//! out is sent `GOAWAY` and closed gracefully (within `GOAWAY_WAIT`),
 //! as at shutdown, so the peer knows to open a new one for its next call.
 //!
 //! The service pings HTTP/2 peers itself (`--http2-keep-alive-interval-ms`,
