@@ -252,7 +252,8 @@ impl Pool {
 /// [`MIN_RETRY_AFTER`] and [`MAX_RETRY_AFTER`].
 fn retry_after(secs: f64) -> u32 {
     let (min, max) = (f64::from(MIN_RETRY_AFTER), f64::from(MAX_RETRY_AFTER));
-    // `clamp` keeps a NaN (no estimate yet cannot give one: `hold` starts at 0).
+    // The pool's figures give no NaN (places are at least one); kept out
+    // all the same, as `clamp` would pass one on.
     if secs.is_nan() {
         return MIN_RETRY_AFTER;
     }
