@@ -9,7 +9,7 @@
 //! | missing or wrong bearer token | `UNAUTHENTICATED` | 401 |
 //! | no built-in skeleton of that name | `NOT_FOUND` | 404 |
 //! | the call's deadline passed before a worker took it | `DEADLINE_EXCEEDED` | (504) |
-//! | shutting down (an open stream) | `UNAVAILABLE` | 503 |
+//! | shutting down (an open stream; no answer by the grace's answer-by moment) | `UNAVAILABLE` | 503 |
 //! | a bug (a panic) | `INTERNAL`, nothing internal sent | 500 |
 
 use crate::api::problem::Problem;
@@ -32,7 +32,10 @@ pub enum Failure {
     /// The engine's verdict (422, 400).
     Problem(Problem),
     /// The pool is full.
-    Overloaded,
+    Overloaded {
+        /// When to retry, seconds (`Retry-After`).
+        retry_after: u32,
+    },
     /// The memory budget cannot hold the answer.
     OverBudget {
         /// The budget, bytes.
@@ -54,6 +57,9 @@ pub enum Failure {
     Deadline,
     /// Shutdown began while a stream was open.
     Draining,
+    /// Shutdown's answer-by moment came before this call (or batch item) had
+    /// its answer.
+    ShutDown,
     /// A bug; the text is logged, never sent.
     Internal(String),
     /// The client went away.
@@ -69,8 +75,8 @@ impl From<Problem> for Failure {
 }
 
 impl From<Overloaded> for Failure {
-    fn from(_: Overloaded) -> Self {
-        Failure::Overloaded
+    fn from(o: Overloaded) -> Self {
+        Failure::Overloaded { retry_after: o.retry_after }
     }
 }
 
@@ -95,7 +101,7 @@ impl Failure {
     pub fn problem(&self) -> Problem {
         match self {
             Failure::Problem(p) => p.clone(),
-            Failure::Overloaded => ApiError::Overloaded.problem(),
+            Failure::Overloaded { retry_after } => ApiError::Overloaded { retry_after: *retry_after }.problem(),
             Failure::OverBudget { total } => ApiError::OverBudget { total: *total }.problem(),
             Failure::Unauthorized { sent } => ApiError::Unauthorized { sent: *sent }.problem(),
             Failure::UnknownSkeleton { name, known } => {
@@ -108,6 +114,7 @@ impl Failure {
                 "the call's deadline passed before a worker could take this plan",
             ),
             Failure::Draining => ApiError::Draining.problem(),
+            Failure::ShutDown => ApiError::ShutDown.problem(),
             Failure::Internal(_) => Problem::internal(),
             Failure::Cancelled => Problem::new(499, "cancelled", "Cancelled", "the client went away"),
             Failure::Stream(s) => Problem::new(400, "bad-stream", "Bad stream", s.message().to_string()),
@@ -131,7 +138,12 @@ impl Failure {
             Failure::Problem(p) if p.status == 400 || p.status == 422 => invalid_argument(p),
             Failure::Problem(p) if p.status == 503 => Status::unavailable(p.detail.clone()),
             Failure::Problem(p) => Status::unknown(p.detail.clone()),
-            Failure::Overloaded | Failure::OverBudget { .. } => Status::with_error_details(
+            Failure::Overloaded { retry_after } => Status::with_error_details(
+                Code::ResourceExhausted,
+                p.detail,
+                ErrorDetails::with_retry_info(Some(Duration::from_secs(u64::from(*retry_after)))),
+            ),
+            Failure::OverBudget { .. } => Status::with_error_details(
                 Code::ResourceExhausted,
                 p.detail,
                 ErrorDetails::with_retry_info(Some(Duration::from_secs(u64::from(RETRY_AFTER_SECONDS)))),
@@ -142,6 +154,7 @@ impl Failure {
             Failure::Draining => Status::unavailable(
                 "the service is shutting down: every scene read was answered; send the rest to another instance",
             ),
+            Failure::ShutDown => Status::unavailable(p.detail),
             Failure::Internal(_) => Status::internal(p.detail),
             Failure::Cancelled => Status::cancelled(p.detail),
             Failure::Stream(s) => s.clone(),
@@ -311,7 +324,7 @@ mod tests {
 
     #[test]
     fn overload_is_resource_exhausted_with_retry_info() {
-        let s = Failure::Overloaded.status();
+        let s = Failure::Overloaded { retry_after: 1 }.status();
         assert_eq!(s.code(), Code::ResourceExhausted);
         assert_eq!(s.get_error_details().retry_info().and_then(|r| r.retry_delay), Some(Duration::from_secs(1)));
     }
