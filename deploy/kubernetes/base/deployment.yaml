@@ -74,7 +74,8 @@ spec:
                   resource: limits.cpu
                   divisor: "1"
             # Admitted requests wait at most about (workers + queue) plans;
-            # past that the answer is 503 at once and the client retries
+            # past that they wait in the waiting room in arrival order, at
+            # most VIAPOINT_MAX_WAIT_MS, then a 503 and the client retries
             # (another pod, after Retry-After).
             - name: VIAPOINT_QUEUE
               value: "64"
