@@ -26,6 +26,7 @@ use crate::core::collision::{
 };
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
+use crate::core::plan::verify::certified_between;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
@@ -611,6 +612,10 @@ impl<'a> PathCheck<'a> {
                         Other::Limb(b) => speeds[i][b],
                         Other::Obstacle(_) => self.root_speeds[i][pair.limb],
                     };
+                // Most intervals certify at once: no call for them.
+                if certified_between(da, db, speed * (tb - ta), self.clearance) {
+                    continue;
+                }
                 if let Some((t, d)) = self.certify(&trial, pair, speed, (ta, da), (tb, db), CERTIFY_DEPTH) {
                     let reason = if d < self.clearance {
                         self.hit_reason(pair, d, t)
