@@ -45,6 +45,7 @@
 //! warning per angle clamped, the plan's own warning kind.
 
 mod angles;
+mod fit;
 mod maps;
 pub mod parse;
 
@@ -53,10 +54,11 @@ use crate::api::response::{quaternion, RootOut, WarningOut};
 use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::forward;
-use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::Skeleton;
 pub use angles::split;
+pub use fit::fit_pose;
 pub use maps::{builtin_map, BoneMap, MapRef, BUILTIN_MAPS};
-use nalgebra::{Isometry3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use parse::BvhClip;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -266,34 +268,10 @@ pub fn import_with(
     for (index, &t) in times.iter().enumerate() {
         let source = source_rotations(clip, t);
         let root_inv = source[resolved.root].inverse();
-        let mut q = vec![0.0; sk.dof_count];
-        let mut world = vec![UnitQuaternion::identity(); sk.joints.len()];
-        for &j in &sk.fk_order {
-            let joint = &sk.joints[j];
-            let parent = joint.parent.map_or(UnitQuaternion::identity(), |p| world[p]);
-            if let Some(&s) = resolved.bones.get(&j) {
-                let turn = resolved.source_rotation * (root_inv * source[s]) * resolved.source_rotation.inverse();
-                let goal = turn * rest_frames.joint[j].rotation;
-                let local = parent.inverse() * goal;
-                let axes: Vec<Unit<Vector3<f64>>> = joint.dofs.iter().map(|d| d.axis).collect();
-                let limits: Vec<(f64, f64)> = joint.dofs.iter().map(|d| (d.min_deg, d.max_deg)).collect();
-                for (k, (asked, kept)) in split(&axes, &limits, &local).into_iter().enumerate() {
-                    if (asked - kept).abs() > LIMIT_SLACK_DEG {
-                        clamped.push(Clamp {
-                            keyframe: index,
-                            time: t,
-                            joint: joint.name.clone(),
-                            dof: joint.dofs[k].name.clone(),
-                            asked,
-                            kept,
-                            limits: limits[k],
-                        });
-                    }
-                    q[joint.first_dof + k] = kept;
-                }
-            }
-            world[j] = parent * crate::api::export::gltf::local_rotation(sk, j, &q);
-        }
+        let s = resolved.source_rotation;
+        let turns: BTreeMap<usize, UnitQuaternion<f64>> =
+            resolved.bones.iter().map(|(&j, &b)| (j, s * (root_inv * source[b]) * s.inverse())).collect();
+        let q = fit::fit_pose(sk, &rest_frames, &turns, (index, t), &mut clamped);
         let mut mapped: Vec<usize> = resolved.bones.keys().copied().collect();
         mapped.sort_unstable();
         let root = root_scale.map(|scale| figure_root(sk, clip, &resolved, t, scale));
