@@ -17,6 +17,7 @@ pub mod problem;
 mod read;
 pub mod request;
 pub mod response;
+pub mod rig;
 mod validate;
 
 use validate::{pose_vector, Prepared};

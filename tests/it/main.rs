@@ -25,6 +25,7 @@ mod oracle;
 mod paper;
 mod pipeline;
 mod placement;
+mod rig_gltf;
 mod service_compression;
 mod service_contract_exact;
 mod service_endpoints;

@@ -221,11 +221,13 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
             let q = pose.rotation.coords;
             let tr = pose.translation.vector;
             children.push(nodes.len());
+            // Marked as an obstacle, so the file can be planned again as a rig.
             nodes.push(json!({
                 "name": o.id,
                 "mesh": meshes.len() - 1,
                 "translation": [tr.x, tr.y, tr.z],
                 "rotation": [q.x, q.y, q.z, q.w],
+                "extras": { "viapoint": crate::api::rig::OBSTACLE_MARK },
             }));
         }
         scene_nodes.push(nodes.len());
