@@ -179,3 +179,92 @@ pub fn import_bvh(clip: &Path, map: &str, times: &str, (root, scale): (bool, Opt
         }
     }
 }
+
+/// The `plan` flags of a glTF scene.
+#[derive(Debug, Clone, Default)]
+pub struct RigArgs {
+    /// `-o`: where the corrected scene goes.
+    pub output: Option<PathBuf>,
+    /// `--map`: a built-in map's name or a JSON file.
+    pub map: Option<String>,
+    /// `--animation`.
+    pub animation: Option<String>,
+    /// `--times`.
+    pub times: Option<String>,
+}
+
+impl RigArgs {
+    /// Whether any flag of a glTF scene was given.
+    pub fn given(&self) -> bool {
+        self.output.is_some() || self.map.is_some() || self.animation.is_some() || self.times.is_some()
+    }
+}
+
+/// Whether `path` is a file that starts as binary glTF does.
+pub fn is_glb(path: &Path) -> bool {
+    let mut magic = [0u8; 4];
+    path != Path::new("-")
+        && std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut magic)).is_ok()
+        && &magic == b"glTF"
+}
+
+/// `viapoint plan SCENE.glb -o CORRECTED.glb [--map M] [--animation A]
+/// [--times T,…] [--rate-hz HZ]`: plans the rig of a glTF scene and writes
+/// the scene with the animation `corrected` added; prints the plan JSON.
+/// Exit 0 also for `unresolved`; 2 with a problem on stderr for a scene
+/// or flags that do not read; 1 when the file cannot be written.
+pub fn plan_glb(engine: &Engine, path: &Path, args: RigArgs, rate_hz: Option<f64>, pretty: bool) -> ExitCode {
+    use crate::api::rig::{self, RigQuery};
+    let Some(output) = args.output.clone() else {
+        eprintln!("viapoint: a glTF scene is answered as a file: give -o OUT.glb");
+        return ExitCode::from(EXIT_INVALID);
+    };
+    let result = (|| -> Result<(Vec<u8>, crate::api::response::Plan), Problem> {
+        let unreadable = |msg: String| Problem::new(400, "unreadable-input", "Unreadable input", msg);
+        let bytes = read_input(path).map_err(unreadable)?;
+        let map = match args.map.as_deref() {
+            None => None,
+            Some(m) if rig::figure::RIG_MAPS.contains(&m) || m.trim_start().starts_with('{') => {
+                Some(rig::parse_map(m)?)
+            }
+            Some(m) if m.ends_with(".json") || Path::new(m).exists() => {
+                let text =
+                    std::fs::read_to_string(m).map_err(|e| unreadable(format!("cannot read the map {m}: {e}")))?;
+                Some(rig::parse_map(&text)?)
+            }
+            Some(m) => Some(rig::parse_map(m)?),
+        };
+        let times = args.times.as_deref().map(|t| rig::parse_times(t, "--times")).transpose()?;
+        let query = RigQuery { map, animation: args.animation.clone(), times, rate_hz };
+        engine.plan_glb(&bytes, &query, rig::MAX_RIG_BYTES)
+    })();
+    let (file, plan) = match result {
+        Ok(v) => v,
+        Err(p) => {
+            eprintln!("{}", p.to_json());
+            return ExitCode::from(EXIT_INVALID);
+        }
+    };
+    let written = if output == Path::new("-") {
+        std::io::stdout().lock().write_all(&file)
+    } else {
+        std::fs::write(&output, &file)
+    };
+    if let Err(e) = written {
+        eprintln!("viapoint: cannot write {}: {e}", output.display());
+        return ExitCode::from(EXIT_IO);
+    }
+    let status = serde_json::to_value(plan.status).ok().and_then(|v| v.as_str().map(str::to_owned));
+    eprintln!(
+        "viapoint: wrote {} (model/gltf-binary, {} bytes); plan {}",
+        output.display(),
+        file.len(),
+        status.as_deref().unwrap_or_default()
+    );
+    if output != Path::new("-") {
+        let text = if pretty { serde_json::to_string_pretty(&plan) } else { serde_json::to_string(&plan) };
+        // Plans hold only finite numbers and strings: serialising cannot fail.
+        let _ = writeln!(std::io::stdout().lock(), "{}", text.expect("answers serialise"));
+    }
+    ExitCode::SUCCESS
+}

@@ -80,10 +80,25 @@ enum Command {
     /// Run the HTTP service (the default with no subcommand).
     Serve(Box<Settings>),
     /// Plan one request (JSON file, `-` for stdin); prints the response of POST /v1/plan,
-    /// or writes it as glTF or BVH for game engines.
+    /// or writes it as glTF or BVH for game engines. A glTF scene (.glb) with a rig is
+    /// planned as it is and written back corrected with -o.
     Plan {
-        /// Request file, or `-` for standard input.
+        /// Request file (JSON, or a .glb scene), or `-` for standard input.
         file: PathBuf,
+        /// For a .glb scene: write the scene with the animation `corrected` added here.
+        #[arg(short = 'o', long, value_name = "OUT.glb")]
+        output: Option<PathBuf>,
+        /// For a .glb scene: the bone map, `adult-50th` (default), `mixamo`, `rigify`,
+        /// `cmu`, or a JSON file.
+        #[arg(long)]
+        map: Option<String>,
+        /// For a .glb scene: the animation to plan, by name (default: the first).
+        #[arg(long)]
+        animation: Option<String>,
+        /// For a .glb scene: keyframe times, seconds, comma-separated (default: the
+        /// animation's own).
+        #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
+        times: Option<String>,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -137,7 +152,11 @@ fn main() -> ExitCode {
     allocator::tune();
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, pretty, gltf, bvh, rate_hz }) => {
+        Some(Command::Plan { file, output, map, animation, times, pretty, gltf, bvh, rate_hz }) => {
+            let rig = viapoint::cli::RigArgs { output, map, animation, times };
+            if rig.given() || viapoint::cli::is_glb(&file) {
+                return viapoint::cli::plan_glb(&Engine::default(), &file, rig, rate_hz, pretty);
+            }
             let outputs: Vec<(ExportFormat, PathBuf)> = [(ExportFormat::Gltf, gltf), (ExportFormat::Bvh, bvh)]
                 .into_iter()
                 .filter_map(|(f, o)| Some((f, o?)))

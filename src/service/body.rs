@@ -30,44 +30,53 @@ impl FromRequest<AppState> for JsonBody {
 
     async fn from_request(req: Request, state: &AppState) -> Result<Self, ApiError> {
         check_content_type(req.headers())?;
-        check_encoding(req.headers())?;
-        let inflated = req.extensions().get::<Inflated>().map(|i| i.0);
-        let limit = state.body_limit;
-        // (An inflated body's length is unknown: the decompression layer
-        // took its compressed `Content-Length` away.)
-        if let Some(len) = content_length(req.headers()) {
-            // Refuse before reading a byte of what cannot be accepted.
-            if len > limit as u64 {
-                return Err(ApiError::TooLarge { limit, inflated });
-            }
+        let (bytes, hold) = read_limited(req, state).await?;
+        Ok(JsonBody(bytes, hold))
+    }
+}
+
+/// A request body of any declared type read within the limits: the
+/// coding checked, 413 past the size limit (before a byte is read when
+/// the length is declared), 408 slower than the body timeout, and its
+/// share of the memory budget held.
+pub(crate) async fn read_limited(req: Request, state: &AppState) -> Result<(Bytes, Hold), ApiError> {
+    check_encoding(req.headers())?;
+    let inflated = req.extensions().get::<Inflated>().map(|i| i.0);
+    let limit = state.body_limit;
+    // (An inflated body's length is unknown: the decompression layer
+    // took its compressed `Content-Length` away.)
+    if let Some(len) = content_length(req.headers()) {
+        // Refuse before reading a byte of what cannot be accepted.
+        if len > limit as u64 {
+            return Err(ApiError::TooLarge { limit, inflated });
         }
-        // Reserved before reading: twice the declared length (or the limit,
-        // for a chunked or an inflated body), as the chunks and the whole
-        // they are gathered into both live while the last chunk arrives;
-        // once read, only the body's own length stays reserved.
-        let declared = content_length(req.headers()).map_or(limit, |n| n as usize);
-        let mut hold = state.budget.try_reserve(2 * declared).map_err(|e| ApiError::OverBudget { total: e.total })?;
-        // `DefaultBodyLimit` (set by the router to the same limit) caps the
-        // read for chunked bodies that declare no length.
-        match tokio::time::timeout(state.body_timeout, Bytes::from_request(req, state)).await {
-            Err(_elapsed) => Err(ApiError::BodyTimeout),
-            Ok(Ok(bytes)) => {
-                // The exact share first, then the reading share given back
-                // (if the exact one does not fit at this moment, the larger
-                // one is kept: the bound still holds).
-                if let Ok(exact) = state.budget.try_reserve(bytes.len()) {
-                    hold = exact;
-                }
-                Ok(JsonBody(bytes, hold))
+    }
+    // Reserved before reading: twice the declared length (or the limit,
+    // for a chunked or an inflated body), as the chunks and the whole
+    // they are gathered into both live while the last chunk arrives;
+    // once read, only the body's own length stays reserved.
+    let declared = content_length(req.headers()).map_or(limit, |n| n as usize);
+    let mut hold = state.budget.try_reserve(2 * declared).map_err(|e| ApiError::OverBudget { total: e.total })?;
+    // `DefaultBodyLimit` (set by the router to the same limit) caps the
+    // read for chunked bodies that declare no length.
+    match tokio::time::timeout(state.body_timeout, Bytes::from_request(req, state)).await {
+        Err(_elapsed) => Err(ApiError::BodyTimeout),
+        Ok(Ok(bytes)) => {
+            // The exact share first, then the reading share given back
+            // (if the exact one does not fit at this moment, the larger
+            // one is kept: the bound still holds).
+            if let Ok(exact) = state.budget.try_reserve(bytes.len()) {
+                hold = exact;
             }
-            Ok(Err(rejection)) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
-                Err(ApiError::TooLarge { limit, inflated })
-            }
-            Ok(Err(rejection)) => Err(ApiError::UnreadableBody(match inflated {
-                Some(coding) => format!("it does not inflate as {coding}: {}", rejection.body_text()),
-                None => rejection.body_text(),
-            })),
+            Ok((bytes, hold))
         }
+        Ok(Err(rejection)) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
+            Err(ApiError::TooLarge { limit, inflated })
+        }
+        Ok(Err(rejection)) => Err(ApiError::UnreadableBody(match inflated {
+            Some(coding) => format!("it does not inflate as {coding}: {}", rejection.body_text()),
+            None => rejection.body_text(),
+        })),
     }
 }
 

@@ -22,6 +22,7 @@ use crate::service::metrics::Outcome;
 use crate::service::negotiate::{self, PlanFormat};
 use crate::service::observe::StreamedAnswer;
 use crate::service::pool::{Panicked, Ticket};
+use crate::service::rig::PlanBody;
 use crate::service::server::{Computing, ConnectionActivity};
 use crate::service::streamed;
 use axum::body::Bytes;
@@ -89,7 +90,7 @@ impl ItemAnswer {
 }
 
 /// The problem of an answer that could not be written within its bounds.
-fn refused(r: AnswerRefused) -> ApiError {
+pub(crate) fn refused(r: AnswerRefused) -> ApiError {
     match r {
         AnswerRefused::TooLarge(max) => ApiError::Problem(AnswerRefused::too_large(max)),
         AnswerRefused::Budget(e) => ApiError::OverBudget { total: e.total },
@@ -104,7 +105,7 @@ fn to_json<T: serde::Serialize>(v: &T) -> Vec<u8> {
 /// Admits a request (503 when the pool is full) and runs `job` on a worker
 /// with the engine, arming the test panic hook when enabled. (The test
 /// delay hook is the job's to apply, where its computing begins: [`Delay`].)
-async fn on_pool<T: Send + 'static>(
+pub(crate) async fn on_pool<T: Send + 'static>(
     s: &AppState,
     headers: &HeaderMap,
     job: impl FnOnce(&Engine) -> T + Send + 'static,
@@ -121,13 +122,18 @@ async fn on_pool<T: Send + 'static>(
 }
 
 /// `POST /v1/plan`: the JSON answer, or by the `Accept` header a glTF or
-/// BVH file ([`negotiate`]).
+/// BVH file ([`negotiate`]); a glTF scene as the body is planned as a rig
+/// and answered as the same file, corrected ([`crate::service::rig`]).
 pub async fn plan(
     State(s): State<AppState>,
     headers: HeaderMap,
     RawQuery(query): RawQuery,
-    JsonBody(body, hold): JsonBody,
+    body: PlanBody,
 ) -> Result<Response, ApiError> {
+    let (body, hold) = match body {
+        PlanBody::Json(body, hold) => (body, hold),
+        PlanBody::Glb(body, hold) => return crate::service::rig::plan(s, headers, query, body, hold).await,
+    };
     let format = negotiate::plan_format(&headers)?;
     let rate = negotiate::rate_hz(query.as_deref(), format)?;
     let PlanFormat::Export(format) = format else {

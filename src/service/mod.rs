@@ -44,6 +44,7 @@ pub mod negotiate;
 pub mod observe;
 pub mod pool;
 pub mod protocol;
+pub mod rig;
 pub mod server;
 pub mod settings;
 pub mod shutdown;

@@ -62,7 +62,7 @@ pub fn plan_format(headers: &HeaderMap) -> Result<PlanFormat, Problem> {
 
 /// One element of an `Accept` header: the lower-case range and its
 /// quality (1 unless `q=` says otherwise; an unreadable `q` counts as 0).
-fn media_range(item: &str) -> Option<(String, f64)> {
+pub(crate) fn media_range(item: &str) -> Option<(String, f64)> {
     let mut parts = item.split(';');
     let range = parts.next()?.trim().to_ascii_lowercase();
     if range.is_empty() {
@@ -81,7 +81,7 @@ fn media_range(item: &str) -> Option<(String, f64)> {
 
 /// How specifically `range` matches `media`: 2 exactly, 1 as `type/*`, 0 as
 /// `*/*`; `None` when it does not match.
-fn specificity(range: &str, media: &str) -> Option<u8> {
+pub(crate) fn specificity(range: &str, media: &str) -> Option<u8> {
     if range == media {
         return Some(2);
     }
