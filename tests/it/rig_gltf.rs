@@ -313,3 +313,47 @@ proptest! {
         let _ = Engine::default().plan_glb(&f, &query(), MAX_RIG_BYTES);
     }
 }
+
+/// The service answers a glTF body as the CLI does: the same file, with
+/// the status in its header; a hostile body is a 422, an `Accept` that
+/// allows no glTF a 406, a query parameter it does not take a 422.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_service_plans_a_glb_body_as_the_cli_does() {
+    let s = crate::support::TestServer::start(&[]).await;
+    let rig = adult_rig();
+    let res = s.post_raw("/v1/plan?animation=original&times=0,1", "model/gltf-binary", rig.clone()).await;
+    assert_eq!(res.status(), 200);
+    assert_eq!(res.headers()["content-type"], "model/gltf-binary");
+    assert_eq!(res.headers()["x-viapoint-status"], "collision_free");
+    assert!(res.headers()["content-disposition"].to_str().unwrap().contains("corrected.glb"));
+    let file = res.bytes().await.unwrap();
+    let (cli, _) = Engine::default().plan_glb(&rig, &query(), MAX_RIG_BYTES).unwrap();
+    let strip = |bytes: &[u8]| {
+        let mut g = parse(bytes);
+        g.doc["extras"]["viapoint_plan"]["stats"]["elapsed_ms"] = json!(0);
+        (g.doc, g.bin)
+    };
+    assert!(strip(&file) == strip(&cli), "the service's file is the CLI's, but for the timing");
+
+    let res = s.post_raw("/v1/plan", "model/gltf-binary", rig[..rig.len() / 2].to_vec()).await;
+    let p = crate::support::expect_problem(res, 422).await;
+    assert_eq!(p["errors"][0]["path"], "glb", "{p}");
+    let res = s
+        .url("/v1/plan")
+        .parse::<reqwest::Url>()
+        .map(|u| {
+            reqwest::Client::new()
+                .post(u)
+                .header("content-type", "model/gltf-binary")
+                .header("accept", "application/json")
+        })
+        .unwrap()
+        .body(rig.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(res.status(), 406);
+    let res = s.post_raw("/v1/plan?rig=x", "model/gltf-binary", rig).await;
+    let p = crate::support::expect_problem(res, 422).await;
+    assert_eq!(p["errors"][0]["path"], "rig", "{p}");
+}
