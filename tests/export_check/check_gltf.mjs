@@ -2,7 +2,9 @@
 // the Khronos glTF-Validator (every file must have 0 errors and 0 warnings)
 // and three.js's GLTFLoader (every file must load with one skinned mesh,
 // one bone per joint and the `corrected` and `original` animations).
-// Usage: node check_gltf.mjs JOINT_COUNT FILE.glb...
+// Usage: node check_gltf.mjs JOINT_COUNT [--animations=A,B,...] FILE.glb...
+// (--animations: the sorted animation names expected instead, for a rig
+// planned back, which holds its own animations and `corrected`).
 // Run from a folder where `gltf-validator` and `three` are installed.
 import fs from 'node:fs';
 import { createRequire } from 'node:module';
@@ -11,7 +13,10 @@ import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 const require = createRequire(import.meta.url);
 const validator = require('gltf-validator');
 
-const [jointCount, ...files] = process.argv.slice(2);
+const [jointCount, ...rest] = process.argv.slice(2);
+const option = rest[0]?.startsWith('--animations=') ? rest.shift() : null;
+const expected = option ? option.slice('--animations='.length) : 'corrected,original';
+const files = rest;
 let failed = 0;
 
 function load(bytes) {
@@ -41,7 +46,7 @@ for (const file of files) {
     const names = gltf.animations.map((a) => a.name).sort().join(',');
     if (skinned !== 1) problems.push(`three.js: ${skinned} skinned meshes, expected 1`);
     if (bones !== Number(jointCount)) problems.push(`three.js: ${bones} bones, expected ${jointCount}`);
-    if (names !== 'corrected,original') problems.push(`three.js: animations ${names}`);
+    if (names !== expected) problems.push(`three.js: animations ${names}, expected ${expected}`);
     const seconds = gltf.animations.map((a) => a.duration.toFixed(3)).join(', ');
     console.log(`${file}: validator ${issues.numErrors} errors, ${issues.numWarnings} warnings, ` +
       `${issues.numInfos} infos; three.js ${bones} bones, animations ${names} (${seconds} s)`);
