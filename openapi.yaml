@@ -139,6 +139,19 @@ paths:
         Files are sampled from the planner's spline at `rate_hz`; the plan's
         status is in the `x-viapoint-status` header. Accepting none of the
         three is a 406.
+
+        A glTF scene as the body (`Content-Type: model/gltf-binary`, a
+        `.glb` with a skinned rig, its animation and the obstacles as mesh
+        nodes marked `"extras": {"viapoint": "obstacle"}`) is planned as a
+        rig (docs/engines.md, "Your own rig"): the figure is `adult-50th`'s
+        placed and sized by the rig's bones through the bone map `map`,
+        the keyframes are the animation's at its keyframe times (or
+        `times`), and the answer is the same file with an animation named
+        `corrected` added (only the corrected arms' bone rotations differ
+        from the original's), the JSON plan in its `extras.viapoint_plan` (the figure in `extras.viapoint_figure`)
+        and the status in `x-viapoint-status`. Options may stand in the
+        scene's `extras.viapoint_options`. Such a body is answered only as
+        `model/gltf-binary` (another `Accept` is a 406).
       security:
         - {}
         - bearer: []
@@ -159,8 +172,38 @@ paths:
             type: number
             exclusiveMinimum: 0
             maximum: 1000
+        - name: map
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the bone map from the rig's
+            bones to the figure's joints, `adult-50th` (its own joint names,
+            when left out), `mixamo`, `rigify`, `cmu`, or a bone map object
+            as JSON text (docs/engines.md). A 422 with a JSON body.
+          schema:
+            type: string
+        - name: animation
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the name of the animation to
+            plan (its first when left out). A 422 with a JSON body.
+          schema:
+            type: string
+        - name: times
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: keyframe times, seconds,
+            comma-separated (the animation's own keyframe times when left
+            out). A 422 with a JSON body.
+          schema:
+            type: string
       requestBody:
-        description: JSON, optionally sent with `Content-Encoding` gzip, br or zstd (the size limit counts the inflated bytes).
+        description: >-
+          JSON, or a binary glTF 2.0 scene with a rig (`model/gltf-binary`);
+          optionally sent with `Content-Encoding` gzip, br or zstd (the size
+          limit counts the inflated bytes).
         required: true
         content:
           application/json:
@@ -219,6 +262,15 @@ paths:
                     output_rate_hz: 30
                     clearance: 0.5
                     include_candidates: false
+          model/gltf-binary:
+            schema:
+              description: >-
+                A binary glTF 2.0 file (.glb): a skin (the rig), an
+                animation, obstacles as mesh nodes marked
+                `"extras": {"viapoint": "obstacle"}`; every accessor is
+                bounds-checked and the file is limited by `--max-body-bytes`.
+              type: string
+              contentMediaType: model/gltf-binary
       responses:
         '200':
           description: The plan (also when `status` is `unresolved`).
@@ -239,7 +291,10 @@ paths:
                   $ref: '#/components/examples/Plan'
             model/gltf-binary:
               schema:
-                description: A binary glTF 2.0 file (.glb), metres, +Y up, the figure facing +Z.
+                description: >-
+                  A binary glTF 2.0 file (.glb), metres, +Y up, the figure
+                  facing +Z; for a glTF scene sent as the body, that file with
+                  the animation `corrected` added.
                 type: string
                 contentMediaType: model/gltf-binary
             application/x-bvh:

@@ -186,3 +186,18 @@ fn the_engines_doc_blender_steps_are_the_ones_ci_runs() {
         assert_eq!(shown, ci, "docs/engines.md quotes {step} as it is not in tests/export_check/check_blender.py");
     }
 }
+
+#[test]
+fn the_engines_doc_rig_round_trip_is_the_one_ci_runs() {
+    let doc = read("docs/engines.md");
+    let script = read("tests/export_check/check_rig_blender.py");
+    assert!(read(".ci/export-check").contains("tests/export_check/check_rig_blender.py"), ".ci/export-check runs it");
+    let section = &doc[doc.find("\n## Your own rig").expect("docs/engines.md has a rig section")..];
+    assert!(section.contains("tests/export_check/check_rig_blender.py"), "the rig section names the script CI runs");
+    let quoted = block_after(section, "\n", "python");
+    for step in ["blender-export-rig", "blender-import-rig"] {
+        let ci = marked(&script, step, "tests/export_check/check_rig_blender.py");
+        let shown = marked(quoted, step, "docs/engines.md's rig block");
+        assert_eq!(shown, ci, "docs/engines.md quotes {step} as it is not in tests/export_check/check_rig_blender.py");
+    }
+}
