@@ -10,6 +10,10 @@ use crate::api::problem::Problem;
 use nalgebra::{Matrix3, Matrix4, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
+/// Deepest node a file may have: a character's bones are a few dozen deep
+/// (a hand's fingertip is about 12 bones below the hips in Mixamo's rig).
+pub const MAX_DEPTH: usize = 256;
+
 /// The node forest: parents, an order with parents first, rest transforms.
 #[derive(Debug, Clone)]
 pub struct Tree {
@@ -115,6 +119,20 @@ impl Tree {
         if order.len() != n {
             let lost = (0..n).find(|i| !order.contains(i)).unwrap_or(0);
             return Err(bad(format!("nodes[{lost}]"), "the node is on a cycle of children"));
+        }
+        // Depths, parents first: a chain deeper than any rig's is refused,
+        // so evaluating a bone's chain at every sample stays cheap.
+        let mut depth = vec![0usize; n];
+        for &i in &order {
+            if let Some(p) = parent[i] {
+                depth[i] = depth[p] + 1;
+                if depth[i] > MAX_DEPTH {
+                    return Err(bad(
+                        format!("nodes[{i}]"),
+                        format!("more than {MAX_DEPTH} nodes deep; a rig is far shallower"),
+                    ));
+                }
+            }
         }
         let mut local = Vec::with_capacity(n);
         for (i, node) in nodes.iter().enumerate() {

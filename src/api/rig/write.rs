@@ -66,14 +66,30 @@ impl Added {
     }
 }
 
-/// Node `n`'s world matrix at `t` of the original animation: its chain's
-/// local transforms, root first.
-fn world_of(tree: &Tree, motion: &super::tree::Motion, n: usize, t: f64) -> Matrix4<f64> {
-    let mut chain = vec![n];
-    while let Some(p) = chain.last().and_then(|&c| tree.parent[c]) {
-        chain.push(p);
+/// The nodes on the chains of `nodes` (themselves and every node above
+/// them), parents first.
+fn chains(tree: &Tree, nodes: &[usize]) -> Vec<usize> {
+    let mut on = vec![false; tree.parent.len()];
+    for &n in nodes {
+        let mut at = Some(n);
+        while let Some(i) = at.filter(|&i| !on[i]) {
+            on[i] = true;
+            at = tree.parent[i];
+        }
     }
-    chain.iter().rev().fold(Matrix4::identity(), |m, &c| m * tree.local_at(c, Some(motion), t))
+    tree.order.iter().copied().filter(|&i| on[i]).collect()
+}
+
+/// The world matrices at `t` of the original animation of `chain` (as
+/// [`chains`] gives it), each node's local transform evaluated once.
+fn worlds_at(tree: &Tree, motion: &super::tree::Motion, chain: &[usize], t: f64) -> BTreeMap<usize, Matrix4<f64>> {
+    let mut world: BTreeMap<usize, Matrix4<f64>> = BTreeMap::new();
+    for &i in chain {
+        let local = tree.local_at(i, Some(motion), t);
+        let w = tree.parent[i].and_then(|p| world.get(&p)).map_or(local, |p| p * local);
+        world.insert(i, w);
+    }
+    world
 }
 
 fn count(doc: &Value, key: &str) -> usize {
@@ -111,11 +127,14 @@ pub fn corrected(read: &Read<'_>, scene: &Scene, outcome: &Outcome, rate_hz: f64
         let (h0, _) = read.rig.bind[&read.rig.root];
         let mut out: BTreeMap<usize, Vec<f32>> = BTreeMap::new();
         let mut previous: BTreeMap<usize, UnitQuaternion<f64>> = BTreeMap::new();
+        let mut wanted: Vec<usize> = replaced.iter().filter_map(|&(_, n)| read.tree.parent[n]).collect();
+        wanted.push(read.rig.root);
+        let chain = chains(&read.tree, &wanted);
         for &time in &times {
             let frames = forward(sk, &spline.eval(time));
-            let world_rotation = |n: usize| {
-                rotation_of(&world_of(&read.tree, &read.motion, n, time)).unwrap_or_else(UnitQuaternion::identity)
-            };
+            let worlds = worlds_at(&read.tree, &read.motion, &chain, time);
+            let world_rotation =
+                |n: usize| worlds.get(&n).and_then(rotation_of).unwrap_or_else(UnitQuaternion::identity);
             let root_turn = world_rotation(read.rig.root) * h0.inverse();
             let mut placed: BTreeMap<usize, UnitQuaternion<f64>> = BTreeMap::new();
             for &(j, n) in &replaced {
