@@ -182,7 +182,7 @@ mod tests {
         let q = rig_query(Some("map=%7B%22root%22%3A%22Hips%22%2C%22bones%22%3A%7B%7D%7D")).unwrap();
         assert!(matches!(q.map, Some(crate::api::import::MapRef::Custom(_))));
         for (bad, path) in
-            [("rate=1", "rate"), ("times=0,x", "times[1]"), ("map=a&map=b", "map"), ("map=%7B%22x%22%3A1%7D", "map")]
+            [("rate=1", "rate"), ("times=0,x", "times[1]"), ("map=a&map=b", "map"), ("map=%7B%22x%22%3A1%7D", "map.x")]
         {
             let p = rig_query(Some(bad)).unwrap_err();
             assert_eq!(p.errors[0].path, path, "{bad}");

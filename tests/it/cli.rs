@@ -65,3 +65,26 @@ fn invalid_input_prints_a_problem_and_exits_two() {
     assert_eq!(out.status.code(), Some(2));
     assert!(json(&out.stderr)["detail"].as_str().unwrap().contains("no/such/file.json"));
 }
+
+#[test]
+fn plan_of_a_glb_scene_writes_it_corrected() {
+    let dir = std::env::temp_dir().join(format!("viapoint-cli-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (scene, corrected) = (dir.join("cy.glb"), dir.join("cy.corrected.glb"));
+    let (s, c) = (scene.to_str().unwrap(), corrected.to_str().unwrap());
+    assert!(viapoint(&["plan", "examples/cy_right.json", "--gltf", s], None).status.success());
+    let out = viapoint(&["plan", s, "-o", c, "--animation", "original", "--times", "0,1"], None);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(json(&out.stdout)["status"], "collision_free");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("plan collision_free"));
+    let file = std::fs::read(&corrected).unwrap();
+    let glb = crate::support::gltf::parse(&file);
+    assert_eq!(glb.doc["extras"]["viapoint_plan"]["status"], "collision_free");
+    // Without -o there is nowhere to write the scene; an unknown map names itself.
+    let out = viapoint(&["plan", s], None);
+    assert_eq!(out.status.code(), Some(2));
+    let out = viapoint(&["plan", s, "-o", c, "--map", "mixamoo"], None);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did you mean"), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
