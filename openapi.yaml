@@ -148,7 +148,8 @@ paths:
         the keyframes are the animation's at its keyframe times (or
         `times`), and the answer is the same file with an animation named
         `corrected` added (only the corrected arms' bone rotations differ
-        from the original's), the JSON plan in its `extras.viapoint_plan` (the figure in `extras.viapoint_figure`)
+        from the original's), a node per via point (marked
+        `"extras": {"viapoint": "via point"}`), the JSON plan in its `extras.viapoint_plan` (the figure in `extras.viapoint_figure`)
         and the status in `x-viapoint-status`. Options may stand in the
         scene's `extras.viapoint_options`. Such a body is answered only as
         `model/gltf-binary` (another `Accept` is a 406).

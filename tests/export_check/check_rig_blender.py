@@ -10,7 +10,8 @@
 
     python check_rig_blender.py check SHOT.glb CORRECTED.glb
         CORRECTED.glb (SHOT.glb planned by viapoint, `--map rigify`) must hold
-        SHOT.glb's BIN chunk byte for byte (planned with `--map rigify` or
+        SHOT.glb's BIN chunk byte for byte and its nodes, with a via-point
+        node past the pole added (planned with `--map rigify` or
         `--map mixamo`), and imported by Blender's glTF
         importer must give the meta-rig with an action `corrected`, in
         which — at every frame of Blender's own evaluation of the armature —
@@ -159,9 +160,18 @@ def check(shot, corrected):
     doc, bin1 = glb_chunks(corrected)
     if bin1[:len(bin0)] != bin0:
         fail("the BIN chunk's bytes changed")
-    for key in ("nodes", "meshes", "skins", "materials", "scenes"):
+    for key in ("meshes", "skins", "materials"):
         if doc.get(key) != doc0.get(key):
             fail(f"{key} changed")
+    # Nodes and the scene's roots: the file's, then the via points added.
+    if doc["nodes"][:len(doc0["nodes"])] != doc0["nodes"]:
+        fail("nodes changed")
+    roots0 = doc0["scenes"][doc0.get("scene", 0)]["nodes"]
+    if doc["scenes"][doc.get("scene", 0)]["nodes"][:len(roots0)] != roots0:
+        fail("the scene's nodes changed")
+    vias = [n for n in doc["nodes"][len(doc0["nodes"]):] if n.get("extras", {}).get("viapoint") == "via point"]
+    if not any("past pole" in n.get("name", "") for n in vias):
+        fail(f"no via point past the pole among {[n.get('name') for n in vias]}")
     plan = doc["extras"]["viapoint_plan"]
     figure = doc["extras"]["viapoint_figure"]
     if plan["status"] != "collision_free" or not plan["corrections"]:

@@ -121,10 +121,20 @@ fn the_built_in_adult_as_a_rig_plans_as_its_json_form() {
     // The answer: the file as it came, and `corrected` added.
     let (before, after) = (parse(&rig), parse(&file));
     assert!(after.bin[..before.bin.len()] == before.bin[..], "the BIN chunk's bytes are kept");
-    for key in ["nodes", "meshes", "materials", "skins", "scenes", "asset"] {
+    for key in ["meshes", "materials", "skins", "asset"] {
         assert_eq!(after.doc[key], before.doc[key], "{key}");
     }
-    for key in ["accessors", "bufferViews", "animations"] {
+    // The via point: a marked node under a new node of the scene.
+    let (roots, roots_before) =
+        (after.doc["scenes"][0]["nodes"].as_array().unwrap(), before.doc["scenes"][0]["nodes"].as_array().unwrap());
+    assert_eq!(&roots[..roots_before.len()], &roots_before[..]);
+    assert_eq!(roots.len(), roots_before.len() + 1);
+    let group = &after.doc["nodes"][roots[roots.len() - 1].as_u64().unwrap() as usize];
+    let via = &after.doc["nodes"][group["children"][0].as_u64().unwrap() as usize];
+    assert_eq!(via["extras"]["viapoint"], "via point", "{via}");
+    assert_eq!(via["extras"]["obstacle"], "Cy", "{via}");
+    assert!(via["name"].as_str().unwrap().contains("past Cy"), "{via}");
+    for key in ["nodes", "accessors", "bufferViews", "animations"] {
         let (a, b) = (after.doc[key].as_array().unwrap(), before.doc[key].as_array().unwrap());
         assert_eq!(&a[..b.len()], &b[..], "{key} kept");
     }

@@ -17,7 +17,7 @@
 //!    `"extras": {"viapoint": "obstacle"}`, each mesh's convex hull in
 //!    world space) become a plan request in the JSON contract, which is
 //!    validated and planned as any other;
-//! 5. [`write`] adds the animation `corrected` and the plan to the file,
+//! 5. [`write`] adds the animation `corrected`, the via points and the plan to the file,
 //!    leaving every byte of the BIN chunk and every JSON value as it came.
 
 pub mod figure;
@@ -47,6 +47,9 @@ pub const MAX_RIG_BYTES: usize = 64 << 20;
 
 /// The node extra that marks an obstacle: `"extras": {"viapoint": "obstacle"}`.
 pub const OBSTACLE_MARK: &str = "obstacle";
+
+/// The node extra of the via points the answer adds: `"extras": {"viapoint": "via point", …}`.
+pub const VIA_MARK: &str = "via point";
 
 /// The key of the scene's `extras` that may hold the plan's options.
 pub const OPTIONS_KEY: &str = "viapoint_options";

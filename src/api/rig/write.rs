@@ -9,15 +9,21 @@
 //! as the original animation moves it. An arm the planner left alone keeps
 //! its original channels, so only the corrected arms' bones differ.
 //!
+//! Each via point is a node (no mesh) at the task point of its arm at the
+//! inserted keyframe, in world space, marked `"extras": {"viapoint": "via
+//! point", …}` with the correction's time, arm, task and obstacle, under a
+//! node `via points` added to the file's default scene.
+//!
 //! The JSON chunk is the document as parsed, edited as a
 //! `serde_json::Value` — new objects appended to `accessors`,
-//! `bufferViews` and `animations`, `buffers[0].byteLength` grown, the plan
+//! `bufferViews`, `animations` and `nodes` (and the via points' node to the
+//! default scene's `nodes`), `buffers[0].byteLength` grown, the plan
 //! in `extras.viapoint_plan` and the figure planned in `extras.viapoint_figure` — so every value the file held, known to us
 //! or not, is kept (object keys come out in sorted order, numbers exact).
 //! The BIN chunk is the original's bytes followed by the new data.
 
 use super::tree::{rotation_of, Tree};
-use super::{bone_rotation, Read, CORRECTED, FIGURE_KEY, PLAN_KEY};
+use super::{bone_rotation, Read, CORRECTED, FIGURE_KEY, PLAN_KEY, VIA_MARK};
 use crate::api::export::clip_times;
 use crate::api::response::Plan;
 use crate::core::kinematics::forward;
@@ -43,6 +49,8 @@ pub struct Added {
     views: Vec<Value>,
     /// The new data, appended to the BIN chunk.
     data: Vec<u8>,
+    /// A node per via point, each at the task point of its corrected arm.
+    markers: Vec<Value>,
 }
 
 impl Added {
@@ -101,7 +109,22 @@ pub fn corrected(read: &Read<'_>, scene: &Scene, outcome: &Outcome, rate_hz: f64
     let sk = &read.sk;
     let doc = &read.glb.doc;
     let base = (count(doc, "accessors"), count(doc, "bufferViews"));
-    let mut added = Added { animation: Value::Null, accessors: Vec::new(), views: Vec::new(), data: Vec::new() };
+    let mut added = Added {
+        animation: Value::Null,
+        accessors: Vec::new(),
+        views: Vec::new(),
+        data: Vec::new(),
+        markers: Vec::new(),
+    };
+    for m in crate::api::export::markers(sk, &scene.obstacles, &scene.placement, outcome) {
+        let p = m.position;
+        added.markers.push(json!({
+            "name": m.name,
+            "translation": [p.x, p.y, p.z],
+            "extras": { "viapoint": VIA_MARK, "time_s": m.time, "correction": m.correction, "arm": m.arm,
+                        "task": m.task, "obstacle": m.obstacle },
+        }));
+    }
 
     // The bones of the corrected arms, parents first.
     let mut replaced: Vec<(usize, usize)> = Vec::new();
@@ -236,6 +259,25 @@ pub fn assemble(glb: &super::glb::Glb<'_>, mut added: Added, plan: &Plan, figure
         Some(_) => added.animation["extras"] = json!({ PLAN_KEY: plan, FIGURE_KEY: figure }),
     }
     push(&mut doc, "animations", vec![added.animation]);
+    // The via points under one node of the file's default scene (none
+    // without a scene: nodes no scene shows are of no use).
+    let scene = doc.get("scene").and_then(Value::as_u64).unwrap_or(0) as usize;
+    let has_scene = doc.get("scenes").and_then(|s| s.get(scene)).is_some_and(Value::is_object);
+    if has_scene && !added.markers.is_empty() {
+        let base = count(&doc, "nodes");
+        let children: Vec<usize> = (base..base + added.markers.len()).collect();
+        let group = base + children.len();
+        let mut nodes = std::mem::take(&mut added.markers);
+        nodes.push(json!({ "name": "via points", "children": children }));
+        push(&mut doc, "nodes", nodes);
+        let roots = &mut doc["scenes"][scene]["nodes"];
+        if !roots.is_array() {
+            *roots = json!([]);
+        }
+        if let Some(r) = roots.as_array_mut() {
+            r.push(json!(group));
+        }
+    }
 
     // A value of strings and finite numbers always serialises.
     let mut json = serde_json::to_vec(&doc).unwrap_or_default();
