@@ -31,7 +31,15 @@ import sys
 import bpy
 from mathutils import Matrix, Quaternion, Vector
 
-POLE = {"radius": 0.03, "depth": 0.6, "location": tuple(float(x) for x in os.environ.get("POLE_AT", "-0.62,-0.05,1.35").split(","))}
+# The pole, in Blender's frame (Z up, the rig facing -Y): where the right
+# forearm's forward sweep crosses x = -0.62 half-way (it starts 0.11 m
+# behind it and ends 0.17 m in front), so only the motion between the keys
+# goes through it. POLE_AT="x,y,z" moves it, to try another scene by hand.
+POLE = {
+    "radius": 0.03,
+    "depth": 0.6,
+    "location": tuple(float(x) for x in os.environ.get("POLE_AT", "-0.62,-0.05,1.35").split(",")),
+}
 ARM = ["upper_arm.R", "forearm.R", "hand.R"]
 BODY = ["spine", "spine.001", "spine.002", "spine.003", "spine.004", "spine.005", "spine.006",
         "shoulder.R", "shoulder.L", "upper_arm.R", "forearm.R", "hand.R", "upper_arm.L", "forearm.L", "hand.L",
