@@ -962,7 +962,7 @@ components:
                 type: https://viapoint.dev/problems/unsupported-media-type
                 title: Unsupported media type
                 status: 415
-                detail: 'the body must be JSON, sent with `Content-Type: application/json`; got `text/plain`'
+                detail: 'the body must be JSON, sent with `Content-Type: application/json` (`POST /v1/plan` also takes a glTF scene as `model/gltf-binary`); got `text/plain`'
             encoding:
               value:
                 type: https://viapoint.dev/problems/unsupported-encoding

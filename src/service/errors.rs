@@ -15,6 +15,9 @@ use crate::core::error::did_you_mean;
 use axum::http::{header, HeaderValue, Method, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 
+/// What a 415 adds for the one route that takes a file: a plan's scene as glTF.
+const GLB: &str = " (`POST /v1/plan` also takes a glTF scene as `model/gltf-binary`)";
+
 /// `Retry-After` of a 503 other than a full pool's (whose own is computed
 /// from the line ahead, [`crate::service::pool::Overloaded`]), seconds: a
 /// plan takes from milliseconds to a few seconds, so one second is a fair
@@ -167,10 +170,14 @@ impl ApiError {
                 "unsupported-media-type",
                 "Unsupported media type",
                 match got {
-                    Some(t) => format!("the body must be JSON, sent with `Content-Type: application/json`; got `{t}`"),
+                    Some(t) => {
+                        format!("the body must be JSON, sent with `Content-Type: application/json`{GLB}; got `{t}`")
+                    }
                     None => {
-                        "the body must be JSON, sent with `Content-Type: application/json`; no Content-Type was given"
-                            .into()
+                        format!(
+                            "the body must be JSON, sent with `Content-Type: application/json`{GLB}; no Content-Type \
+                             was given"
+                        )
                     }
                 },
             ),
