@@ -24,6 +24,7 @@ pub mod convert;
 pub mod observe;
 pub mod planner;
 pub mod status;
+mod stream;
 
 use crate::service::app::AppState;
 use crate::service::settings::Settings;
