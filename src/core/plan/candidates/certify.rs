@@ -146,7 +146,7 @@ impl Generator<'_, '_, '_> {
                     // Watched and still short: the penalty's optimum lies
                     // inside the constraint; weigh it more.
                     if c.weight >= MAX_WATCH_WEIGHT {
-                        return Some(self.back_along(&c.run));
+                        return Some(self.settle(c, end));
                     }
                     c.weight *= WATCH_WEIGHT_GROWTH;
                 }
@@ -159,8 +159,22 @@ impl Generator<'_, '_, '_> {
                 c.redescents += 1;
                 None
             }
-            Err(_) => Some(self.back_along(&c.run)),
+            Err(_) => Some(self.settle(c, end)),
         }
+    }
+
+    /// Where a run's re-descents are spent and its latest descent's most
+    /// stable valid iterate `refused` did not clear: that descent's own end,
+    /// where the watched places hold best, if it is another valid posture
+    /// and its path clears (an optimum of the watched objective); else
+    /// back along the first descent ([`Generator::back_along`]).
+    fn settle(&mut self, c: &Certifying, refused: usize) -> Option<(usize, bool)> {
+        if let Some(&end) = c.tail.last() {
+            if end != refused && self.out[end].status == Status::Valid && !self.stop() && self.certify(end).is_ok() {
+                return Some((end, true));
+            }
+        }
+        self.back_along(&c.run)
     }
 
     /// Where the re-descents clear nothing: the most advanced iterate of

@@ -32,9 +32,10 @@ const DESCENT_STARTS: usize = 4;
 const START_SEPARATION_DEG: f64 = 30.0;
 
 /// A certified posture this close to the preferred direction (degrees) ends
-/// the descents: no other can be more stable by more than this, a
-/// hundredth of the oracle's tolerance.
-const UNBEATABLE_DEG: f64 = 0.01;
+/// the descents: no other can be more stable by more than this, a tenth of
+/// the oracle's tolerance (with 0.01°, 11 of the 30 Cy-like load scenes
+/// ran all four starts to gain at most 0.07°).
+const UNBEATABLE_DEG: f64 = 0.1;
 
 /// Most accepted steps of one descent: Gauss–Newton converges in 3–8 on the
 /// examples; the rest is margin for a start far from its optimum.
@@ -121,8 +122,13 @@ struct Probe {
 
 impl Probe {
     fn cost(&self) -> f64 {
-        self.r.iter().map(|x| x * x).sum()
+        sum_of_squares(&self.r)
     }
+}
+
+/// Σ x², in order.
+fn sum_of_squares(r: &[f64]) -> f64 {
+    r.iter().map(|x| x * x).sum()
 }
 
 impl Generator<'_, '_, '_> {
@@ -221,7 +227,7 @@ impl Generator<'_, '_, '_> {
             .collect();
         let goal = self.out[start].target;
         let mut pose = self.out[start].pose.clone();
-        let mut here = self.probe(&pose, None, watches, weight);
+        let Some(mut here) = self.probe(&pose, None, watches, weight, None) else { return vec![start] };
         let mut cost = here.cost();
         let mut lambda = LAMBDA_START;
         let mut run = vec![start];
@@ -245,7 +251,10 @@ impl Generator<'_, '_, '_> {
                 // A pair clear of the penalty by more than the step can move
                 // two limb points together stays at zero, bit for bit.
                 let moved = 2.0 * (h.to_radians().abs() * here.lever * (1.0 + 1e-6) + 1e-12);
-                let probe = self.probe(&p, Some((here.class, here.axis, &here.gaps, moved)), &[], weight);
+                let Some(probe) = self.probe(&p, Some((here.class, here.axis, &here.gaps, moved)), &[], weight, None)
+                else {
+                    continue; // (never: without a limit a probe is made)
+                };
                 for (row, (a, b)) in jac.iter_mut().zip(probe.r.iter().zip(&here.r)) {
                     row[k] = (a - b) / h.to_radians();
                 }
@@ -295,12 +304,11 @@ impl Generator<'_, '_, '_> {
                 if moved < CONVERGED_STEP_DEG {
                     break 'steps;
                 }
-                let probe = self.probe(&trial, None, watches, weight);
-                let c = probe.cost();
-                if c < cost {
+                let accepted = self.probe(&trial, None, watches, weight, Some(cost)).filter(|p| p.cost() < cost);
+                if let Some(probe) = accepted {
                     pose = trial;
+                    cost = probe.cost();
                     here = probe;
-                    cost = c;
                     lambda = (lambda / LAMBDA_DOWN).max(1e-9);
                     let i = self.add_pose(pose.clone(), goal, None);
                     if run.last() != Some(&i) {
@@ -324,13 +332,21 @@ impl Generator<'_, '_, '_> {
     /// A probe of a Jacobian also gets the probe it differs from: its pairs'
     /// separations and how far at most the difference moves them, so a pair
     /// that stays clear of the penalty is not measured again.
+    ///
+    /// `None` when the cost is sure to reach `limit` (a trial step that
+    /// cannot be accepted; never without a limit): the constraints'
+    /// penalties are summed before the mobility is computed, and all but
+    /// the watched places' before those are placed. Squares are non-negative and rounding is monotone,
+    /// so a part of the sum in its own order is never above the whole: the
+    /// trial is refused exactly when the whole would refuse it.
     fn probe(
         &mut self,
         pose: &[f64],
         frame: Option<(Ellipsoid, Vector3<f64>, &[f64], f64)>,
         watches: &[Watch],
         weight: f64,
-    ) -> Probe {
+        limit: Option<f64>,
+    ) -> Option<Probe> {
         let setup = self.setup;
         let sk = setup.sk;
         let arm = setup.arm;
@@ -340,26 +356,9 @@ impl Generator<'_, '_, '_> {
             self.caps[l] = Capsule::of(limb, &self.frames.joint[limb.joint]);
         }
         let target = setup.target(&self.caps);
-        let m = preference(sk, arm, &self.frames, setup.point);
-        let (class, reference) = match frame {
-            Some((class, axis, ..)) => (class, Some(axis)),
-            None => (m.ellipsoid, None),
-        };
-        let mut axis = match class {
-            Ellipsoid::Plane => m.eigenvectors[2],
-            _ => m.eigenvectors[0],
-        };
-        if reference.is_some_and(|r| r.dot(&axis) < 0.0) {
-            axis = -axis;
-        }
-        let to = target.closest_point(&m.point) - m.point;
-        let d = if to.norm() > 1e-12 { to / to.norm() } else { Vector3::zeros() };
-        let mut r = Vec::with_capacity(4 + setup.pairs.len());
-        match class {
-            Ellipsoid::Sphere => r.extend([0.0; 3]),
-            Ellipsoid::Axis => r.extend(axis.cross(&d).iter().copied()),
-            Ellipsoid::Plane => r.extend([axis.dot(&d), 0.0, 0.0]),
-        }
+        // The constraints' residuals first, after the divergence's three.
+        let mut r = Vec::with_capacity(4 + setup.pairs.len() + watches.len());
+        r.extend([0.0; 3]);
         let threshold = setup.clearance + PENALTY_MARGIN;
         let mut gaps = Vec::with_capacity(setup.pairs.len());
         for (p, pair) in setup.pairs.iter().enumerate() {
@@ -382,6 +381,43 @@ impl Generator<'_, '_, '_> {
             };
             r.push(PENALTY_WEIGHT * gap);
         }
+        self.counters.queries += 1;
+        let reach = target.separation(&self.caps[setup.limb]);
+        r.push(PENALTY_WEIGHT * (reach - (setup.proximity - PENALTY_MARGIN)).max(0.0));
+        let reaches = |r: &[f64]| limit.is_some_and(|l| sum_of_squares(r) >= l);
+        if reaches(&r) {
+            return None;
+        }
+        let m = preference(sk, arm, &self.frames, setup.point);
+        let (class, reference) = match frame {
+            Some((class, axis, ..)) => (class, Some(axis)),
+            None => (m.ellipsoid, None),
+        };
+        let mut axis = match class {
+            Ellipsoid::Plane => m.eigenvectors[2],
+            _ => m.eigenvectors[0],
+        };
+        if reference.is_some_and(|r| r.dot(&axis) < 0.0) {
+            axis = -axis;
+        }
+        let to = target.closest_point(&m.point) - m.point;
+        let d = if to.norm() > 1e-12 { to / to.norm() } else { Vector3::zeros() };
+        let divergence = match class {
+            Ellipsoid::Sphere => [0.0; 3],
+            Ellipsoid::Axis => axis.cross(&d).into(),
+            Ellipsoid::Plane => [axis.dot(&d), 0.0, 0.0],
+        };
+        r[..3].copy_from_slice(&divergence);
+        if !watches.is_empty() {
+            if reaches(&r) {
+                return None;
+            }
+            let from = r.len();
+            self.path.watch(pose, watches, -PENALTY_MARGIN, &mut r);
+            for (x, w) in r[from..].iter_mut().zip(watches) {
+                *x = watch_residual(w, *x, weight);
+            }
+        }
         let mut lever: f64 = 0.0;
         for &l in &arm.limbs {
             let c = &self.caps[l];
@@ -390,16 +426,6 @@ impl Generator<'_, '_, '_> {
                 lever = lever.max((c.a - o).norm()).max((c.b - o).norm());
             }
         }
-        self.counters.queries += 1;
-        let reach = target.separation(&self.caps[setup.limb]);
-        r.push(PENALTY_WEIGHT * (reach - (setup.proximity - PENALTY_MARGIN)).max(0.0));
-        if !watches.is_empty() {
-            let from = r.len();
-            self.path.watch(pose, watches, -PENALTY_MARGIN, &mut r);
-            for (x, w) in r[from..].iter_mut().zip(watches) {
-                *x = watch_residual(w, *x, weight);
-            }
-        }
-        Probe { r, gaps, lever, class, axis }
+        Some(Probe { r, gaps, lever, class, axis })
     }
 }
