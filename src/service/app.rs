@@ -1,5 +1,5 @@
-//! The router: every route in one table, the shared state, and the layers
-//! around them.
+//! The router: every route in one table, and the layers around them (the
+//! state they share is [`crate::service::state`]).
 //!
 //! [`ROUTES`] is the single list of what the service serves; [`app`] builds
 //! the router from it and the OpenAPI test checks it against
@@ -10,23 +10,17 @@
 //! compressed request bodies; the body-size cap; and, on authenticated
 //! routes only, the token check.
 
-use crate::api::Engine;
-use crate::service::auth::{require_token, ApiToken};
-use crate::service::budget::MemoryBudget;
+use crate::service::auth::require_token;
+use crate::service::compress::Drain;
 use crate::service::errors::{method_not_allowed, not_found, panic_response};
 use crate::service::handlers;
-use crate::service::metrics::Metrics;
 use crate::service::observe::{observe, X_REQUEST_ID};
-use crate::service::pool::Pool;
-use crate::service::settings::Settings;
-use crate::service::shutdown::ShutdownClock;
+use crate::service::state::AppState;
 use crate::service::viewer;
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderName, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
 use axum::Router;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Duration;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::cors::{AllowOrigin, CorsLayer};
@@ -83,85 +77,13 @@ pub const ROUTES: &[Route] = &[
     Route { method: Method::GET, path: "/openapi.yaml", operation: Operation::OpenApi, authenticated: false },
 ];
 
-/// State shared by every handler; cheap to clone.
-#[derive(Debug, Clone)]
-pub struct AppState {
-    /// Validation and planning (the contract layer).
-    pub engine: Arc<Engine>,
-    /// The bounded worker pool every computation runs on.
-    pub pool: Pool,
-    /// Counters, gauges, histograms.
-    pub metrics: Arc<Metrics>,
-    /// `--api-token`, when set.
-    pub token: Option<ApiToken>,
-    /// Body size limit, bytes.
-    pub body_limit: usize,
-    /// Time a body may take to arrive.
-    pub body_timeout: Duration,
-    /// Set when shutdown begins: readiness turns 503.
-    pub draining: Arc<AtomicBool>,
-    /// Whether the test-only fault injection header is honoured.
-    pub test_hooks: bool,
-    /// Built-in skeletons, serialised once at start-up.
-    pub catalogue: Arc<handlers::Catalogue>,
-    /// The shutdown sequence's clock: answers before the grace period ends.
-    pub shutdown: Arc<ShutdownClock>,
-    /// Bytes of bodies and answers in flight.
-    pub budget: MemoryBudget,
-    /// Largest answer, bytes.
-    pub max_answer_bytes: usize,
-    /// Sampled frames one answer may hold.
-    pub max_answer_frames: u64,
-}
-
-impl AppState {
-    /// The state for `settings`.
-    pub fn new(settings: &Settings) -> Self {
-        let metrics = Arc::new(Metrics::new(settings.workers, settings.queue));
-        let shutdown = Arc::new(ShutdownClock::default());
-        let engine = Arc::new(Engine::new(settings.limits(), Some(settings.deadline())).with_cutoff(shutdown.cutoff()));
-        Self {
-            shutdown,
-            budget: MemoryBudget::new(settings.max_inflight_bytes),
-            max_answer_bytes: settings.max_answer_bytes,
-            max_answer_frames: settings.max_answer_frames as u64,
-            catalogue: Arc::new(handlers::Catalogue::new(&engine)),
-            engine,
-            pool: Pool::with_waiting_room(
-                settings.workers,
-                settings.queue,
-                settings.waiting_room,
-                settings.max_wait(),
-                metrics.clone(),
-            ),
-            metrics,
-            token: settings.api_token.as_deref().map(ApiToken::new),
-            body_limit: settings.max_body_bytes,
-            body_timeout: settings.body_timeout(),
-            draining: Arc::new(AtomicBool::new(false)),
-            test_hooks: settings.test_hooks,
-        }
-    }
-
-    /// Marks the service as shutting down.
-    pub fn drain(&self) {
-        self.draining.store(true, Ordering::SeqCst);
-    }
-
-    /// Whether shutdown has begun: the drain, or the signal that starts it
-    /// already delivered (see [`crate::service::shutdown::signalled`]).
-    pub fn is_draining(&self) -> bool {
-        self.draining.load(Ordering::SeqCst) || crate::service::shutdown::signalled()
-    }
-}
-
 /// The router with every route of [`ROUTES`] and every layer.
 pub fn app(state: AppState, cors_origins: &[String]) -> Router {
     let mut router = Router::new();
     for route in ROUTES {
         let mut endpoint = endpoint(route);
-        if route.authenticated && state.token.is_some() {
-            endpoint = endpoint.route_layer(axum::middleware::from_fn_with_state(state.clone(), require_token));
+        if let (true, Some(token)) = (route.authenticated, &state.token) {
+            endpoint = endpoint.route_layer(axum::middleware::from_fn_with_state(token.clone(), require_token));
         }
         router = router.route(route.path, endpoint);
     }
@@ -173,7 +95,10 @@ pub fn app(state: AppState, cors_origins: &[String]) -> Router {
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(state.body_limit))
         .layer(crate::service::compress::inflate())
-        .layer(axum::middleware::from_fn_with_state(state.clone(), crate::service::compress::mark))
+        .layer(axum::middleware::from_fn_with_state(
+            Drain { most: state.body_limit, within: state.body_timeout },
+            crate::service::compress::mark,
+        ))
         .layer(CatchPanicLayer::custom(panic_response));
     if let Some(cors) = cors(cors_origins) {
         router = router.layer(cors);
@@ -181,7 +106,7 @@ pub fn app(state: AppState, cors_origins: &[String]) -> Router {
     // Inside observe, so that it still sees a streamed answer's mark.
     router
         .layer(crate::service::compress::layer())
-        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
+        .layer(axum::middleware::from_fn_with_state(state.metrics.clone(), observe))
         .with_state(state)
 }
 

@@ -7,7 +7,6 @@
 //! comparison takes the same time wherever the first differing byte is,
 //! so response timing does not reveal a prefix of the token.
 
-use crate::service::app::AppState;
 use crate::service::errors::ApiError;
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderMap};
@@ -57,11 +56,10 @@ impl ApiToken {
     }
 }
 
-/// Middleware of the authenticated routes (installed only when a token is set).
-pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Result<Response, ApiError> {
-    if let Some(token) = &state.token {
-        token.verify(req.headers())?;
-    }
+/// Middleware of the authenticated routes (installed only when a token is
+/// set, with that token as its state).
+pub async fn require_token(State(token): State<ApiToken>, req: Request, next: Next) -> Result<Response, ApiError> {
+    token.verify(req.headers())?;
     Ok(next.run(req).await)
 }
 

@@ -12,10 +12,10 @@
 //! the inflated bytes and reading stops as soon as they pass it, so memory
 //! never holds more than the limit of a body, whatever it inflates to.
 
-use crate::service::app::AppState;
 use crate::service::budget::Hold;
 use crate::service::compress::Inflated;
 use crate::service::errors::ApiError;
+use crate::service::state::AppState;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
 use axum::http::{header, HeaderMap, StatusCode};

@@ -40,8 +40,7 @@
 //! compressed body (at most `--max-body-bytes` more of it, within the body
 //! timeout) before the 413 goes out. Dropped as read: it costs no memory.
 
-use crate::service::app::AppState;
-use crate::service::observe::StreamedAnswer;
+use crate::service::streamed::StreamedAnswer;
 use axum::body::{Body, Bytes};
 use axum::extract::{Request, State};
 use axum::http::{header, HeaderValue, Response, StatusCode};
@@ -100,6 +99,16 @@ pub fn inflate() -> RequestDecompressionLayer {
     RequestDecompressionLayer::new().gzip(true).br(true).zstd(true).no_deflate().pass_through_unaccepted(true)
 }
 
+/// How much of a refused inflated body [`mark`] reads before the 413 is
+/// sent: the body limit and the time a body may take to arrive.
+#[derive(Debug, Clone, Copy)]
+pub struct Drain {
+    /// Bytes, at most.
+    pub most: usize,
+    /// Time, at most.
+    pub within: std::time::Duration,
+}
+
 /// Middleware in front of [`inflate`]: one of [`REQUEST_ENCODINGS`], in
 /// any case and with spaces around, is written as [`inflate`] recognises
 /// it and the request marked [`Inflated`]; `identity` is removed (no
@@ -107,7 +116,7 @@ pub fn inflate() -> RequestDecompressionLayer {
 /// as one header value that [`inflate`] passes by. An inflated body
 /// refused at the limit is drained before its 413 is sent (see the module's
 /// documentation).
-pub async fn mark(State(s): State<AppState>, req: Request, next: Next) -> axum::response::Response {
+pub async fn mark(State(bounds): State<Drain>, req: Request, next: Next) -> axum::response::Response {
     let (req, inflated) = normalise(req);
     if inflated.is_none() {
         return next.run(req).await;
@@ -119,7 +128,7 @@ pub async fn mark(State(s): State<AppState>, req: Request, next: Next) -> axum::
         // The handler is done with the body: what is left of it is ours.
         let rest = slot.lock().ok().and_then(|mut b| b.take());
         if let Some(rest) = rest {
-            drain(rest, s.body_limit, s.body_timeout).await;
+            drain(rest, bounds.most, bounds.within).await;
         }
     }
     res

@@ -12,7 +12,6 @@ use crate::api::problem::Problem;
 use crate::api::request::parse_batch;
 use crate::api::{BatchItem, Engine};
 use crate::core::plan::Verdict;
-use crate::service::app::AppState;
 use crate::service::batch;
 use crate::service::body::JsonBody;
 use crate::service::budget::{check_answer_frames, reserve_within, to_json_within, AnswerCap, AnswerRefused, Hold};
@@ -20,50 +19,21 @@ use crate::service::errors::ApiError;
 use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{self, PlanFormat};
-use crate::service::observe::StreamedAnswer;
 use crate::service::pool::{Panicked, Ticket};
 use crate::service::rig::PlanBody;
 use crate::service::server::{Computing, ConnectionActivity};
-use crate::service::streamed;
+use crate::service::state::AppState;
+use crate::service::streamed::{self, StreamedAnswer};
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Extension, Path, RawQuery, State};
 use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use std::collections::BTreeMap;
 use std::sync::Arc;
 use tracing::{error, Instrument};
 
 /// The OpenAPI document, served as shipped at the repository root.
 pub const OPENAPI_YAML: &str = include_str!("../../openapi.yaml");
-
-/// The built-in skeletons, serialised once at start-up (they never change).
-#[derive(Debug)]
-pub struct Catalogue {
-    /// `{"skeletons":[..]}`.
-    list: Bytes,
-    /// Each skeleton's JSON by name.
-    by_name: BTreeMap<String, Bytes>,
-}
-
-impl Catalogue {
-    /// Serialises the engine's built-ins.
-    pub fn new(engine: &Engine) -> Self {
-        let specs = engine.skeletons();
-        // Skeleton specs hold finite numbers and strings: serialising cannot fail.
-        // A struct, not `json!`, so each skeleton keeps its field order.
-        #[derive(serde::Serialize)]
-        struct List<'a> {
-            skeletons: &'a [crate::core::skeleton::SkeletonSpec],
-        }
-        let list = serde_json::to_vec(&List { skeletons: &specs }).expect("skeletons serialise");
-        let by_name = specs
-            .iter()
-            .map(|s| (s.name.clone(), Bytes::from(serde_json::to_vec(s).expect("skeletons serialise"))))
-            .collect();
-        Self { list: Bytes::from(list), by_name }
-    }
-}
 
 /// A computed answer, the budget it holds, and what it means for the metrics.
 struct Answer {
@@ -428,7 +398,7 @@ pub async fn import_bvh(
 
 /// `GET /v1/skeletons`.
 pub async fn skeletons(State(s): State<AppState>) -> Response {
-    json(StatusCode::OK, s.catalogue.list.clone())
+    json(StatusCode::OK, s.catalogue.list())
 }
 
 /// `GET /v1/skeletons/{name}`.
@@ -437,9 +407,9 @@ pub async fn skeleton(
     name: Result<Path<String>, PathRejection>,
 ) -> Result<Response, ApiError> {
     let Path(name) = name.map_err(|e| Problem::new(400, "bad-path", "Bad path", e.body_text()))?;
-    match s.catalogue.by_name.get(&name) {
-        Some(body) => Ok(json(StatusCode::OK, body.clone())),
-        None => Err(ApiError::UnknownSkeleton { name, known: s.catalogue.by_name.keys().cloned().collect() }),
+    match s.catalogue.get(&name) {
+        Some(body) => Ok(json(StatusCode::OK, body)),
+        None => Err(ApiError::UnknownSkeleton { name, known: s.catalogue.names() }),
     }
 }
 

@@ -4,7 +4,8 @@
 //!
 //! ## Map
 //! - [`settings`] — flags of `viapoint serve` and their environment twins.
-//! - [`app`] — the route table, shared state and layers ([`app::app`]).
+//! - [`state`] — what every handler shares ([`state::AppState`]), built from the settings.
+//! - [`app`] — the route table and layers ([`app::app`]).
 //! - [`handlers`] — the endpoints.
 //! - [`batch`] — the batch envelope's rules and the fan-out of its items
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
@@ -48,6 +49,7 @@ pub mod rig;
 pub mod server;
 pub mod settings;
 pub mod shutdown;
+pub mod state;
 pub mod streamed;
 pub mod viewer;
 
@@ -118,7 +120,7 @@ pub fn serve(settings: Settings) -> ExitCode {
 /// Serves on `listener` until `shutdown` resolves, then stops accepting,
 /// lets in-flight requests finish within the grace period, and returns.
 pub async fn run(listener: TcpListener, settings: Settings, shutdown: impl Future<Output = ()>) {
-    let state = app::AppState::new(&settings);
+    let state = state::AppState::new(&settings);
     let router = app::app(state.clone(), &settings.cors_origins);
     let addr = listener.local_addr().map_or_else(|_| "?".to_string(), |a| a.to_string());
     info!(

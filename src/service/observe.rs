@@ -17,14 +17,16 @@
 //! for one marked [`StreamedAnswer`], whose body is still being made.
 
 use crate::api::problem::Problem;
-use crate::service::app::AppState;
 use crate::service::errors::{ApiError, InternalDetail};
+use crate::service::metrics::Metrics;
+use crate::service::streamed::StreamedAnswer;
 use axum::body::Body;
 use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderMap, HeaderName, HeaderValue};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use std::pin::Pin;
+use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Instant;
 use tracing::{error, info, info_span, Instrument, Span};
@@ -36,11 +38,6 @@ pub static X_REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
 /// HTTP (replaced over gRPC), so a client cannot make every log line of its
 /// request kilobytes long.
 pub const MAX_REQUEST_ID_LEN: usize = 128;
-
-/// A response extension: the body goes on being made after the head (a
-/// streamed batch), so the request is logged and counted when the body ends.
-#[derive(Debug, Clone, Copy)]
-pub struct StreamedAnswer;
 
 /// The id of one request, available to handlers as an extension.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -78,7 +75,7 @@ impl RequestId {
 }
 
 /// The middleware around every route and fallback.
-pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+pub async fn observe(State(metrics): State<Arc<Metrics>>, mut req: Request, next: Next) -> Response {
     let started = Instant::now();
     let id = RequestId::from_headers(req.headers());
     // Path templates, not raw paths: bounded label values (see metrics).
@@ -105,7 +102,7 @@ pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next
     // The id is visible ASCII (checked, or a UUID): always a valid header value.
     res.headers_mut()
         .insert(X_REQUEST_ID.clone(), HeaderValue::from_str(&id.0).expect("request ids are visible ASCII"));
-    let done = Answered { state, method: method.as_str().to_string(), route, status, started, span };
+    let done = Answered { metrics, method: method.as_str().to_string(), route, status, started, span };
     if res.extensions_mut().remove::<StreamedAnswer>().is_some() {
         return res.map(|body| Body::new(Watched::new(body, done)));
     }
@@ -115,7 +112,7 @@ pub async fn observe(State(state): State<AppState>, mut req: Request, next: Next
 
 /// What is logged and counted of a request once its answer is complete.
 struct Answered {
-    state: AppState,
+    metrics: Arc<Metrics>,
     method: String,
     route: String,
     status: u16,
@@ -128,7 +125,7 @@ impl Answered {
         let elapsed = self.started.elapsed();
         let _entered = self.span.enter();
         info!(status = self.status, elapsed_ms = elapsed.as_secs_f64() * 1e3, "answered");
-        self.state.metrics.observe_request(&self.method, &self.route, self.status, elapsed);
+        self.metrics.observe_request(&self.method, &self.route, self.status, elapsed);
     }
 }
 

@@ -7,13 +7,13 @@
 use crate::api::problem::Problem;
 use crate::api::rig::{self, glb::READ_BYTES_PER_FILE_BYTE, RigQuery};
 use crate::core::plan::Verdict;
-use crate::service::app::AppState;
 use crate::service::body::read_limited;
 use crate::service::budget::{reserve_within, Hold};
 use crate::service::errors::ApiError;
 use crate::service::handlers::{held, on_pool, refused, X_VIAPOINT_STATUS};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{media_range, specificity};
+use crate::service::state::AppState;
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Query, Request};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};

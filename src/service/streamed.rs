@@ -17,6 +17,11 @@ use std::pin::Pin;
 use std::task::{Context, Poll};
 use tokio::sync::mpsc;
 
+/// A response extension: the body goes on being made after the head (a
+/// streamed batch), so the request is logged and counted when the body ends.
+#[derive(Debug, Clone, Copy)]
+pub struct StreamedAnswer;
+
 /// Bytes to send and the budget they hold.
 #[derive(Debug)]
 struct Piece {

@@ -20,8 +20,8 @@
 //! - `GET /viewer/examples/{name}.json` — one of them, byte for byte.
 
 use crate::api::problem::Problem;
-use crate::service::app::AppState;
 use crate::service::errors::ApiError;
+use crate::service::state::AppState;
 use axum::extract::Path;
 use axum::http::{header, HeaderValue, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};

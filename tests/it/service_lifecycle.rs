@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tower::ServiceExt;
-use viapoint::service::{app, Settings};
+use viapoint::service::{app, state, Settings};
 
 /// Polls `/readyz` until it is not 200 — as soon as the service has seen
 /// the shutdown signal, which depends on the machine's load — and returns
@@ -106,7 +106,7 @@ async fn the_grace_period_bounds_shutdown() {
 async fn readiness_turns_503_while_draining() {
     // The router alone, without a socket.
     let settings = Settings::from_args(["viapoint"]).unwrap();
-    let state = app::AppState::new(&settings);
+    let state = state::AppState::new(&settings);
     let router = app::app(state.clone(), &[]);
     let get = |path: &str| axum::http::Request::get(path).body(axum::body::Body::empty()).unwrap();
     assert_eq!(router.clone().oneshot(get("/readyz")).await.unwrap().status(), 200);

@@ -26,8 +26,8 @@ pub mod planner;
 pub mod status;
 mod stream;
 
-use crate::service::app::AppState;
 use crate::service::settings::Settings;
+use crate::service::state::AppState;
 use axum::http::{header, HeaderMap};
 use tokio::sync::watch;
 use tonic::codec::CompressionEncoding;

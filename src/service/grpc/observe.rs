@@ -10,9 +10,9 @@
 //! bytes stay reserved until the answer is sent.
 
 use super::planner::HeldAnswer;
-use crate::service::app::AppState;
 use crate::service::handlers::held;
 use crate::service::observe::{BodyWatch, Watched};
+use crate::service::state::AppState;
 use axum::body::Body;
 use axum::extract::{Request, State};
 use axum::http::HeaderMap;

@@ -13,13 +13,13 @@
 //! | a bug (a panic) | `INTERNAL`, nothing internal sent | 500 |
 
 use crate::api::problem::Problem;
-use crate::service::app::AppState;
 use crate::service::budget::AnswerRefused;
 use crate::service::errors::{ApiError, RETRY_AFTER_SECONDS};
 use crate::service::hooks::PanicAt;
 use crate::service::metrics::Outcome;
 use crate::service::observe::{RequestId, X_REQUEST_ID};
 use crate::service::pool::{Overloaded, Panicked};
+use crate::service::state::AppState;
 use std::time::{Duration, Instant};
 use tonic::metadata::MetadataValue;
 use tonic::{Code, Request, Response, Status};
