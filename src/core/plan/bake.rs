@@ -29,11 +29,12 @@
 use crate::core::collision::{capsules_into, Capsule, Other, Pair};
 use crate::core::kinematics::{forward_placed_into, forward_rotations_into, local_rotation, Frames};
 use crate::core::placement::{interpolate, rotation_angle, slerp};
+use crate::core::plan::outcome::{Bake, BakedFrame};
 use crate::core::plan::verify::{advance, certified_between, Advance, SpeedBounds, SPEED_PIECES};
 use crate::core::plan::warnings::{Interpolation, Warning};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Translation3, UnitQuaternion};
 
 /// Halvings of a frame interval that playback checking may make, inserting
 /// a frame of the spline at each middle: at most 2⁴ − 1 = 15 extra frames
@@ -48,34 +49,6 @@ const EXACT_BAND: f64 = 0.01;
 
 /// Both interpolations, in the order they are checked and reported.
 pub const INTERPOLATIONS: [Interpolation; 2] = [Interpolation::Linear, Interpolation::Slerp];
-
-/// One baked frame: the final motion at one instant, as an engine keys it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BakedFrame {
-    /// Seconds.
-    pub time: f64,
-    /// Full pose vector, degrees (the spline at `time`).
-    pub pose: Vec<f64>,
-    /// Every joint's local rotation at `pose`, in skeleton order (identity
-    /// for a joint without DOFs): what slerp playback interpolates.
-    pub rotations: Vec<UnitQuaternion<f64>>,
-    /// The figure's root transform at `time`.
-    pub root: Isometry3<f64>,
-    /// Off the rate's grid: inserted so that playback between its
-    /// neighbours keeps the clearance.
-    pub extra: bool,
-}
-
-/// The final motion baked at an output rate, with what playback checking found.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Bake {
-    /// Frames per second of the grid.
-    pub rate_hz: f64,
-    /// The frames in time order: the grid's, and any extra ones.
-    pub frames: Vec<BakedFrame>,
-    /// Where playback is not certified to keep the clearance.
-    pub warnings: Vec<Warning>,
-}
 
 /// A frame under check: the baked frame and, per interpolation, a lower
 /// bound of each pair's distance there (as that interpolation poses it).

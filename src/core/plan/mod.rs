@@ -46,7 +46,7 @@ use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
 use candidates::Counters;
 use detect::Interval;
-pub use outcome::{Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict};
+pub use outcome::{Bake, BakedFrame, Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict};
 use path::Certificate;
 use std::time::Instant;
 pub use warnings::{Interpolation, Warning, WarningKind};

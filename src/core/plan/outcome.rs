@@ -7,6 +7,7 @@ use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use crate::core::plan::warnings::Warning;
+use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
 
 /// Whether the final animation is clear (docs/contract.md §4).
@@ -35,7 +36,7 @@ pub struct Outcome {
     /// The final animation sampled at the detection times (with `include_frames`).
     pub frames: Option<Vec<(f64, Vec<f64>)>>,
     /// The final animation baked at `output_rate_hz`, checked for playback.
-    pub bake: Option<crate::core::plan::bake::Bake>,
+    pub bake: Option<Bake>,
     /// Work counters.
     pub stats: Stats,
 }
@@ -127,4 +128,32 @@ pub struct Stats {
     pub collision_queries: u64,
     /// Correction loop iterations.
     pub iterations: u64,
+}
+
+/// One baked frame: the final motion at one instant, as an engine keys it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BakedFrame {
+    /// Seconds.
+    pub time: f64,
+    /// Full pose vector, degrees (the spline at `time`).
+    pub pose: Vec<f64>,
+    /// Every joint's local rotation at `pose`, in skeleton order (identity
+    /// for a joint without DOFs): what slerp playback interpolates.
+    pub rotations: Vec<UnitQuaternion<f64>>,
+    /// The figure's root transform at `time`.
+    pub root: Isometry3<f64>,
+    /// Off the rate's grid: inserted so that playback between its
+    /// neighbours keeps the clearance.
+    pub extra: bool,
+}
+
+/// The final motion baked at an output rate, with what playback checking found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bake {
+    /// Frames per second of the grid.
+    pub rate_hz: f64,
+    /// The frames in time order: the grid's, and any extra ones.
+    pub frames: Vec<BakedFrame>,
+    /// Where playback is not certified to keep the clearance.
+    pub warnings: Vec<Warning>,
 }
