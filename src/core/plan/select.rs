@@ -10,7 +10,7 @@
 
 use crate::core::kinematics::forward;
 use crate::core::mobility::inertia;
-use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status};
+use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status, WORST_DIVERGENCE_DEG};
 use crate::core::plan::path::{PathCheck, PathVerdict, Watch};
 use crate::core::plan::Planner;
 use crate::core::spline::Spline;
@@ -19,10 +19,6 @@ use nalgebra::DVector;
 /// Scores closer than this (relative to their size) are ties: far below any
 /// divergence difference a viewer could see, far above rounding.
 const SCORE_TIE: f64 = 1e-12;
-
-/// Divergence of the worst kind (degrees), used for a valid candidate that
-/// has none recorded: a line's angle to a line is at most 90°.
-pub const WORST_DIVERGENCE_DEG: f64 = 90.0;
 
 /// At most this many ranked candidates get a path check at selection.
 const PATH_CHECKS: usize = 160;
@@ -47,10 +43,6 @@ pub struct Rule {
     pub divergence_limit_deg: Option<f64>,
 }
 
-fn theta(c: &Candidate) -> f64 {
-    c.divergence_deg.unwrap_or(WORST_DIVERGENCE_DEG)
-}
-
 /// The valid candidates in order of preference under `rule`. `path` gives
 /// the path length of candidate `i` (only called when `caution` < 1).
 pub fn rank(cands: &[Candidate], rule: Rule, path: &mut dyn FnMut(usize) -> f64) -> Vec<usize> {
@@ -65,20 +57,20 @@ pub fn rank_among(
     rule: Rule,
     path: &mut dyn FnMut(usize) -> f64,
 ) -> Vec<usize> {
-    let stability = |i: usize| theta(&cands[i]) / WORST_DIVERGENCE_DEG;
+    let stability = |i: usize| cands[i].theta() / WORST_DIVERGENCE_DEG;
     match rule.divergence_limit_deg {
         // The first acceptable in generation order, then the rest by stability.
         Some(limit) if rule.caution >= 1.0 => {
-            let mut under: Vec<usize> = valid.iter().copied().filter(|&i| theta(&cands[i]) <= limit).collect();
-            let mut over: Vec<usize> = valid.iter().copied().filter(|&i| theta(&cands[i]) > limit).collect();
+            let mut under: Vec<usize> = valid.iter().copied().filter(|&i| cands[i].theta() <= limit).collect();
+            let mut over: Vec<usize> = valid.iter().copied().filter(|&i| cands[i].theta() > limit).collect();
             sort_by_score(cands, &mut over, &stability);
             under.extend(over);
             under
         }
         limit => {
             let mut pool: Vec<usize> = match limit {
-                Some(l) if valid.iter().any(|&i| theta(&cands[i]) <= l) => {
-                    valid.iter().copied().filter(|&i| theta(&cands[i]) <= l).collect()
+                Some(l) if valid.iter().any(|&i| cands[i].theta() <= l) => {
+                    valid.iter().copied().filter(|&i| cands[i].theta() <= l).collect()
                 }
                 _ => valid,
             };

@@ -47,7 +47,6 @@ use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence_of, preference, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
-use crate::core::plan::select::WORST_DIVERGENCE_DEG;
 use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -177,6 +176,18 @@ pub struct Candidate {
     /// `too_far` how far beyond proximity; 0 otherwise. It steers the
     /// refinement towards validity when the grid found nothing valid.
     pub shortfall: f64,
+}
+
+/// Divergence of the worst kind (degrees), counted for a valid candidate
+/// that has none recorded: a line's angle to a line is at most 90°.
+pub const WORST_DIVERGENCE_DEG: f64 = 90.0;
+
+impl Candidate {
+    /// θ, the divergence by which candidates are weighed (degrees): the
+    /// recorded one, else the worst.
+    pub fn theta(&self) -> f64 {
+        self.divergence_deg.unwrap_or(WORST_DIVERGENCE_DEG)
+    }
 }
 
 /// Everything the generator needs about one correction.
@@ -497,7 +508,7 @@ pub fn mark_path(c: &mut Candidate, verdict: PathVerdict) -> bool {
 /// collisions by how deep, postures too far by how far (millimetres, offset
 /// past every valid one); limit breaks last.
 fn objective(c: &Candidate) -> f64 {
-    let theta = c.divergence_deg.unwrap_or(WORST_DIVERGENCE_DEG);
+    let theta = c.theta();
     match c.status {
         Status::Valid => theta,
         Status::PathCollides => 100.0 + theta,
