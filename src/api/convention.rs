@@ -25,12 +25,13 @@
 //! and an inline skeleton, which is the figure's own definition and is
 //! always written in glTF axes and metres (as `GET /v1/skeletons` returns
 //! it).
+//!
+//! This module converts values — points, rotations, lengths, shapes, texts
+//! — and knows neither the request nor the answer: each walks its own
+//! world-space numbers through it (`PlanRequest::convert_to_gltf`,
+//! [`Plan::convert_to`](crate::api::response::Plan::convert_to)).
 
-use crate::api::request::{PlanRequest, RootSpec};
-use crate::api::response::{Plan, RootOut};
 use crate::core::collision::{ObstacleSpec, ShapeSpec};
-use crate::core::error::Errors;
-use crate::core::limits::Limits;
 use serde::{Deserialize, Serialize};
 
 /// The axes and unit of a request's world-space numbers.
@@ -168,102 +169,8 @@ impl Convention {
         out
     }
 
-    /// The numbers conversion moves from one component to another or
-    /// rescales, checked in the client's own terms (its paths, its unit):
-    /// positions, points and vertices, sizes, roots, mesh corners. After
-    /// conversion the core checks everything else with the same paths.
-    /// Nothing to do for `gltf`, which the core checks as it is.
-    pub(crate) fn check(self, req: &PlanRequest, limits: &Limits, e: &mut Errors) {
-        if self == Convention::Gltf {
-            return;
-        }
-        let max = limits.max_abs_coordinate * self.units_per_metre();
-        let unit = self.unit();
-        let coords = |e: &mut Errors, path: &str, p: &[f64]| {
-            for (c, x) in p.iter().enumerate() {
-                if !x.is_finite() || x.abs() > max {
-                    e.push(format!("{path}[{c}]"), format!("must be a finite number of {unit} within ±{max}, got {x}"));
-                }
-            }
-        };
-        let size = |e: &mut Errors, path: String, v: f64, allow_zero: bool| {
-            if !(v.is_finite() && v <= max && (v > 0.0 || (allow_zero && v == 0.0))) {
-                let need = if allow_zero { "≥ 0" } else { "> 0" };
-                e.push(path, format!("must be a finite size in {unit} {need} and ≤ {max}, got {v}"));
-            }
-        };
-        for (i, k) in req.keyframes.iter().enumerate() {
-            if let Some(r) = &k.root {
-                coords(e, &format!("keyframes[{i}].root.position"), &r.position);
-            }
-        }
-        for (i, o) in req.obstacles.iter().enumerate() {
-            coords(e, &format!("obstacles[{i}].position"), &o.position);
-            let p = format!("obstacles[{i}].shape");
-            match &o.shape {
-                ShapeSpec::Cylinder { radius, half_height } => {
-                    size(e, format!("{p}.radius"), *radius, false);
-                    size(e, format!("{p}.half_height"), *half_height, false);
-                }
-                ShapeSpec::Capsule { radius, half_height } => {
-                    size(e, format!("{p}.radius"), *radius, false);
-                    size(e, format!("{p}.half_height"), *half_height, true);
-                }
-                ShapeSpec::Sphere { radius } => size(e, format!("{p}.radius"), *radius, false),
-                ShapeSpec::Box { half_extents } => {
-                    for (c, &h) in half_extents.iter().enumerate() {
-                        size(e, format!("{p}.half_extents[{c}]"), h, false);
-                    }
-                }
-                ShapeSpec::Convex { points } => {
-                    for (k, q) in points.iter().enumerate() {
-                        coords(e, &format!("{p}.points[{k}]"), q);
-                    }
-                }
-                ShapeSpec::Mesh { vertices, indices } => {
-                    for (k, q) in vertices.iter().enumerate() {
-                        coords(e, &format!("{p}.vertices[{k}]"), q);
-                    }
-                    for (k, t) in indices.iter().enumerate() {
-                        for (c, &v) in t.iter().enumerate() {
-                            if v as usize >= vertices.len() {
-                                e.push(
-                                    format!("{p}.indices[{k}][{c}]"),
-                                    format!(
-                                        "vertex index {v} is out of range (the mesh has {} vertices)",
-                                        vertices.len()
-                                    ),
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-
-    /// The request's world-space numbers in glTF axes and metres (after
-    /// `check` found them sound). `clearance` and `proximity`
-    /// are converted by the options' own validation, which words its
-    /// messages in the client's unit.
-    pub fn request_in(self, req: &mut PlanRequest) {
-        if self == Convention::Gltf {
-            return;
-        }
-        for k in &mut req.keyframes {
-            if let Some(r) = &mut k.root {
-                *r = RootSpec {
-                    position: self.point_in(r.position),
-                    rotation: r.rotation.map(|q| self.quaternion_in(q)),
-                };
-            }
-        }
-        for o in &mut req.obstacles {
-            *o = self.obstacle_in(o);
-        }
-    }
-
-    fn obstacle_in(self, o: &ObstacleSpec) -> ObstacleSpec {
+    /// An obstacle in glTF axes and metres.
+    pub(crate) fn obstacle_in(self, o: &ObstacleSpec) -> ObstacleSpec {
         let l = |x: f64| self.length_in(x);
         let shape = match &o.shape {
             ShapeSpec::Cylinder { radius, half_height } => {
@@ -288,49 +195,6 @@ impl Convention {
             shape,
             position: self.point_in(o.position),
             rotation: o.rotation.map(|q| self.quaternion_in(q)),
-        }
-    }
-
-    /// A root transform of the core (glTF, metres) in client terms.
-    pub fn root_out(self, r: RootOut) -> RootOut {
-        RootOut { position: self.point_out(r.position), rotation: self.quaternion_out(r.rotation) }
-    }
-
-    /// The answer's world-space numbers in client terms: the joints'
-    /// rotations, candidate and warning distances (roots are placed in
-    /// client terms when they are attached). Angles and times stay as they are.
-    pub fn answer_out(self, plan: &mut Plan) {
-        if self == Convention::Gltf {
-            return;
-        }
-        // Roots are placed in client terms already (see `api::place_answer`).
-        for f in plan.frames.iter_mut().flatten() {
-            if let Some(rot) = &mut f.rotations {
-                for (_, q) in &mut rot.0 {
-                    *q = self.quaternion_out(*q);
-                }
-            }
-        }
-        for k in &mut plan.keyframes {
-            if let Some(rot) = &mut k.rotations {
-                for (_, q) in &mut rot.0 {
-                    *q = self.quaternion_out(*q);
-                }
-            }
-        }
-        for c in &mut plan.corrections {
-            for cand in &mut c.candidates {
-                cand.distance = self.length_out(cand.distance);
-                if let Some(r) = &mut cand.reason {
-                    *r = self.text_out(r);
-                }
-            }
-        }
-        for w in &mut plan.warnings {
-            if let Some(d) = &mut w.distance {
-                *d = self.length_out(*d);
-            }
-            w.message = self.text_out(&w.message);
         }
     }
 

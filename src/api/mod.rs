@@ -234,7 +234,7 @@ impl Engine {
         if include_positions {
             positions::attach(&mut p, &scene, convention);
         }
-        convention.answer_out(&mut p);
+        p.convert_to(convention);
         p.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
         Ok((p, extra))
     }
@@ -407,14 +407,14 @@ fn signed(v: [f64; 3]) -> [f64; 3] {
 /// echoed as given): with roots in the request, every keyframe and frame
 /// carries one — an input keyframe its own, as given, an inserted keyframe
 /// or a frame the one interpolated at its time (converted to the request's
-/// convention here, the rest of the answer by [`Convention::answer_out`]).
+/// convention here, the rest of the answer by [`Plan::convert_to`]).
 /// With `output_rate_hz`, keyframes and frames carry the local rotation of
 /// each joint of their pose.
 fn place_answer(p: &mut Plan, scene: &Scene, given: &[Option<RootSpec>], convention: Convention) {
     let sk = &scene.skeleton;
     let placed = given.iter().any(Option::is_some);
     let engine = scene.options.output_rate_hz.is_some();
-    let root_at = |t: f64| convention.root_out(RootOut::from(&scene.placement.at(t)));
+    let root_at = |t: f64| RootOut::from(&scene.placement.at(t)).into_convention(convention);
     let mut input = given.iter();
     for k in &mut p.keyframes {
         let echoed = if k.inserted { None } else { input.next().cloned().flatten() };

@@ -3,6 +3,7 @@
 //! typed enum that serialises in snake_case, so JSON and gRPC spell the
 //! same values and a new variant fails to compile on both.
 
+use crate::api::convention::Convention;
 use crate::api::positions::PositionsOut;
 use crate::core::collision::{Obstacle, Other};
 use crate::core::kinematics::joint_rotation;
@@ -479,6 +480,54 @@ impl CorrectionOut {
             divergence_deg: c.divergence_deg,
             candidates_evaluated: c.evaluated,
             candidates: c.candidates.iter().map(candidate).collect(),
+        }
+    }
+}
+
+impl RootOut {
+    /// A root transform of the core (glTF, metres) in client terms.
+    pub fn into_convention(self, convention: Convention) -> RootOut {
+        RootOut { position: convention.point_out(self.position), rotation: convention.quaternion_out(self.rotation) }
+    }
+}
+
+impl Plan {
+    /// The answer's world-space numbers in client terms: the joints'
+    /// rotations, candidate and warning distances (roots are placed in
+    /// client terms when they are attached). Angles and times stay as they are.
+    pub fn convert_to(&mut self, convention: Convention) {
+        let plan = self;
+        if convention == Convention::Gltf {
+            return;
+        }
+        // Roots are placed in client terms already (see `api::place_answer`).
+        for f in plan.frames.iter_mut().flatten() {
+            if let Some(rot) = &mut f.rotations {
+                for (_, q) in &mut rot.0 {
+                    *q = convention.quaternion_out(*q);
+                }
+            }
+        }
+        for k in &mut plan.keyframes {
+            if let Some(rot) = &mut k.rotations {
+                for (_, q) in &mut rot.0 {
+                    *q = convention.quaternion_out(*q);
+                }
+            }
+        }
+        for c in &mut plan.corrections {
+            for cand in &mut c.candidates {
+                cand.distance = convention.length_out(cand.distance);
+                if let Some(r) = &mut cand.reason {
+                    *r = convention.text_out(r);
+                }
+            }
+        }
+        for w in &mut plan.warnings {
+            if let Some(d) = &mut w.distance {
+                *d = convention.length_out(*d);
+            }
+            w.message = convention.text_out(&w.message);
         }
     }
 }

@@ -54,10 +54,10 @@ impl Engine {
     ) -> Result<Prepared, Problem> {
         let convention = req.convention.unwrap_or_default();
         let mut e = Errors::default();
-        convention.check(&req, &self.limits, &mut e);
+        req.check_world(convention, &self.limits, &mut e);
         // Numbers that do not convert cannot be checked further.
         e.finish()?;
-        convention.request_in(&mut req);
+        req.convert_to_gltf(convention);
         let mut failed: Vec<Problem> = Vec::new();
         let sk = keep(&mut failed, self.skeleton(req.skeleton));
         let spec = req.options.unwrap_or_default();

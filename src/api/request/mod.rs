@@ -16,6 +16,7 @@ mod obstacles;
 mod parse;
 pub mod scan;
 pub mod sections;
+mod world;
 
 pub use parse::{from_value, parse_batch, parse_item, parse_json, parse_json_within};
 
