@@ -10,10 +10,15 @@
 //! The pure, deterministic planning core (no HTTP, no async):
 //! - [`core::skeleton`] — joints, DOFs, capsule limbs, arms; the built-in `adult-50th`.
 //! - [`core::kinematics`] — forward kinematics and point Jacobians.
+//! - [`core::ik`] — the arm's closed-form inverse kinematics over its swivel.
 //! - [`core::spline`] — clamped C2 cubic interpolation of keyframes.
+//! - [`core::placement`] — the figure's root in the world over time.
 //! - [`core::collision`] — obstacles and capsule distance queries (parry3d).
 //! - [`core::mobility`] — inertia, Jacobian, mobility matrix W, ellipsoid, divergence.
-//! - [`core::plan`] — the pipeline, one stage per file: detect, dominant, task, correct, candidates, path, select, verify, warnings, outcome, bake.
+//! - [`core::plan`] — the pipeline, one private stage per file, in order:
+//!   apart (pairs out of reach), detect, dominant, task, correct (steps 4–7
+//!   for one contact), candidates, path, select, the insertion loop itself,
+//!   verify, warnings, bake; outcome holds the records it returns.
 //! - [`core::scene`], [`core::limits`], [`core::error`] — inputs, bounds, errors.
 //!
 //! The contract and its shells:

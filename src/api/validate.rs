@@ -95,10 +95,10 @@ impl Engine {
     fn check_output_frames(&self, o: &Options, keyframes: &[Keyframe]) -> Result<(), Problem> {
         let Some(rate) = o.output_rate_hz else { return Ok(()) };
         let span = keyframes[keyframes.len() - 1].time - keyframes[0].time;
-        if let Some(why) = crate::core::plan::bake::rate_refusal(span, rate) {
+        if let Some(why) = crate::core::plan::rate_refusal(span, rate) {
             return Err(Problem::field("options.output_rate_hz", why));
         }
-        let n = crate::core::plan::bake::grid_len(span, rate);
+        let n = crate::core::plan::grid_len(span, rate);
         if n > self.limits.max_output_frames {
             return Err(Problem::field(
                 "options.output_rate_hz",

@@ -11,7 +11,7 @@ use crate::support::{plan_json, spline_of};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::{Ball, Cuboid, Cylinder, Shape};
 use serde_json::Value;
-use viapoint::core::plan::verify::VERIFY_CLEARANCE_FRACTION;
+use viapoint::core::plan::VERIFY_CLEARANCE_FRACTION;
 use viapoint::core::skeleton::builtin;
 use viapoint::core::spline::Spline;
 

@@ -10,7 +10,7 @@ use serde_json::Value;
 use std::time::Instant;
 use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::kinematics::forward;
-use viapoint::core::plan::{plan, verify::VERIFY_CLEARANCE_FRACTION};
+use viapoint::core::plan::{plan, VERIFY_CLEARANCE_FRACTION};
 use viapoint::core::skeleton::{builtin, Skeleton};
 use viapoint::core::spline::Spline;
 

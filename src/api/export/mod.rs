@@ -28,7 +28,7 @@ use crate::core::collision::Obstacle;
 use crate::core::kinematics::forward_placed;
 use crate::core::mobility::{task_point, TaskPoint};
 use crate::core::placement::Placement;
-use crate::core::plan::bake::grid_times;
+use crate::core::plan::grid_times;
 use crate::core::plan::Outcome;
 use crate::core::scene::Scene;
 use crate::core::skeleton::Skeleton;
@@ -174,7 +174,7 @@ pub fn check_rate(rate_hz: f64, first: f64, last: f64, path: &str) -> Result<(),
             format!("must be a frame rate above 0 and at most {MAX_RATE_HZ} Hz, got {rate_hz}"),
         ));
     }
-    if let Some(why) = crate::core::plan::bake::rate_refusal(last - first, rate_hz) {
+    if let Some(why) = crate::core::plan::rate_refusal(last - first, rate_hz) {
         return Err(Problem::field(path, why));
     }
     let samples = (last - first) * rate_hz + 2.0;

@@ -8,26 +8,27 @@
 //! every interval checked again, which corrects both halves the recursion
 //! would visit and also any collision the new keyframe causes elsewhere.
 //!
-//! One stage per file, in pipeline order (the stages are private to the
-//! loop but for the three the service reads: [`candidates`]' records,
-//! [`verify`]'s constants and [`bake`]'s frames):
+//! One stage per file, in pipeline order. The stages are private to the
+//! loop; what the contract reads of them is re-exported here: the records
+//! a plan returns, a candidate's verdicts, the bake's frame grid and the
+//! verification's clearance fraction.
 //! - `apart` — the self-collision pairs out of the arms' reach, left out;
 //! - `detect` — steps 1–2: samples, colliding intervals;
 //! - `dominant` — step 3: the collision to correct first;
 //! - `task` — step 4: which extremity to keep clear;
 //! - `correct` — steps 4–7 for one collision, in order;
-//! - [`candidates`] — step 5: the postures weighed, with their mobility (step 6);
+//! - `candidates` — step 5: the postures weighed, with their mobility (step 6);
 //! - `path` — whether a posture's insertion clears the path;
 //! - `select` — step 7: which posture becomes the via point;
 //! - this file — step 8: insertion and the loop's limits;
-//! - [`verify`] — step 9: continuous-time certificate;
+//! - `verify` — step 9: continuous-time certificate;
 //! - `warnings` — limit overshoots for the animator;
 //! - `outcome` — the records the plan returns (re-exported here);
-//! - [`bake`] — the answer's frames sampled from the planned keyframes.
+//! - `bake` — the answer's frames sampled from the planned keyframes.
 
 mod apart;
-pub mod bake;
-pub mod candidates;
+mod bake;
+mod candidates;
 mod correct;
 mod detect;
 mod dominant;
@@ -35,7 +36,7 @@ mod outcome;
 mod path;
 mod select;
 mod task;
-pub mod verify;
+mod verify;
 mod warnings;
 
 use crate::core::collision::{capsules_into, pairs, Capsule, Pair};
@@ -44,11 +45,14 @@ use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
 use crate::core::skeleton::Skeleton;
 use crate::core::spline::Spline;
+pub use bake::{grid_len, grid_times, rate_refusal};
 use candidates::Counters;
+pub use candidates::{Candidate, PathState, Status};
 use detect::Interval;
 pub use outcome::{Bake, BakedFrame, Correction, Outcome, PlannedKey, Reason, Stats, Unresolved, Verdict};
 use path::Certificate;
 use std::time::Instant;
+pub use verify::VERIFY_CLEARANCE_FRACTION;
 pub use warnings::{Interpolation, Warning, WarningKind};
 
 /// Two keyframes closer than this fraction of the animation's span are the
@@ -85,6 +89,20 @@ struct Marker {
     pair: Pair,
     span: (f64, f64),
     reason: Reason,
+}
+
+/// What one look at the animation found.
+enum Look {
+    /// Contacts to correct (not given up on), at least one.
+    Contacts(Vec<Interval>),
+    /// None left to correct; `clean` when none was given up on either, so
+    /// the animation is clear.
+    Clear {
+        /// Nothing given up on.
+        clean: bool,
+    },
+    /// The deadline passed while looking.
+    Deadline,
 }
 
 /// The state one plan shares across its stages.
@@ -163,12 +181,7 @@ impl<'a> Planner<'a> {
 
     fn run(mut self) -> Outcome {
         let opts = &self.scene.options;
-        let mut keys: Vec<PlannedKey> = self
-            .scene
-            .keyframes
-            .iter()
-            .map(|k| PlannedKey { time: k.time, pose: k.pose.clone(), correction: None, given: Some(k.given.clone()) })
-            .collect();
+        let mut keys = self.input_keys();
         self.mark_colliding_keyframes(&self.scene.keyframes);
 
         let mut corrections: Vec<Correction> = Vec::new();
@@ -183,33 +196,17 @@ impl<'a> Planner<'a> {
                 stop = Some(Reason::Deadline);
                 break;
             }
-            let mut intervals = self.detect(&spline);
-            if intervals.iter().any(|iv| iv.unfinished) {
-                stop = Some(Reason::Deadline);
-                break;
-            }
-            // A contact given up on stays given up on as it grows or shifts.
-            for iv in &intervals {
-                if let Some(m) = self.markers.iter_mut().find(|m| m.pair == iv.pair && overlaps(m.span, iv.outer)) {
-                    m.span = (m.span.0.min(iv.outer.0), m.span.1.max(iv.outer.1));
+            let intervals = match self.look(&spline) {
+                Look::Contacts(intervals) => intervals,
+                Look::Clear { clean: c } => {
+                    clean = c;
+                    break;
                 }
-            }
-            intervals.retain(|iv| !self.is_marked(iv));
-            if intervals.is_empty() {
-                // Nothing at the samples: look between them.
-                match self.verify(&spline) {
-                    Some(iv) if iv.unfinished => {
-                        stop = Some(Reason::Deadline);
-                        break;
-                    }
-                    Some(iv) => intervals.push(iv),
-                    None => {
-                        // With nothing given up on, nothing was filtered out: the spline is clear.
-                        clean = self.markers.is_empty();
-                        break;
-                    }
+                Look::Deadline => {
+                    stop = Some(Reason::Deadline);
+                    break;
                 }
-            }
+            };
             if iterations as usize >= cap {
                 stop = Some(Reason::LimitReached);
                 break;
@@ -242,29 +239,94 @@ impl<'a> Planner<'a> {
                 self.mark(dominant.pair, dominant.outer, Reason::NoValidCandidate);
                 continue;
             };
-            let index = corrections.len();
-            let arm = correction.arm;
+            self.take_certificate(correction.arm, certificate.as_ref());
+            if self.insert(&mut keys, existing, t_col, pose, correction.arm, corrections.len()) {
+                inserted += 1;
+            }
             corrections.push(correction);
-            self.take_certificate(arm, certificate.as_ref());
-            match existing {
-                Some(k) => {
-                    // Take the new arm's posture, keep the other arm's correction.
-                    for &j in &self.sk.arms[arm].joints {
-                        let joint = &self.sk.joints[j];
-                        let r = joint.first_dof..joint.first_dof + joint.dofs.len();
-                        keys[k].pose[r.clone()].copy_from_slice(&pose[r]);
-                    }
-                    keys[k].correction = Some(index);
-                }
-                None => {
-                    let at = keys.partition_point(|k| k.time < t_col);
-                    keys.insert(at, PlannedKey { time: t_col, pose, correction: Some(index), given: None });
-                    inserted += 1;
-                }
+        }
+        self.report(keys, corrections, clean, stop, iterations)
+    }
+
+    /// The input keyframes as the plan's first keyframes.
+    fn input_keys(&self) -> Vec<PlannedKey> {
+        self.scene
+            .keyframes
+            .iter()
+            .map(|k| PlannedKey { time: k.time, pose: k.pose.clone(), correction: None, given: Some(k.given.clone()) })
+            .collect()
+    }
+
+    /// Steps 1–2 and 9 on `spline`: the contacts not given up on at the
+    /// samples, else the first one verification finds between them.
+    fn look(&mut self, spline: &Spline) -> Look {
+        let mut intervals = self.detect(spline);
+        if intervals.iter().any(|iv| iv.unfinished) {
+            return Look::Deadline;
+        }
+        // A contact given up on stays given up on as it grows or shifts.
+        for iv in &intervals {
+            if let Some(m) = self.markers.iter_mut().find(|m| m.pair == iv.pair && overlaps(m.span, iv.outer)) {
+                m.span = (m.span.0.min(iv.outer.0), m.span.1.max(iv.outer.1));
             }
         }
+        intervals.retain(|iv| !self.is_marked(iv));
+        if intervals.is_empty() {
+            // Nothing at the samples: look between them.
+            match self.verify(spline) {
+                Some(iv) if iv.unfinished => return Look::Deadline,
+                Some(iv) => intervals.push(iv),
+                // With nothing given up on, nothing was filtered out: the spline is clear.
+                None => return Look::Clear { clean: self.markers.is_empty() },
+            }
+        }
+        Look::Contacts(intervals)
+    }
 
-        // Report what remains on the final animation.
+    /// Step 8: the corrected posture `pose` of `arm` as a keyframe at
+    /// `t_col` — a new one, or the one already there (`existing`), which
+    /// takes the arm's joints and keeps the other arm's correction. `index`
+    /// is the correction's; `true` when a keyframe was added.
+    fn insert(
+        &self,
+        keys: &mut Vec<PlannedKey>,
+        existing: Option<usize>,
+        t_col: f64,
+        pose: Vec<f64>,
+        arm: usize,
+        index: usize,
+    ) -> bool {
+        match existing {
+            Some(k) => {
+                // Take the new arm's posture, keep the other arm's correction.
+                for &j in &self.sk.arms[arm].joints {
+                    let joint = &self.sk.joints[j];
+                    let r = joint.first_dof..joint.first_dof + joint.dofs.len();
+                    keys[k].pose[r.clone()].copy_from_slice(&pose[r]);
+                }
+                keys[k].correction = Some(index);
+                false
+            }
+            None => {
+                let at = keys.partition_point(|k| k.time < t_col);
+                keys.insert(at, PlannedKey { time: t_col, pose, correction: Some(index), given: None });
+                true
+            }
+        }
+    }
+
+    /// The outcome: what remains on the final animation of `keys` (nothing
+    /// to look for when the loop's last look found it `clean`), its
+    /// warnings, frames and bake. `stop` is why the loop ended early.
+    fn report(
+        &mut self,
+        keys: Vec<PlannedKey>,
+        corrections: Vec<Correction>,
+        clean: bool,
+        stop: Option<Reason>,
+        iterations: u64,
+    ) -> Outcome {
+        let opts = &self.scene.options;
         let spline = build_spline(&keys);
         let mut unresolved = Vec::new();
         // The loop's last detection and verification were of this very

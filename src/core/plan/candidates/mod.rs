@@ -235,8 +235,6 @@ pub struct Counters {
 pub struct Search {
     /// In generation order.
     pub candidates: Vec<Candidate>,
-    /// The deadline cut the search short.
-    pub cut: bool,
     /// With a divergence limit: the index of the first acceptable
     /// candidate, where generation stopped.
     pub accepted: Option<usize>,
@@ -328,7 +326,7 @@ pub fn generate(setup: &Setup, counters: &mut Counters, path: &mut dyn PathJudge
     for (i, verdict) in std::mem::take(&mut g.uncertified) {
         mark_path(&mut g.out[i], verdict);
     }
-    Search { candidates: g.out, cut: g.cut, accepted: g.accepted }
+    Search { candidates: g.out, accepted: g.accepted }
 }
 
 struct Generator<'s, 'c, 'p> {

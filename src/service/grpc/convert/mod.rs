@@ -17,7 +17,7 @@ use crate::api::{self, Convention, MobilityResponse, RootSpec, SkeletonRef};
 use crate::core::collision::{ObstacleSpec, ShapeSpec};
 use crate::core::error::{Errors, NOT_FINITE};
 use crate::core::mobility::{Ellipsoid, TaskPoint};
-use crate::core::plan::candidates::Status;
+use crate::core::plan::Status;
 use crate::core::plan::{Interpolation, Reason, Verdict, WarningKind};
 use crate::core::skeleton::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 use std::collections::BTreeMap;
