@@ -51,16 +51,24 @@ pub struct ArmIk {
     /// and the wrist frozen at q*).
     hand_in_flexed: Vector3<f64>,
     /// Limits of the four model DOFs, degrees.
-    limits: [(f64, f64); 4],
+    limits: [(f64, f64); ARM_DOFS],
     /// The model DOFs at q*, degrees.
-    q_star: [f64; 4],
+    q_star: ArmAngles,
     /// The figure's down (world −Y for a figure standing upright) in the
     /// world: the reference of swivel angles.
     figure_down: Vector3<f64>,
 }
 
+/// The arm model's DOFs (`Arm::dofs`): the shoulder's three, then the
+/// elbow's flexion.
+pub const ARM_DOFS: usize = 4;
+
+/// Where the elbow's flexion stands among the [`ARM_DOFS`] (after the
+/// shoulder's three), in `Arm::dofs` and in an [`ArmAngles`].
+pub const FLEXION: usize = 3;
+
 /// A posture of the four model DOFs, degrees, in `arm.dofs` order.
-pub type ArmAngles = [f64; 4];
+pub type ArmAngles = [f64; ARM_DOFS];
 
 impl ArmIk {
     /// The solver for `arm` at q* (`frames` are q*'s), or `None` when the
@@ -93,8 +101,8 @@ impl ArmIk {
         let hand_limb = &sk.limbs[arm.hand_point_limb];
         let hand_world = frames.point(hand_limb.joint, &hand_limb.end);
         let hand_in_flexed = flexed.inverse_transform_point(&hand_world).coords;
-        let mut limits = [(0.0, 0.0); 4];
-        let mut qs = [0.0; 4];
+        let mut limits = [(0.0, 0.0); ARM_DOFS];
+        let mut qs = [0.0; ARM_DOFS];
         for (k, &d) in arm.dofs.iter().enumerate() {
             let (j, i) = sk.dof_owner(d);
             let dof = &sk.joints[j].dofs[i];
@@ -149,7 +157,7 @@ impl ArmIk {
         let delta = (k / rho).acos();
         let mut out: Vec<f64> = Vec::with_capacity(2);
         for theta in [phi + delta, phi - delta] {
-            if let Some(deg) = within(theta.to_degrees(), self.limits[3]) {
+            if let Some(deg) = within(theta.to_degrees(), self.limits[FLEXION]) {
                 if out.iter().all(|x| (x - deg).abs() > 1e-9) {
                     out.push(deg);
                 }
@@ -174,7 +182,7 @@ impl ArmIk {
     /// with the forearm at elbow flexion `flex` (degrees) turned to swivel
     /// angle `swivel` about the upper arm (radians, see [`ArmIk::elbow_swivel`]).
     pub fn place_elbow(&self, target: &Point3<f64>, swivel: f64, flex: f64) -> Option<ArmAngles> {
-        let flex = within(flex, self.limits[3])?;
+        let flex = within(flex, self.limits[FLEXION])?;
         let h = self.hand_vector(flex.to_radians());
         let r = self.aim(&self.elbow_offset, &(target - self.shoulder()), &h, swivel)?;
         let s = self.split(&r)?;
@@ -185,7 +193,7 @@ impl ArmIk {
     /// about the shoulder–hand line, from the downward vertical.
     pub fn hand_swivel(&self, q: &ArmAngles) -> f64 {
         let r = self.shoulder_rotation(q);
-        let d = r * self.hand_vector(q[3].to_radians());
+        let d = r * self.hand_vector(q[FLEXION].to_radians());
         swivel_of(&d, &(r * self.elbow_offset), &self.down())
     }
 
@@ -193,7 +201,7 @@ impl ArmIk {
     /// about the upper arm, from the downward vertical.
     pub fn elbow_swivel(&self, q: &ArmAngles) -> f64 {
         let r = self.shoulder_rotation(q);
-        swivel_of(&(r * self.elbow_offset), &(r * self.hand_vector(q[3].to_radians())), &self.down())
+        swivel_of(&(r * self.elbow_offset), &(r * self.hand_vector(q[FLEXION].to_radians())), &self.down())
     }
 
     /// The model DOFs at q*.
@@ -535,7 +543,7 @@ mod tests {
         let arm = &sk.arms[0];
         let mut q = vec![0.0; sk.dof_count];
         q[arm.dofs[0]] = 40.0;
-        q[arm.dofs[3]] = 60.0;
+        q[arm.dofs[FLEXION]] = 60.0;
         let mut frames = forward(&sk, &q);
         let (p0, _) = task_point(&sk, arm, &frames, TaskPoint::Hand);
         let goal = p0 + Vector3::new(0.03, 0.05, -0.02);

@@ -1,5 +1,7 @@
 //! Helpers shared by the core's unit tests.
 
+use crate::core::ik::{ArmAngles, FLEXION};
+
 /// Deterministic pseudo-random numbers for test poses (xorshift64), in [0, 1).
 pub struct Rng(pub u64);
 
@@ -49,20 +51,20 @@ pub fn walking_scene(seed: u64) -> crate::core::scene::Scene {
 /// first, degrees; every other DOF at 0) past `obstacles`, default options: the
 /// examples' scenes, built without the request layer.
 pub fn arm_scene(
-    from: [f64; 4],
-    to: [f64; 4],
+    from: ArmAngles,
+    to: ArmAngles,
     obstacles: &[crate::core::collision::ObstacleSpec],
 ) -> crate::core::scene::Scene {
     use crate::core::collision::Obstacle;
     use crate::core::placement::Placement;
     use crate::core::scene::{Keyframe, Options, Scene};
     let sk = crate::core::skeleton::builtin("adult-50th").expect("built in");
-    let pose = |a: [f64; 4]| -> Vec<f64> {
+    let pose = |a: ArmAngles| -> Vec<f64> {
         let mut q = vec![0.0; sk.dof_count];
         let shoulder = &sk.joints[sk.joint_index("r_shoulder").expect("built in")];
         let elbow = &sk.joints[sk.joint_index("r_elbow").expect("built in")];
-        q[shoulder.first_dof..shoulder.first_dof + 3].copy_from_slice(&a[..3]);
-        q[elbow.first_dof] = a[3];
+        q[shoulder.first_dof..shoulder.first_dof + FLEXION].copy_from_slice(&a[..FLEXION]);
+        q[elbow.first_dof] = a[FLEXION];
         q
     };
     let keyframes = vec![
