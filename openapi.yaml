@@ -181,8 +181,11 @@ paths:
           description: >-
             With a glTF scene as the body only: the bone map from the rig's
             bones to the figure's joints, `adult-50th` (its own joint names,
-            when left out), `mixamo`, `rigify`, `cmu`, or a bone map object
-            as JSON text (docs/engines.md). A 422 with a JSON body.
+            when left out), `mixamo`, `rigify`, `cmu`, `unity` (bones named
+            as Unity's HumanBodyBones), `vrm` (the bones a VRM avatar's own
+            humanoid extension names by node index, VRM 0.x or 1.0), or a
+            bone map object as JSON text (docs/engines.md). A 422 with a
+            JSON body.
           schema:
             type: string
         - name: animation

@@ -224,9 +224,7 @@ pub fn plan_glb(engine: &Engine, path: &Path, args: RigArgs, rate_hz: Option<f64
         let bytes = read_input(path).map_err(unreadable)?;
         let map = match args.map.as_deref() {
             None => None,
-            Some(m) if rig::figure::RIG_MAPS.contains(&m) || m.trim_start().starts_with('{') => {
-                Some(rig::parse_map(m)?)
-            }
+            Some(m) if rig::RIG_MAPS.contains(&m) || m.trim_start().starts_with('{') => Some(rig::parse_map(m)?),
             Some(m) if m.ends_with(".json") || Path::new(m).exists() => {
                 let text =
                     std::fs::read_to_string(m).map_err(|e| unreadable(format!("cannot read the map {m}: {e}")))?;

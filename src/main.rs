@@ -89,7 +89,8 @@ enum Command {
         #[arg(short = 'o', long, value_name = "OUT.glb")]
         output: Option<PathBuf>,
         /// For a .glb scene: the bone map, `adult-50th` (default), `mixamo`, `rigify`,
-        /// `cmu`, or a JSON file.
+        /// `cmu`, `unity` (Unity's humanoid bone names), `vrm` (the avatar's own VRM
+        /// humanoid extension), or a JSON file.
         #[arg(long)]
         map: Option<String>,
         /// For a .glb scene: the animation to plan, by name (default: the first).

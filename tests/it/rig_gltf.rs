@@ -2,7 +2,10 @@
 //! (the obstacles marked), planned as a rig and checked against the same
 //! scene in the JSON form; the answer file read back by the test's own
 //! glTF reader (`support::gltf`); the same rig renamed to Mixamo's bones,
-//! turned to face −Z and in centimetres; and broken rigs.
+//! turned to face −Z and in centimetres; and broken rigs. The `unity` and
+//! `vrm` maps are in `maps`.
+
+mod maps;
 
 use crate::support;
 use crate::support::gltf::parse;
@@ -178,7 +181,7 @@ fn a_mixamo_rig_facing_minus_z_in_centimetres_plans_the_same() {
     let rig = adult_rig();
     let g = parse(&rig);
     let mut doc = g.doc.clone();
-    let mixamo = viapoint::api::rig::figure::rig_map("mixamo").unwrap();
+    let mixamo = viapoint::api::rig::bones::rig_map("mixamo").unwrap();
     let nodes = doc["nodes"].as_array_mut().unwrap();
     for n in nodes.iter_mut() {
         let name = n["name"].as_str().unwrap_or("").to_owned();

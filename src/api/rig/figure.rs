@@ -3,10 +3,9 @@
 //! rig"; the scaling rules and their sources are in docs/skeleton.md,
 //! "Figures from rigs").
 //!
-//! - **Bones by name**: a [`BoneMap`] names the rig bone of each joint
-//!   (the built-in maps: `adult-50th`'s own names, `mixamo`, `rigify`,
-//!   `cmu`; or a map object). A bone is found by its node name, or by the
-//!   part after a `namespace:` prefix, or after Rigify's `DEF-`.
+//! - **The bones** that play the joints are found by [`super::bones`]: by
+//!   name through a bone map, by Unity's humanoid names, or from a VRM
+//!   avatar's humanoid extension.
 //! - **The rest pose** is the skin's bind pose: each bone's world
 //!   transform at bind, from its node transforms where they agree with the
 //!   inverse bind matrices to single-precision rounding (the matrices are
@@ -26,17 +25,14 @@
 //! - **Limbs, masses and inertias** are `adult-50th`'s scaled by the rig's
 //!   segment lengths (see docs/skeleton.md).
 
+use super::bones::{node_name, Found};
 use super::glb::{bad, Glb};
 use super::tree::{origin_of, rotation_of, Tree};
-use crate::api::import::{builtin_map, split, BoneMap};
+use crate::api::import::split;
 use crate::api::problem::Problem;
-use crate::core::error::{did_you_mean, Errors};
 use crate::core::skeleton::{InertiaSpec, Skeleton, SkeletonSpec};
 use nalgebra::{Matrix4, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
-
-/// Names of the built-in rig maps.
-pub const RIG_MAPS: [&str; 4] = ["adult-50th", "mixamo", "rigify", "cmu"];
 
 /// The joint whose direction to the next one is a joint's segment (its
 /// rest direction sets the joint's rest angles, its length the joint's
@@ -57,64 +53,9 @@ const SEGMENTS: [(&str, &str); 9] = [
 const SCALED_AS: [(&str, &str); 5] =
     [("r_wrist", "r_elbow"), ("l_wrist", "l_elbow"), ("r_ankle", "r_knee"), ("l_ankle", "l_knee"), ("neck", "thorax")];
 
-/// The joints every rig must map: the trunk the arms hang from and both
-/// arms, down to the hands. The neck and the legs are optional (an
-/// upper-body rig keeps `adult-50th`'s, scaled).
-const REQUIRED: [&str; 7] = ["thorax", "r_shoulder", "r_elbow", "r_wrist", "l_shoulder", "l_elbow", "l_wrist"];
-
 /// Scale factors this close to 1 are 1: a rig of `adult-50th`'s own
 /// lengths keeps its numbers exactly, not to the last bit of a division.
 const SCALE_SNAP: f64 = 1e-12;
-
-/// A built-in rig map by name.
-pub fn rig_map(name: &str) -> Option<BoneMap> {
-    match name {
-        // The clips' maps, without their T-pose offset: a rig's rest is read
-        // from the file.
-        "mixamo" | "cmu" => builtin_map(name).map(|m| BoneMap { rest_pose: BTreeMap::new(), ..m }),
-        "adult-50th" => {
-            let sk = crate::core::skeleton::builtin_spec(name)?;
-            Some(BoneMap {
-                root: "pelvis".into(),
-                bones: sk
-                    .joints
-                    .iter()
-                    .filter(|j| j.parent.is_some())
-                    .map(|j| (j.name.clone(), j.name.clone()))
-                    .collect(),
-                rest_pose: BTreeMap::new(),
-                source_rotation: None,
-            })
-        }
-        // Blender's Rigify human meta-rig: `spine` is the hips, `spine.003`
-        // the chest the shoulders hang from, `spine.006` the head.
-        "rigify" => {
-            let bones = [
-                ("thorax", "spine.003"),
-                ("neck", "spine.006"),
-                ("r_shoulder", "upper_arm.R"),
-                ("r_elbow", "forearm.R"),
-                ("r_wrist", "hand.R"),
-                ("l_shoulder", "upper_arm.L"),
-                ("l_elbow", "forearm.L"),
-                ("l_wrist", "hand.L"),
-                ("r_hip", "thigh.R"),
-                ("r_knee", "shin.R"),
-                ("r_ankle", "foot.R"),
-                ("l_hip", "thigh.L"),
-                ("l_knee", "shin.L"),
-                ("l_ankle", "foot.L"),
-            ];
-            Some(BoneMap {
-                root: "spine".into(),
-                bones: bones.iter().map(|(j, b)| (j.to_string(), b.to_string())).collect(),
-                rest_pose: BTreeMap::new(),
-                source_rotation: None,
-            })
-        }
-        _ => None,
-    }
-}
 
 /// Each mapped node's world rotation and position at bind.
 pub type Bind = BTreeMap<usize, (UnitQuaternion<f64>, Vector3<f64>)>;
@@ -136,80 +77,22 @@ pub struct Rig {
     pub bind: Bind,
 }
 
-/// The skin's node names, for lookups and suggestions.
-fn find(glb: &Glb<'_>, joints: &[usize], name: &str) -> Option<usize> {
-    let names = |n: usize| glb.gltf.nodes.get(n).and_then(|x| x.name.as_deref());
-    let bare = |s: &str| -> String {
-        let s = s.rsplit_once(':').map_or(s, |(_, b)| b);
-        s.strip_prefix("DEF-").unwrap_or(s).to_owned()
-    };
-    joints
-        .iter()
-        .copied()
-        .find(|&n| names(n) == Some(name))
-        .or_else(|| joints.iter().copied().find(|&n| names(n).is_some_and(|x| bare(x) == name)))
-}
-
-/// The rig of `glb` through `map`, on `builtin`'s joints (`adult-50th`).
+/// The rig of `glb` with the bones `found`, on `builtin`'s joints
+/// (`adult-50th`).
 ///
 /// # Errors
-/// 422 at `map.…` for a required joint the map leaves out or a bone the
-/// rig lacks (naming it, with the nearest name the rig has), at
-/// `skins[i].inverseBindMatrices` naming the node whose matrix is not
-/// invertible, and for bones at the same place.
-pub fn build(glb: &Glb<'_>, tree: &Tree, map: &BoneMap, builtin: &Skeleton) -> Result<Rig, Problem> {
-    let mut e = Errors::default();
-    if !map.rest_pose.is_empty() || map.source_rotation.is_some() {
-        e.push("map", "a rig's rest pose and facing are read from the file: leave out rest_pose and source_rotation");
-    }
-    let all_nodes: Vec<usize> = glb.gltf.skins.iter().flat_map(|s| s.joints.iter().copied()).collect();
-    let node_name =
-        |n: usize| glb.gltf.nodes.get(n).and_then(|x| x.name.clone()).unwrap_or_else(|| format!("node {n}"));
-    let lookup = |e: &mut Errors, path: String, name: &str| {
-        let found = find(glb, &all_nodes, name);
-        if found.is_none() {
-            let names: Vec<String> = all_nodes.iter().map(|&n| node_name(n)).collect();
-            e.push(
-                path,
-                format!("the rig has no bone '{name}'{}", did_you_mean(name, names.iter().map(String::as_str))),
-            );
-        }
-        found
-    };
-    let root = lookup(&mut e, "map.root".into(), &map.root);
-    let mut bones = BTreeMap::new();
-    for (target, bone) in &map.bones {
-        let path = format!("map.bones.{target}");
-        match builtin.joint_index(target) {
-            Some(j) if builtin.joints[j].parent.is_some() => {
-                if let Some(n) = lookup(&mut e, path, bone) {
-                    bones.insert(j, n);
-                }
-            }
-            _ => e.push(
-                path,
-                format!(
-                    "not a joint of {} that a bone can drive{}",
-                    builtin.name,
-                    builtin.joint_names().suggestion(target)
-                ),
-            ),
-        }
-    }
-    for r in REQUIRED {
-        if !map.bones.contains_key(r) {
-            e.push(format!("map.bones.{r}"), format!("the figure needs the rig's bone for '{r}'"));
-        }
-    }
-    e.finish().map_err(Problem::from)?;
-    let root = root.unwrap_or(0);
-    let root_joint = builtin.fk_order[0];
-    bones.insert(root_joint, root);
+/// 422 at the path that names a bone (`map.bones.…`, the VRM extension's
+/// entry) for a joint whose parent joint is not mapped or for bones at
+/// the same place, and at `skins[i].inverseBindMatrices` naming the node
+/// whose matrix is not invertible.
+pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> Result<Rig, Problem> {
+    let name_of = |n: usize| node_name(glb, n);
+    let (root, bones) = (found.root, &found.bones);
     for &j in bones.keys() {
         if let Some(p) = builtin.joints[j].parent {
             if !bones.contains_key(&p) {
                 return Err(bad(
-                    format!("map.bones.{}", builtin.joints[j].name),
+                    found.path(builtin, j),
                     format!("mapped, but its parent joint '{}' is not", builtin.joints[p].name),
                 ));
             }
@@ -250,11 +133,11 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, map: &BoneMap, builtin: &Skeleton) -> R
             let d0 = builtin.joints[c].offset;
             if d1.norm() < 1e-9 {
                 return Err(bad(
-                    format!("map.bones.{}", builtin.joints[c].name),
+                    found.path(builtin, c),
                     format!(
                         "bone '{}' is where '{}' is: a segment needs a length",
-                        node_name(bones[&c]),
-                        node_name(bones[&j])
+                        name_of(bones[&c]),
+                        name_of(bones[&j])
                     ),
                 ));
             }
@@ -341,7 +224,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, map: &BoneMap, builtin: &Skeleton) -> R
         ls.note = (s != 1.0).then(|| format!("{}'s {} scaled by {s:.4}", builtin.name, limb.name));
     }
     let bind_of: Bind = bones.values().map(|&n| (n, bind[&n])).collect();
-    Ok(Rig { spec, bones, root, turn, rest_pose, bind: bind_of })
+    Ok(Rig { spec, bones: bones.clone(), root, turn, rest_pose, bind: bind_of })
 }
 
 /// The world rotation and position at bind of each of `nodes` (see the

@@ -7,8 +7,10 @@
 //! 1. [`glb`] reads the container and the JSON chunk, every accessor
 //!    bounds-checked before a value is read;
 //! 2. [`tree`] makes the node forest and evaluates the animation at any time;
-//! 3. [`figure`] builds the figure from the skin's bind pose through a bone
-//!    map: `adult-50th`'s joints, DOFs and limits, placed and sized by the
+//! 3. [`bones`] finds the bones that play the figure's joints (by a bone
+//!    map's names, Unity's humanoid names or a VRM avatar's humanoid
+//!    extension), and [`figure`] builds the figure from the skin's bind
+//!    pose: `adult-50th`'s joints, DOFs and limits, placed and sized by the
 //!    rig's bones;
 //! 4. here, the keyframes — the figure's angles read from the bones'
 //!    rotations at the animation's keyframe times by the BVH import's own
@@ -20,6 +22,7 @@
 //! 5. [`write`] adds the animation `corrected`, the via points and the plan to the file,
 //!    leaving every byte of the BIN chunk and every JSON value as it came.
 
+pub mod bones;
 pub mod figure;
 pub mod glb;
 pub mod tree;
@@ -33,7 +36,8 @@ use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::{forward, Frames};
 use crate::core::skeleton::Skeleton;
-use figure::{rig_map, Rig, RIG_MAPS};
+pub use bones::RIG_MAPS;
+use figure::Rig;
 use glb::{bad, Glb};
 use nalgebra::{Point3, UnitQuaternion};
 use serde_json::{json, Map, Value};
@@ -145,9 +149,9 @@ impl Engine {
     fn read_rig<'a>(&self, bytes: &'a [u8], query: &RigQuery, max_bytes: usize) -> Result<Read<'a>, Problem> {
         let glb = glb::read(bytes, max_bytes)?;
         let tree = Tree::of(&glb)?;
-        let map = resolve_map(query.map.as_ref())?;
         let builtin = &self.builtins[DEFAULT_SKELETON];
-        let rig = figure::build(&glb, &tree, &map, builtin)?;
+        let found = bones::find(&glb, query.map.as_ref(), builtin)?;
+        let rig = figure::build(&glb, &tree, &found, builtin)?;
         let sk = Skeleton::from_spec(rig.spec.clone(), &self.limits).map_err(Problem::from)?;
         let rest = forward(&sk, &rig.rest_pose);
         let animation = pick_animation(&glb, query.animation.as_deref())?;
@@ -231,24 +235,6 @@ impl Engine {
             request["options"] = options.clone();
         }
         Ok(Read { glb, tree, rig, sk, rest, animation, motion, request, clamped })
-    }
-}
-
-/// The map asked for: a built-in by name, a map object, or `adult-50th`'s names.
-fn resolve_map(map: Option<&MapRef>) -> Result<BoneMap, Problem> {
-    match map {
-        None => rig_map(DEFAULT_SKELETON).ok_or_else(Problem::internal),
-        Some(MapRef::Custom(m)) => Ok(m.clone()),
-        Some(MapRef::Name(name)) => rig_map(name).ok_or_else(|| {
-            bad(
-                "map",
-                format!(
-                    "unknown map '{name}'; built-in: {} (or a map object){}",
-                    RIG_MAPS.join(", "),
-                    did_you_mean(name, RIG_MAPS)
-                ),
-            )
-        }),
     }
 }
 
