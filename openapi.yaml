@@ -144,7 +144,8 @@ paths:
 
         A glTF scene as the body (`Content-Type: model/gltf-binary`, a
         `.glb` with a skinned rig, its animation and the obstacles as mesh
-        nodes marked `"extras": {"viapoint": "obstacle"}`) is planned as a
+        nodes marked `"extras": {"viapoint": "obstacle"}` or named in
+        `obstacles`) is planned as a
         rig (docs/engines.md, "Your own rig"): the figure is `adult-50th`'s
         placed and sized by the rig's bones through the bone map `map`,
         the keyframes are the animation's at its keyframe times (or
@@ -203,6 +204,17 @@ paths:
             With a glTF scene as the body only: keyframe times, seconds,
             comma-separated (the animation's own keyframe times when left
             out). A 422 with a JSON body.
+          schema:
+            type: string
+        - name: obstacles
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: mesh nodes to plan as
+            obstacles, by their names, comma-separated (`Pole,Table`),
+            besides the nodes marked `"extras": {"viapoint": "obstacle"}`.
+            A name no node has, or a node without a mesh, is a 422 at
+            `obstacles[k]`; a 422 with a JSON body.
           schema:
             type: string
       requestBody:

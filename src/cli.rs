@@ -191,12 +191,18 @@ pub struct RigArgs {
     pub animation: Option<String>,
     /// `--times`.
     pub times: Option<String>,
+    /// `--obstacles`: mesh nodes to plan as obstacles, by name.
+    pub obstacles: Option<String>,
 }
 
 impl RigArgs {
     /// Whether any flag of a glTF scene was given.
     pub fn given(&self) -> bool {
-        self.output.is_some() || self.map.is_some() || self.animation.is_some() || self.times.is_some()
+        self.output.is_some()
+            || self.map.is_some()
+            || self.animation.is_some()
+            || self.times.is_some()
+            || self.obstacles.is_some()
     }
 }
 
@@ -209,7 +215,7 @@ pub fn is_glb(path: &Path) -> bool {
 }
 
 /// `viapoint plan SCENE.glb -o CORRECTED.glb [--map M] [--animation A]
-/// [--times T,…] [--rate-hz HZ]`: plans the rig of a glTF scene and writes
+/// [--times T,…] [--obstacles NAME,…] [--rate-hz HZ]`: plans the rig of a glTF scene and writes
 /// the scene with the animation `corrected` added; prints the plan JSON.
 /// Exit 0 also for `unresolved`; 2 with a problem on stderr for a scene
 /// or flags that do not read; 1 when the file cannot be written.
@@ -233,7 +239,8 @@ pub fn plan_glb(engine: &Engine, path: &Path, args: RigArgs, rate_hz: Option<f64
             Some(m) => Some(rig::parse_map(m)?),
         };
         let times = args.times.as_deref().map(|t| rig::parse_times(t, "--times")).transpose()?;
-        let query = RigQuery { map, animation: args.animation.clone(), times, rate_hz };
+        let obstacles = args.obstacles.as_deref().map(|n| rig::parse_names(n, "--obstacles")).transpose()?;
+        let query = RigQuery { map, animation: args.animation.clone(), times, rate_hz, obstacles };
         engine.plan_glb(&bytes, &query, rig::MAX_RIG_BYTES)
     })();
     let (file, plan) = match result {

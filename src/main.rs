@@ -100,6 +100,10 @@ enum Command {
         /// animation's own).
         #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
         times: Option<String>,
+        /// For a .glb scene: mesh nodes to plan as obstacles, by name, comma-separated
+        /// (besides those marked with the custom property `viapoint` = `obstacle`).
+        #[arg(long, value_name = "NAME,NAME,...")]
+        obstacles: Option<String>,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -153,8 +157,8 @@ fn main() -> ExitCode {
     allocator::tune();
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, output, map, animation, times, pretty, gltf, bvh, rate_hz }) => {
-            let rig = viapoint::cli::RigArgs { output, map, animation, times };
+        Some(Command::Plan { file, output, map, animation, times, obstacles, pretty, gltf, bvh, rate_hz }) => {
+            let rig = viapoint::cli::RigArgs { output, map, animation, times, obstacles };
             if rig.given() || viapoint::cli::is_glb(&file) {
                 return viapoint::cli::plan_glb(&Engine::default(), &file, rig, rate_hz, pretty);
             }

@@ -52,7 +52,8 @@ impl FromRequest<AppState> for PlanBody {
     }
 }
 
-/// The query of a glTF plan: `map`, `animation`, `times`, `rate_hz`.
+/// The query of a glTF plan: `map`, `animation`, `times`, `rate_hz`,
+/// `obstacles`.
 ///
 /// # Errors
 /// 422 at the parameter's name for an unknown or repeated one, or a value
@@ -72,6 +73,7 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
             "map" => q.map = Some(rig::parse_map(&value)?),
             "animation" => q.animation = Some(value),
             "times" => q.times = Some(rig::parse_times(&value, "times")?),
+            "obstacles" => q.obstacles = Some(rig::parse_names(&value, "obstacles")?),
             "rate_hz" => {
                 q.rate_hz = Some(
                     value
@@ -82,7 +84,9 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
             other => {
                 return Err(Problem::field(
                     other,
-                    format!("unknown query parameter '{other}'; a glTF scene takes map, animation, times and rate_hz"),
+                    format!(
+                        "unknown query parameter '{other}'; a glTF scene takes map, animation, times, rate_hz and obstacles"
+                    ),
                 ))
             }
         }
@@ -174,16 +178,22 @@ mod tests {
 
     #[test]
     fn the_query_names_map_animation_times_and_rate() {
-        let q = rig_query(Some("map=mixamo&animation=Walk%201&times=0,0.5&rate_hz=60")).unwrap();
+        let q =
+            rig_query(Some("map=mixamo&animation=Walk%201&times=0,0.5&rate_hz=60&obstacles=Pole,%20Table")).unwrap();
+        assert_eq!(q.obstacles, Some(vec!["Pole".to_owned(), "Table".to_owned()]));
         assert!(matches!(q.map, Some(crate::api::import::MapRef::Name(ref n)) if n == "mixamo"));
         assert_eq!(q.animation.as_deref(), Some("Walk 1"));
         assert_eq!(q.times, Some(vec![0.0, 0.5]));
         assert_eq!(q.rate_hz, Some(60.0));
         let q = rig_query(Some("map=%7B%22root%22%3A%22Hips%22%2C%22bones%22%3A%7B%7D%7D")).unwrap();
         assert!(matches!(q.map, Some(crate::api::import::MapRef::Custom(_))));
-        for (bad, path) in
-            [("rate=1", "rate"), ("times=0,x", "times[1]"), ("map=a&map=b", "map"), ("map=%7B%22x%22%3A1%7D", "map.x")]
-        {
+        for (bad, path) in [
+            ("rate=1", "rate"),
+            ("times=0,x", "times[1]"),
+            ("map=a&map=b", "map"),
+            ("map=%7B%22x%22%3A1%7D", "map.x"),
+            ("obstacles=Pole,,Table", "obstacles[1]"),
+        ] {
             let p = rig_query(Some(bad)).unwrap_err();
             assert_eq!(p.errors[0].path, path, "{bad}");
         }

@@ -15,21 +15,24 @@
 //! 4. here, the keyframes — the figure's angles read from the bones'
 //!    rotations at the animation's keyframe times by the BVH import's own
 //!    fit ([`crate::api::import::fit_pose`]), the figure placed where the
-//!    root bone is — and the obstacles (mesh nodes marked
-//!    `"extras": {"viapoint": "obstacle"}`, each mesh's convex hull in
-//!    world space) become a plan request in the JSON contract, which is
-//!    validated and planned as any other;
+//!    root bone is — and the obstacles ([`props`]: mesh nodes marked
+//!    `"extras": {"viapoint": "obstacle"}` or named by the request, each
+//!    mesh's convex hull in world space) become a plan request in the JSON
+//!    contract, which is validated and planned as any other ([`query`]
+//!    reads what the request asks besides the file);
 //! 5. [`write`] adds the animation `corrected`, the via points and the plan to the file,
 //!    leaving every byte of the BIN chunk and every JSON value as it came.
 
 pub mod bones;
 pub mod figure;
 pub mod glb;
+pub mod props;
+pub mod query;
 pub mod tree;
 mod write;
 
 use crate::api::export::{check_rate, DEFAULT_RATE_HZ};
-use crate::api::import::{fit_pose, BoneMap, Clamp, MapRef};
+use crate::api::import::{fit_pose, Clamp};
 use crate::api::problem::Problem;
 use crate::api::response::Plan;
 use crate::api::{Engine, DEFAULT_SKELETON};
@@ -39,7 +42,8 @@ use crate::core::skeleton::Skeleton;
 pub use bones::RIG_MAPS;
 use figure::Rig;
 use glb::{bad, Glb};
-use nalgebra::{Point3, UnitQuaternion};
+use nalgebra::UnitQuaternion;
+pub use query::{parse_map, parse_names, parse_times, RigQuery};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -72,21 +76,6 @@ pub const CORRECTED: &str = "corrected";
 /// Placements closer than this to the identity (metres, radians) are the
 /// identity: a figure at the origin is planned without roots.
 const PLACED_EPS: f64 = 1e-12;
-
-/// What a rig request asks besides the file (query parameters of
-/// `POST /v1/plan` with a glTF body, flags of the CLI).
-#[derive(Debug, Clone, Default)]
-pub struct RigQuery {
-    /// The bone map: a built-in's name ([`RIG_MAPS`]) or a map object;
-    /// default `adult-50th`'s own names.
-    pub map: Option<MapRef>,
-    /// The animation to plan, by name; default the file's first.
-    pub animation: Option<String>,
-    /// Keyframe times (seconds of the animation); default its own keyframe times.
-    pub times: Option<Vec<f64>>,
-    /// Sample rate of the corrected arm channels, Hz; default 30.
-    pub rate_hz: Option<f64>,
-}
 
 /// A rig read and turned into a plan request.
 struct Read<'a> {
@@ -229,7 +218,8 @@ impl Engine {
                 k
             })
             .collect();
-        let obstacles = obstacles(&glb, &tree, self.limits.max_mesh_vertices)?;
+        let named = query.obstacles.as_deref().unwrap_or_default();
+        let obstacles = props::obstacles(&glb, &tree, self.limits.max_mesh_vertices, named)?;
         let mut request = json!({ "skeleton": rig.spec, "keyframes": keyframes, "obstacles": obstacles });
         if let Some(options) = glb.gltf.extras.as_ref().and_then(|e| e.get(OPTIONS_KEY)) {
             request["options"] = options.clone();
@@ -250,45 +240,6 @@ fn pick_animation(glb: &Glb<'_>, name: Option<&str>) -> Result<usize, Problem> {
     }
 }
 
-/// The obstacles: each node marked `"extras": {"viapoint": "obstacle"}`,
-/// as the convex hull of its mesh's vertices where the node stands at
-/// rest, named as the node (made unique by its index where two share a
-/// name).
-fn obstacles(glb: &Glb<'_>, tree: &Tree, max_vertices: usize) -> Result<Vec<Value>, Problem> {
-    let world = tree.world_at(None, 0.0);
-    let mut out = Vec::new();
-    let mut ids: Vec<String> = Vec::new();
-    for (i, node) in glb.gltf.nodes.iter().enumerate() {
-        let marked =
-            node.extras.as_ref().and_then(|e| e.get("viapoint")).and_then(Value::as_str) == Some(OBSTACLE_MARK);
-        if !marked {
-            continue;
-        }
-        let path = format!("nodes[{i}]");
-        let mesh = node
-            .mesh
-            .and_then(|m| glb.gltf.meshes.get(m))
-            .ok_or_else(|| bad(format!("{path}.mesh"), "an obstacle node needs a mesh"))?;
-        let mut points: Vec<[f64; 3]> = Vec::new();
-        for p in &mesh.primitives {
-            let Some(&a) = p.attributes.get("POSITION") else { continue };
-            let rows = glb.rows(a, &["VEC3"])?;
-            if points.len() + rows.len() > max_vertices {
-                return Err(bad(&path, format!("its mesh has over {max_vertices} vertices, the limit of an obstacle")));
-            }
-            for r in rows {
-                let v = world[i].transform_point(&Point3::new(r[0], r[1], r[2]));
-                points.push([v.x, v.y, v.z]);
-            }
-        }
-        let base = node.name.clone().unwrap_or_else(|| format!("node {i}"));
-        let id = if ids.contains(&base) { format!("{base} #{i}") } else { base };
-        ids.push(id.clone());
-        out.push(json!({ "id": id, "shape": { "type": "convex", "points": points }, "position": [0.0, 0.0, 0.0] }));
-    }
-    Ok(out)
-}
-
 /// A world rotation of the figure turned back into the rig's frame: the
 /// rig bone that plays figure joint `j` at the figure's pose `frames`
 /// (`W' = Δh·S⁻¹·F'·F(rest)⁻¹·S·W₀`, the fit run backwards).
@@ -297,40 +248,4 @@ fn bone_rotation(read: &Read<'_>, root_turn: UnitQuaternion<f64>, frames: &Frame
     let node = read.rig.bones[&j];
     let w0 = read.rig.bind[&node].0;
     root_turn * s.inverse() * frames.joint[j].rotation * read.rest.joint[j].rotation.inverse() * s * w0
-}
-
-/// A bone map as text: a built-in map's name, or a map object in JSON
-/// (as `?map=` and `--map` take it).
-///
-/// # Errors
-/// 422 at `map` (with the path inside the object) for JSON that is not a
-/// bone map.
-pub fn parse_map(text: &str) -> Result<MapRef, Problem> {
-    if !text.trim_start().starts_with('{') {
-        return Ok(MapRef::Name(text.to_owned()));
-    }
-    let mut de = serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize::<_, BoneMap>(&mut de).map(MapRef::Custom).map_err(|e| {
-        let inner = e.path().to_string();
-        let path = if inner == "." { "map".to_owned() } else { format!("map.{inner}") };
-        bad(path, e.into_inner().to_string())
-    })
-}
-
-/// Keyframe times as text, comma-separated seconds (as `?times=` and
-/// `--times` take them); `path` names the parameter.
-///
-/// # Errors
-/// 422 at `path[k]` for an entry that is not a finite number.
-pub fn parse_times(text: &str, path: &str) -> Result<Vec<f64>, Problem> {
-    text.split(',')
-        .enumerate()
-        .map(|(k, t)| {
-            t.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| bad(format!("{path}[{k}]"), format!("'{}' is not a number of seconds", t.trim())))
-        })
-        .collect()
 }
