@@ -154,7 +154,8 @@ paths:
         from the original's), a node per via point (marked
         `"extras": {"viapoint": "via point"}`), the JSON plan in its `extras.viapoint_plan` (the figure in `extras.viapoint_figure`)
         and the status in `x-viapoint-status`. Options may stand in the
-        scene's `extras.viapoint_options`. Such a body is answered only as
+        scene's `extras.viapoint_options` or in the query, one parameter
+        per option (`clearance=0.02`), the query's over the file's. Such a body is answered only as
         `model/gltf-binary` (another `Accept` is a 406).
       security:
         - {}
@@ -217,6 +218,149 @@ paths:
             `obstacles[k]`; a 422 with a JSON body.
           schema:
             type: string
+        - name: frames
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `frames`, as
+            a JSON request's `options.frames` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `frames`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/frames'
+        - name: clearance
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `clearance`, as
+            a JSON request's `options.clearance` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `clearance`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/clearance'
+        - name: proximity
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `proximity`, as
+            a JSON request's `options.proximity` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `proximity`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/proximity'
+        - name: divergence_limit_deg
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `divergence_limit_deg`, as
+            a JSON request's `options.divergence_limit_deg` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `divergence_limit_deg`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/divergence_limit_deg'
+        - name: max_keyframes_inserted
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `max_keyframes_inserted`, as
+            a JSON request's `options.max_keyframes_inserted` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `max_keyframes_inserted`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/max_keyframes_inserted'
+        - name: self_collision
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `self_collision`, as
+            a JSON request's `options.self_collision` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `self_collision`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/self_collision'
+        - name: caution
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `caution`, as
+            a JSON request's `options.caution` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `caution`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/caution'
+        - name: deadline_ms
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `deadline_ms`, as
+            a JSON request's `options.deadline_ms` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `deadline_ms`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/deadline_ms'
+        - name: include_frames
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `include_frames`, as
+            a JSON request's `options.include_frames` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `include_frames`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/include_frames'
+        - name: include_candidates
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `include_candidates`, as
+            a JSON request's `options.include_candidates` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `include_candidates`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/include_candidates'
+        - name: output_rate_hz
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `output_rate_hz`, as
+            a JSON request's `options.output_rate_hz` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `output_rate_hz`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/output_rate_hz'
+        - name: clamp_to_limits
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `clamp_to_limits`, as
+            a JSON request's `options.clamp_to_limits` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `clamp_to_limits`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/clamp_to_limits'
+        - name: include_positions
+          in: query
+          required: false
+          description: >-
+            With a glTF scene as the body only: the plan option `include_positions`, as
+            a JSON request's `options.include_positions` takes it (and in its unit),
+            over the scene's `extras.viapoint_options`; a value that does
+            not read or breaks the option's rule is a 422 at `include_positions`. A 422
+            with a JSON body.
+          schema:
+            $ref: '#/components/schemas/Options/properties/include_positions'
       requestBody:
         description: >-
           JSON, or a binary glTF 2.0 scene with a rig (`model/gltf-binary`);

@@ -193,6 +193,8 @@ pub struct RigArgs {
     pub times: Option<String>,
     /// `--obstacles`: mesh nodes to plan as obstacles, by name.
     pub obstacles: Option<String>,
+    /// `--option KEY=VALUE`, each a plan option.
+    pub options: Vec<String>,
 }
 
 impl RigArgs {
@@ -203,6 +205,7 @@ impl RigArgs {
             || self.animation.is_some()
             || self.times.is_some()
             || self.obstacles.is_some()
+            || !self.options.is_empty()
     }
 }
 
@@ -215,7 +218,7 @@ pub fn is_glb(path: &Path) -> bool {
 }
 
 /// `viapoint plan SCENE.glb -o CORRECTED.glb [--map M] [--animation A]
-/// [--times T,…] [--obstacles NAME,…] [--rate-hz HZ]`: plans the rig of a glTF scene and writes
+/// [--times T,…] [--obstacles NAME,…] [--option KEY=VALUE]… [--rate-hz HZ]`: plans the rig of a glTF scene and writes
 /// the scene with the animation `corrected` added; prints the plan JSON.
 /// Exit 0 also for `unresolved`; 2 with a problem on stderr for a scene
 /// or flags that do not read; 1 when the file cannot be written.
@@ -240,7 +243,25 @@ pub fn plan_glb(engine: &Engine, path: &Path, args: RigArgs, rate_hz: Option<f64
         };
         let times = args.times.as_deref().map(|t| rig::parse_times(t, "--times")).transpose()?;
         let obstacles = args.obstacles.as_deref().map(|n| rig::parse_names(n, "--obstacles")).transpose()?;
-        let query = RigQuery { map, animation: args.animation.clone(), times, rate_hz, obstacles };
+        let names = rig::option_names();
+        let mut options = serde_json::Map::new();
+        for o in &args.options {
+            let (key, value) = o.split_once('=').unwrap_or((o.as_str(), ""));
+            if !names.iter().any(|n| n == key) {
+                return Err(Problem::field(
+                    "--option",
+                    format!(
+                        "unknown plan option '{key}'; the options are {}{}",
+                        names.join(", "),
+                        crate::core::error::did_you_mean(key, names.iter().map(String::as_str))
+                    ),
+                ));
+            }
+            if options.insert(key.to_owned(), rig::parse_option(key, value)?).is_some() {
+                return Err(Problem::field(key, "given twice: give it once"));
+            }
+        }
+        let query = RigQuery { map, animation: args.animation.clone(), times, rate_hz, obstacles, options };
         engine.plan_glb(&bytes, &query, rig::MAX_RIG_BYTES)
     })();
     let (file, plan) = match result {

@@ -104,6 +104,11 @@ enum Command {
         /// (besides those marked with the custom property `viapoint` = `obstacle`).
         #[arg(long, value_name = "NAME,NAME,...")]
         obstacles: Option<String>,
+        /// For a .glb scene: a plan option, as a JSON request's `options` takes it
+        /// (`--option clearance=0.02`); repeat for more (over the file's
+        /// `extras.viapoint_options`).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -157,8 +162,8 @@ fn main() -> ExitCode {
     allocator::tune();
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, output, map, animation, times, obstacles, pretty, gltf, bvh, rate_hz }) => {
-            let rig = viapoint::cli::RigArgs { output, map, animation, times, obstacles };
+        Some(Command::Plan { file, output, map, animation, times, obstacles, options, pretty, gltf, bvh, rate_hz }) => {
+            let rig = viapoint::cli::RigArgs { output, map, animation, times, obstacles, options };
             if rig.given() || viapoint::cli::is_glb(&file) {
                 return viapoint::cli::plan_glb(&Engine::default(), &file, rig, rate_hz, pretty);
             }

@@ -6,6 +6,7 @@
 
 use crate::api::problem::Problem;
 use crate::api::rig::{self, glb::READ_BYTES_PER_FILE_BYTE, RigQuery};
+use crate::core::error::did_you_mean;
 use crate::core::plan::Verdict;
 use crate::service::app::AppState;
 use crate::service::body::read_limited;
@@ -52,8 +53,12 @@ impl FromRequest<AppState> for PlanBody {
     }
 }
 
+/// The query parameters of a glTF plan besides the plan options.
+const RIG_PARAMETERS: [&str; 5] = ["map", "animation", "times", "rate_hz", "obstacles"];
+
 /// The query of a glTF plan: `map`, `animation`, `times`, `rate_hz`,
-/// `obstacles`.
+/// `obstacles`, and any plan option (`clearance=0.02`), as a JSON
+/// request's `options` takes it.
 ///
 /// # Errors
 /// 422 at the parameter's name for an unknown or repeated one, or a value
@@ -64,6 +69,7 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
     let Query(pairs) = Query::<Vec<(String, String)>>::try_from_uri(&uri)
         .map_err(|e| Problem::field("query", format!("does not read: {}", e.body_text())))?;
     let mut q = RigQuery::default();
+    let options = rig::option_names();
     let mut seen: Vec<String> = Vec::new();
     for (key, value) in pairs {
         if seen.contains(&key) {
@@ -81,13 +87,21 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
                         .map_err(|_| Problem::field("rate_hz", format!("must be a number of Hz, got '{value}'")))?,
                 )
             }
+            other if options.iter().any(|o| o == other) => {
+                q.options.insert(other.to_owned(), rig::parse_option(other, &value)?);
+            }
             other => {
+                let mut known: Vec<&str> = RIG_PARAMETERS.to_vec();
+                known.extend(options.iter().map(String::as_str));
                 return Err(Problem::field(
                     other,
                     format!(
-                        "unknown query parameter '{other}'; a glTF scene takes map, animation, times, rate_hz and obstacles"
+                        "unknown query parameter '{other}'; a glTF scene takes {} and the plan options {}{}",
+                        RIG_PARAMETERS.join(", "),
+                        options.join(", "),
+                        did_you_mean(other, known)
                     ),
-                ))
+                ));
             }
         }
         seen.push(key);

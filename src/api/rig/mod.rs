@@ -43,7 +43,7 @@ pub use bones::RIG_MAPS;
 use figure::Rig;
 use glb::{bad, Glb};
 use nalgebra::UnitQuaternion;
-pub use query::{parse_map, parse_names, parse_times, RigQuery};
+pub use query::{option_names, parse_map, parse_names, parse_option, parse_times, RigQuery};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -121,7 +121,8 @@ impl Engine {
         let read = self.read_rig(bytes, query, max_bytes)?;
         let rate = query.rate_hz.unwrap_or(DEFAULT_RATE_HZ);
         let body = serde_json::to_vec(&read.request).map_err(|_| Problem::internal())?;
-        let (req, _) = self.parse_plan(&body)?;
+        let at_source = |p: Problem| query::options_at_their_source(p, &query.options);
+        let (req, _) = self.parse_plan(&body).map_err(at_source)?;
         let check = |scene: &crate::core::scene::Scene| {
             let k = &scene.keyframes;
             check_rate(rate, k[0].time, k[k.len() - 1].time, "rate_hz")
@@ -129,7 +130,7 @@ impl Engine {
         let added = |scene: &crate::core::scene::Scene, outcome: &crate::core::plan::Outcome| {
             write::corrected(&read, scene, outcome, rate)
         };
-        let (mut plan, added) = self.plan_and(req, started, check, added)?;
+        let (mut plan, added) = self.plan_and(req, started, check, added).map_err(at_source)?;
         plan.warnings.extend(read.clamped.iter().map(Clamp::warning));
         let file = write::assemble(&read.glb, added, &plan, &read.rig.spec);
         Ok((file, plan))
@@ -221,8 +222,20 @@ impl Engine {
         let named = query.obstacles.as_deref().unwrap_or_default();
         let obstacles = props::obstacles(&glb, &tree, self.limits.max_mesh_vertices, named)?;
         let mut request = json!({ "skeleton": rig.spec, "keyframes": keyframes, "obstacles": obstacles });
-        if let Some(options) = glb.gltf.extras.as_ref().and_then(|e| e.get(OPTIONS_KEY)) {
-            request["options"] = options.clone();
+        // The file's options, then the request's over them.
+        let mut options = match glb.gltf.extras.as_ref().and_then(|e| e.get(OPTIONS_KEY)) {
+            None => None,
+            Some(Value::Object(m)) => Some(m.clone()),
+            Some(other) => {
+                let got = crate::api::request::scan::JsonType::of(other).described();
+                return Err(bad(format!("extras.{OPTIONS_KEY}"), format!("must be an options object, got {got}")));
+            }
+        };
+        if !query.options.is_empty() {
+            options.get_or_insert_with(Map::new).extend(query.options.clone());
+        }
+        if let Some(options) = options {
+            request["options"] = Value::Object(options);
         }
         Ok(Read { glb, tree, rig, sk, rest, animation, motion, request, clamped })
     }

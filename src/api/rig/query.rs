@@ -4,8 +4,11 @@
 //! value checked and a mistake named by its parameter.
 
 use super::glb::bad;
+use super::OPTIONS_KEY;
 use crate::api::import::{BoneMap, MapRef};
 use crate::api::problem::Problem;
+use crate::api::request::OptionsSpec;
+use serde_json::{Map, Value};
 
 /// What a rig request asks besides the file (query parameters of
 /// `POST /v1/plan` with a glTF body, flags of the CLI).
@@ -23,6 +26,68 @@ pub struct RigQuery {
     /// Mesh nodes to plan as obstacles, by name, besides those marked
     /// `"extras": {"viapoint": "obstacle"}`.
     pub obstacles: Option<Vec<String>>,
+    /// Plan options given with the request (`?clearance=0.02`), each read
+    /// by [`parse_option`]; over the file's `extras.viapoint_options`.
+    pub options: Map<String, Value>,
+}
+
+/// The names of the plan options (the fields of a JSON request's
+/// `options`), read from the contract's own type so the two cannot differ.
+pub fn option_names() -> Vec<String> {
+    match serde_json::to_value(OptionsSpec::default()) {
+        Ok(Value::Object(m)) => m.keys().cloned().collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// One plan option's value as text (`0.02`, `40`, `true`): a JSON number
+/// or boolean, checked as the JSON request's option is once it is planned.
+///
+/// # Errors
+/// 422 at `key` for a number that is not finite (`NaN`, `inf`, `1e999`)
+/// or text that is neither a number nor `true`/`false`.
+pub fn parse_option(key: &str, text: &str) -> Result<Value, Problem> {
+    let t = text.trim();
+    match t {
+        "true" => return Ok(Value::Bool(true)),
+        "false" => return Ok(Value::Bool(false)),
+        _ => {}
+    }
+    if let Ok(n) = t.parse::<u64>() {
+        return Ok(n.into());
+    }
+    if let Ok(n) = t.parse::<i64>() {
+        return Ok(n.into());
+    }
+    match t.parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(serde_json::Number::from_f64(x).map_or(Value::Null, Value::Number)),
+        Ok(_) => Err(bad(key, format!("must be a finite number, got '{t}'"))),
+        Err(_) => Err(bad(key, format!("must be a number or true/false, got '{t}'"))),
+    }
+}
+
+/// `problem` with the paths of the plan's options put back where the
+/// client wrote them: `options.clearance` is the query parameter
+/// `clearance` where the request gave it, else the file's
+/// `extras.viapoint_options.clearance`.
+pub fn options_at_their_source(problem: Problem, given: &Map<String, Value>) -> Problem {
+    if problem.status != 422 || problem.errors.is_empty() {
+        return problem;
+    }
+    let mut errors = problem.errors;
+    for e in &mut errors {
+        let Some(rest) = e.path.strip_prefix("options") else { continue };
+        if !(rest.is_empty() || rest.starts_with('.') || rest.starts_with('[')) {
+            continue;
+        }
+        let key = rest.trim_start_matches('.').split(['.', '[']).next().unwrap_or("");
+        e.path = if !key.is_empty() && given.contains_key(key) {
+            rest.trim_start_matches('.').to_owned()
+        } else {
+            format!("extras.{OPTIONS_KEY}{rest}")
+        };
+    }
+    Problem::invalid(errors)
 }
 
 /// A bone map as text: a built-in map's name, or a map object in JSON

@@ -61,3 +61,84 @@ async fn the_service_takes_obstacles_by_name() {
     let p = crate::support::expect_problem(res, 422).await;
     assert_eq!(p["errors"][0]["path"], "obstacles[0]", "{p}");
 }
+
+/// The adult rig with `options` in its scene's `extras.viapoint_options`.
+fn with_file_options(options: Value) -> Vec<u8> {
+    let g = parse(&adult_rig());
+    let mut doc = g.doc.clone();
+    doc["extras"] = json!({ "viapoint_options": options });
+    container(&doc, &g.bin)
+}
+
+fn options(pairs: &[(&str, Value)]) -> serde_json::Map<String, Value> {
+    pairs.iter().map(|(k, v)| (k.to_string(), v.clone())).collect()
+}
+
+#[test]
+fn options_come_from_the_query_over_the_files_extras() {
+    let engine = Engine::default();
+    let rig = with_file_options(json!({ "clearance": 0.5, "include_frames": true }));
+    let q = RigQuery { options: options(&[("clearance", json!(0.01))]), ..query() };
+    let request = engine.rig_request(&rig, &q).unwrap();
+    assert_eq!(request["options"], json!({ "clearance": 0.01, "include_frames": true }));
+    // An option changes the plan: no keyframe may be inserted, so the
+    // arm's collision stays.
+    let q = RigQuery { options: options(&[("max_keyframes_inserted", json!(0))]), ..query() };
+    let (_, plan) = plan_glb(&adult_rig(), &q);
+    assert_eq!(plan["status"], "unresolved", "{plan}");
+
+    // Each mistake at the place the client wrote it.
+    let problem = |rig: &[u8], pairs: &[(&str, Value)]| {
+        let q = RigQuery { options: options(pairs), ..query() };
+        engine.plan_glb(rig, &q, MAX_RIG_BYTES).unwrap_err()
+    };
+    for (pairs, path) in [
+        (vec![("clearance", json!(-1.0))], "clearance"),
+        (vec![("frames", json!(1.5))], "frames"),
+        (vec![("include_candidates", json!(1))], "include_candidates"),
+        (vec![("caution", json!(7))], "caution"),
+    ] {
+        let p = problem(&adult_rig(), &pairs);
+        assert_eq!((p.status, p.errors[0].path.as_str()), (422, path), "{p:?}");
+    }
+    for (file, path) in [
+        (json!({ "clearance": -1.0 }), "extras.viapoint_options.clearance"),
+        (json!({ "clearnce": 0.01 }), "extras.viapoint_options.clearnce"),
+        (json!([0.01]), "extras.viapoint_options"),
+    ] {
+        let p = problem(&with_file_options(file), &[]);
+        assert_eq!((p.status, p.errors[0].path.as_str()), (422, path), "{p:?}");
+        // With a query option beside it, the file's mistake keeps its path.
+        let p = problem(&with_file_options(json!({ "clearance": -1.0 })), &[("frames", json!(40))]);
+        assert_eq!(p.errors[0].path, "extras.viapoint_options.clearance", "{p:?}");
+    }
+}
+
+/// The service reads every plan option from the query, and names a
+/// mistake by its parameter: NaN, out of range, an unknown name.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_service_takes_plan_options_as_query_parameters() {
+    let s = crate::support::TestServer::start(&[]).await;
+    let rig = adult_rig();
+    let post = |query: &str| {
+        let path = format!("/v1/plan?animation=original&times=0,1&{query}");
+        let (s, rig) = (&s, rig.clone());
+        async move { s.post_raw(&path, "model/gltf-binary", rig).await }
+    };
+    let res = post("max_keyframes_inserted=0&include_candidates=false").await;
+    assert_eq!(res.status(), 200);
+    assert_eq!(res.headers()["x-viapoint-status"], "unresolved");
+    for (query, path, says) in [
+        ("clearance=NaN", "clearance", "finite"),
+        ("clearance=inf", "clearance", "finite"),
+        ("clearance=-0.5", "clearance", ""),
+        ("deadline_ms=soon", "deadline_ms", "a number"),
+        ("divergence_limit_deg=-3", "divergence_limit_deg", ""),
+        ("clearence=0.01", "clearence", "did you mean 'clearance'"),
+        ("clearance=0.01&clearance=0.02", "clearance", "twice"),
+    ] {
+        let p = crate::support::expect_problem(post(query).await, 422).await;
+        assert_eq!(p["errors"][0]["path"], path, "{query}: {p}");
+        assert!(p["errors"][0]["reason"].as_str().unwrap().contains(says), "{query}: {p}");
+    }
+}
