@@ -145,7 +145,9 @@ paths:
         A glTF scene as the body (`Content-Type: model/gltf-binary`, a
         `.glb` with a skinned rig, its animation and the obstacles as mesh
         nodes marked `"extras": {"viapoint": "obstacle"}` or named in
-        `obstacles`) is planned as a
+        `obstacles`, each the sphere, box, cylinder or capsule its mesh
+        is to within 2% of its smallest half-size, else the mesh's convex
+        hull) is planned as a
         rig (docs/engines.md, "Your own rig"): the figure is `adult-50th`'s
         placed and sized by the rig's bones through the bone map `map`,
         the keyframes are the animation's at its keyframe times (or

@@ -3,8 +3,10 @@
 //! scene in the JSON form; the answer file read back by the test's own
 //! glTF reader (`support::gltf`); the same rig renamed to Mixamo's bones,
 //! turned to face −Z and in centimetres; and broken rigs. The `unity` and
-//! `vrm` maps are in `maps`, what the request says of the scene in `scene`.
+//! `vrm` maps are in `maps`, what the request says of the scene in
+//! `scene`, obstacles fitted as primitives in `fitted`.
 
+mod fitted;
 mod maps;
 mod scene;
 

@@ -17,7 +17,8 @@
 //!    fit ([`crate::api::import::fit_pose`]), the figure placed where the
 //!    root bone is — and the obstacles ([`props`]: mesh nodes marked
 //!    `"extras": {"viapoint": "obstacle"}` or named by the request, each
-//!    mesh's convex hull in world space) become a plan request in the JSON
+//!    the primitive its mesh is ([`fit`]), else the mesh's convex hull in
+//!    world space) become a plan request in the JSON
 //!    contract, which is validated and planned as any other ([`query`]
 //!    reads what the request asks besides the file);
 //! 5. [`write`] adds the animation `corrected`, the via points and the plan to the file,
@@ -25,6 +26,7 @@
 
 pub mod bones;
 pub mod figure;
+pub mod fit;
 pub mod glb;
 pub mod props;
 pub mod query;

@@ -1,19 +1,22 @@
 //! The obstacles of a rig's scene: mesh nodes marked
 //! `"extras": {"viapoint": "obstacle"}` (a custom property in Blender) or
-//! named by the request (`?obstacles=Pole,Table`), each as the convex hull
-//! of its mesh's vertices where the node stands at rest.
+//! named by the request (`?obstacles=Pole,Table`), each where the node
+//! stands at rest: the sphere, box, cylinder or capsule its mesh is, where
+//! it is one ([`super::fit`]), else the convex hull of its vertices.
 
+use super::fit::fit;
 use super::glb::{bad, Glb};
-use super::tree::Tree;
+use super::tree::{origin_of, rotation_of, Tree};
 use super::OBSTACLE_MARK;
 use crate::api::problem::Problem;
 use crate::core::error::{did_you_mean, Errors};
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use serde_json::{json, Value};
 
 /// The obstacles, in the request format: the nodes marked as obstacles
 /// and those `named`, each once, in the file's order, named as the node
-/// (made unique by its index where two share a name).
+/// (made unique by its index where two share a name); each the primitive
+/// its mesh is, else its hull.
 ///
 /// # Errors
 /// 422 at `obstacles[k]` for a name no node has or whose nodes have no
@@ -70,7 +73,18 @@ pub fn obstacles(glb: &Glb<'_>, tree: &Tree, max_vertices: usize, named: &[Strin
         let base = node.name.clone().unwrap_or_else(|| format!("node {i}"));
         let id = if ids.contains(&base) { format!("{base} #{i}") } else { base };
         ids.push(id.clone());
-        out.push(json!({ "id": id, "shape": { "type": "convex", "points": points }, "position": [0.0, 0.0, 0.0] }));
+        // Fitted in the node's own frame, so a turned prop keeps its axes.
+        let fitted = rotation_of(&world[i]).and_then(|r| {
+            let o = origin_of(&world[i]);
+            let local: Vec<Vector3<f64>> = points.iter().map(|p| r.inverse() * (Vector3::from(*p) - o)).collect();
+            let f = fit(&local)?;
+            let shape = serde_json::to_value(&f.shape).ok()?;
+            let (at, turn) = (o + r * f.center, r * f.turn);
+            Some(json!({ "id": id, "shape": shape, "position": [at.x, at.y, at.z], "rotation": [turn.i, turn.j, turn.k, turn.w] }))
+        });
+        out.push(fitted.unwrap_or_else(
+            || json!({ "id": id, "shape": { "type": "convex", "points": points }, "position": [0.0, 0.0, 0.0] }),
+        ));
     }
     Ok(out)
 }
