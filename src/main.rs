@@ -89,7 +89,8 @@ enum Command {
         #[arg(short = 'o', long, value_name = "OUT.glb")]
         output: Option<PathBuf>,
         /// For a .glb scene: the bone map, `adult-50th` (default), `mixamo`, `rigify`,
-        /// `cmu`, or a JSON file.
+        /// `cmu`, `unity` (Unity's humanoid bone names), `vrm` (the avatar's own VRM
+        /// humanoid extension), or a JSON file.
         #[arg(long)]
         map: Option<String>,
         /// For a .glb scene: the animation to plan, by name (default: the first).
@@ -99,6 +100,15 @@ enum Command {
         /// animation's own).
         #[arg(long, value_name = "T,T,...", allow_hyphen_values = true)]
         times: Option<String>,
+        /// For a .glb scene: mesh nodes to plan as obstacles, by name, comma-separated
+        /// (besides those marked with the custom property `viapoint` = `obstacle`).
+        #[arg(long, value_name = "NAME,NAME,...")]
+        obstacles: Option<String>,
+        /// For a .glb scene: a plan option, as a JSON request's `options` takes it
+        /// (`--option clearance=0.02`); repeat for more (over the file's
+        /// `extras.viapoint_options`).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
         /// Indent the output.
         #[arg(long)]
         pretty: bool,
@@ -152,8 +162,8 @@ fn main() -> ExitCode {
     allocator::tune();
     let cli = Cli::parse();
     let settings = match cli.command {
-        Some(Command::Plan { file, output, map, animation, times, pretty, gltf, bvh, rate_hz }) => {
-            let rig = viapoint::cli::RigArgs { output, map, animation, times };
+        Some(Command::Plan { file, output, map, animation, times, obstacles, options, pretty, gltf, bvh, rate_hz }) => {
+            let rig = viapoint::cli::RigArgs { output, map, animation, times, obstacles, options };
             if rig.given() || viapoint::cli::is_glb(&file) {
                 return viapoint::cli::plan_glb(&Engine::default(), &file, rig, rate_hz, pretty);
             }

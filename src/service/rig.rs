@@ -6,6 +6,7 @@
 
 use crate::api::problem::Problem;
 use crate::api::rig::{self, glb::READ_BYTES_PER_FILE_BYTE, RigQuery};
+use crate::core::error::did_you_mean;
 use crate::core::plan::Verdict;
 use crate::service::body::read_limited;
 use crate::service::budget::{reserve_within, Hold};
@@ -52,7 +53,12 @@ impl FromRequest<AppState> for PlanBody {
     }
 }
 
-/// The query of a glTF plan: `map`, `animation`, `times`, `rate_hz`.
+/// The query parameters of a glTF plan besides the plan options.
+const RIG_PARAMETERS: [&str; 5] = ["map", "animation", "times", "rate_hz", "obstacles"];
+
+/// The query of a glTF plan: `map`, `animation`, `times`, `rate_hz`,
+/// `obstacles`, and any plan option (`clearance=0.02`), as a JSON
+/// request's `options` takes it.
 ///
 /// # Errors
 /// 422 at the parameter's name for an unknown or repeated one, or a value
@@ -63,6 +69,7 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
     let Query(pairs) = Query::<Vec<(String, String)>>::try_from_uri(&uri)
         .map_err(|e| Problem::field("query", format!("does not read: {}", e.body_text())))?;
     let mut q = RigQuery::default();
+    let options = rig::option_names();
     let mut seen: Vec<String> = Vec::new();
     for (key, value) in pairs {
         if seen.contains(&key) {
@@ -72,6 +79,7 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
             "map" => q.map = Some(rig::parse_map(&value)?),
             "animation" => q.animation = Some(value),
             "times" => q.times = Some(rig::parse_times(&value, "times")?),
+            "obstacles" => q.obstacles = Some(rig::parse_names(&value, "obstacles")?),
             "rate_hz" => {
                 q.rate_hz = Some(
                     value
@@ -79,11 +87,21 @@ pub fn rig_query(query: Option<&str>) -> Result<RigQuery, Problem> {
                         .map_err(|_| Problem::field("rate_hz", format!("must be a number of Hz, got '{value}'")))?,
                 )
             }
+            other if options.iter().any(|o| o == other) => {
+                q.options.insert(other.to_owned(), rig::parse_option(other, &value)?);
+            }
             other => {
+                let mut known: Vec<&str> = RIG_PARAMETERS.to_vec();
+                known.extend(options.iter().map(String::as_str));
                 return Err(Problem::field(
                     other,
-                    format!("unknown query parameter '{other}'; a glTF scene takes map, animation, times and rate_hz"),
-                ))
+                    format!(
+                        "unknown query parameter '{other}'; a glTF scene takes {} and the plan options {}{}",
+                        RIG_PARAMETERS.join(", "),
+                        options.join(", "),
+                        did_you_mean(other, known)
+                    ),
+                ));
             }
         }
         seen.push(key);
@@ -174,16 +192,22 @@ mod tests {
 
     #[test]
     fn the_query_names_map_animation_times_and_rate() {
-        let q = rig_query(Some("map=mixamo&animation=Walk%201&times=0,0.5&rate_hz=60")).unwrap();
+        let q =
+            rig_query(Some("map=mixamo&animation=Walk%201&times=0,0.5&rate_hz=60&obstacles=Pole,%20Table")).unwrap();
+        assert_eq!(q.obstacles, Some(vec!["Pole".to_owned(), "Table".to_owned()]));
         assert!(matches!(q.map, Some(crate::api::import::MapRef::Name(ref n)) if n == "mixamo"));
         assert_eq!(q.animation.as_deref(), Some("Walk 1"));
         assert_eq!(q.times, Some(vec![0.0, 0.5]));
         assert_eq!(q.rate_hz, Some(60.0));
         let q = rig_query(Some("map=%7B%22root%22%3A%22Hips%22%2C%22bones%22%3A%7B%7D%7D")).unwrap();
         assert!(matches!(q.map, Some(crate::api::import::MapRef::Custom(_))));
-        for (bad, path) in
-            [("rate=1", "rate"), ("times=0,x", "times[1]"), ("map=a&map=b", "map"), ("map=%7B%22x%22%3A1%7D", "map.x")]
-        {
+        for (bad, path) in [
+            ("rate=1", "rate"),
+            ("times=0,x", "times[1]"),
+            ("map=a&map=b", "map"),
+            ("map=%7B%22x%22%3A1%7D", "map.x"),
+            ("obstacles=Pole,,Table", "obstacles[1]"),
+        ] {
             let p = rig_query(Some(bad)).unwrap_err();
             assert_eq!(p.errors[0].path, path, "{bad}");
         }

@@ -7,35 +7,45 @@
 //! 1. [`glb`] reads the container and the JSON chunk, every accessor
 //!    bounds-checked before a value is read;
 //! 2. [`tree`] makes the node forest and evaluates the animation at any time;
-//! 3. [`figure`] builds the figure from the skin's bind pose through a bone
-//!    map: `adult-50th`'s joints, DOFs and limits, placed and sized by the
+//! 3. [`bones`] finds the bones that play the figure's joints (by a bone
+//!    map's names, Unity's humanoid names or a VRM avatar's humanoid
+//!    extension), and [`figure`] builds the figure from the skin's bind
+//!    pose: `adult-50th`'s joints, DOFs and limits, placed and sized by the
 //!    rig's bones;
 //! 4. here, the keyframes — the figure's angles read from the bones'
 //!    rotations at the animation's keyframe times by the BVH import's own
 //!    fit ([`crate::api::import::fit_pose`]), the figure placed where the
-//!    root bone is — and the obstacles (mesh nodes marked
-//!    `"extras": {"viapoint": "obstacle"}`, each mesh's convex hull in
-//!    world space) become a plan request in the JSON contract, which is
-//!    validated and planned as any other;
+//!    root bone is — and the obstacles ([`props`]: mesh nodes marked
+//!    `"extras": {"viapoint": "obstacle"}` or named by the request, each
+//!    the primitive its mesh is ([`fit`]), else the mesh's convex hull in
+//!    world space) become a plan request in the JSON
+//!    contract, which is validated and planned as any other ([`query`]
+//!    reads what the request asks besides the file);
 //! 5. [`write`] adds the animation `corrected`, the via points and the plan to the file,
 //!    leaving every byte of the BIN chunk and every JSON value as it came.
 
+pub mod bones;
 pub mod figure;
+pub mod fit;
 pub mod glb;
+pub mod props;
+pub mod query;
 pub mod tree;
 mod write;
 
 use crate::api::export::{check_rate, DEFAULT_RATE_HZ};
-use crate::api::import::{fit_pose, BoneMap, Clamp, MapRef};
+use crate::api::import::{fit_pose, Clamp};
 use crate::api::problem::Problem;
 use crate::api::response::Plan;
 use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::{forward, Frames};
 use crate::core::skeleton::Skeleton;
-use figure::{rig_map, Rig, RIG_MAPS};
+pub use bones::RIG_MAPS;
+use figure::Rig;
 use glb::{bad, Glb};
-use nalgebra::{Point3, UnitQuaternion};
+use nalgebra::UnitQuaternion;
+pub use query::{option_names, parse_map, parse_names, parse_option, parse_times, RigQuery};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -68,21 +78,6 @@ pub const CORRECTED: &str = "corrected";
 /// Placements closer than this to the identity (metres, radians) are the
 /// identity: a figure at the origin is planned without roots.
 const PLACED_EPS: f64 = 1e-12;
-
-/// What a rig request asks besides the file (query parameters of
-/// `POST /v1/plan` with a glTF body, flags of the CLI).
-#[derive(Debug, Clone, Default)]
-pub struct RigQuery {
-    /// The bone map: a built-in's name ([`RIG_MAPS`]) or a map object;
-    /// default `adult-50th`'s own names.
-    pub map: Option<MapRef>,
-    /// The animation to plan, by name; default the file's first.
-    pub animation: Option<String>,
-    /// Keyframe times (seconds of the animation); default its own keyframe times.
-    pub times: Option<Vec<f64>>,
-    /// Sample rate of the corrected arm channels, Hz; default 30.
-    pub rate_hz: Option<f64>,
-}
 
 /// A rig read and turned into a plan request.
 struct Read<'a> {
@@ -128,7 +123,8 @@ impl Engine {
         let read = self.read_rig(bytes, query, max_bytes)?;
         let rate = query.rate_hz.unwrap_or(DEFAULT_RATE_HZ);
         let body = serde_json::to_vec(&read.request).map_err(|_| Problem::internal())?;
-        let (req, _) = self.parse_plan(&body)?;
+        let at_source = |p: Problem| query::options_at_their_source(p, &query.options);
+        let (req, _) = self.parse_plan(&body).map_err(at_source)?;
         let check = |scene: &crate::core::scene::Scene| {
             let k = &scene.keyframes;
             check_rate(rate, k[0].time, k[k.len() - 1].time, "rate_hz")
@@ -136,7 +132,7 @@ impl Engine {
         let added = |scene: &crate::core::scene::Scene, outcome: &crate::core::plan::Outcome| {
             write::corrected(&read, scene, outcome, rate)
         };
-        let (mut plan, added) = self.plan_and(req, started, check, added)?;
+        let (mut plan, added) = self.plan_and(req, started, check, added).map_err(at_source)?;
         plan.warnings.extend(read.clamped.iter().map(Clamp::warning));
         let file = write::assemble(&read.glb, added, &plan, &read.rig.spec);
         Ok((file, plan))
@@ -145,9 +141,9 @@ impl Engine {
     fn read_rig<'a>(&self, bytes: &'a [u8], query: &RigQuery, max_bytes: usize) -> Result<Read<'a>, Problem> {
         let glb = glb::read(bytes, max_bytes)?;
         let tree = Tree::of(&glb)?;
-        let map = resolve_map(query.map.as_ref())?;
         let builtin = &self.builtins[DEFAULT_SKELETON];
-        let rig = figure::build(&glb, &tree, &map, builtin)?;
+        let found = bones::find(&glb, query.map.as_ref(), builtin)?;
+        let rig = figure::build(&glb, &tree, &found, builtin)?;
         let sk = Skeleton::from_spec(rig.spec.clone(), &self.limits).map_err(Problem::from)?;
         let rest = forward(&sk, &rig.rest_pose);
         let animation = pick_animation(&glb, query.animation.as_deref())?;
@@ -225,30 +221,25 @@ impl Engine {
                 k
             })
             .collect();
-        let obstacles = obstacles(&glb, &tree, self.limits.max_mesh_vertices)?;
+        let named = query.obstacles.as_deref().unwrap_or_default();
+        let obstacles = props::obstacles(&glb, &tree, self.limits.max_mesh_vertices, named)?;
         let mut request = json!({ "skeleton": rig.spec, "keyframes": keyframes, "obstacles": obstacles });
-        if let Some(options) = glb.gltf.extras.as_ref().and_then(|e| e.get(OPTIONS_KEY)) {
-            request["options"] = options.clone();
+        // The file's options, then the request's over them.
+        let mut options = match glb.gltf.extras.as_ref().and_then(|e| e.get(OPTIONS_KEY)) {
+            None => None,
+            Some(Value::Object(m)) => Some(m.clone()),
+            Some(other) => {
+                let got = crate::api::request::scan::JsonType::of(other).described();
+                return Err(bad(format!("extras.{OPTIONS_KEY}"), format!("must be an options object, got {got}")));
+            }
+        };
+        if !query.options.is_empty() {
+            options.get_or_insert_with(Map::new).extend(query.options.clone());
+        }
+        if let Some(options) = options {
+            request["options"] = Value::Object(options);
         }
         Ok(Read { glb, tree, rig, sk, rest, animation, motion, request, clamped })
-    }
-}
-
-/// The map asked for: a built-in by name, a map object, or `adult-50th`'s names.
-fn resolve_map(map: Option<&MapRef>) -> Result<BoneMap, Problem> {
-    match map {
-        None => rig_map(DEFAULT_SKELETON).ok_or_else(Problem::internal),
-        Some(MapRef::Custom(m)) => Ok(m.clone()),
-        Some(MapRef::Name(name)) => rig_map(name).ok_or_else(|| {
-            bad(
-                "map",
-                format!(
-                    "unknown map '{name}'; built-in: {} (or a map object){}",
-                    RIG_MAPS.join(", "),
-                    did_you_mean(name, RIG_MAPS)
-                ),
-            )
-        }),
     }
 }
 
@@ -264,45 +255,6 @@ fn pick_animation(glb: &Glb<'_>, name: Option<&str>) -> Result<usize, Problem> {
     }
 }
 
-/// The obstacles: each node marked `"extras": {"viapoint": "obstacle"}`,
-/// as the convex hull of its mesh's vertices where the node stands at
-/// rest, named as the node (made unique by its index where two share a
-/// name).
-fn obstacles(glb: &Glb<'_>, tree: &Tree, max_vertices: usize) -> Result<Vec<Value>, Problem> {
-    let world = tree.world_at(None, 0.0);
-    let mut out = Vec::new();
-    let mut ids: Vec<String> = Vec::new();
-    for (i, node) in glb.gltf.nodes.iter().enumerate() {
-        let marked =
-            node.extras.as_ref().and_then(|e| e.get("viapoint")).and_then(Value::as_str) == Some(OBSTACLE_MARK);
-        if !marked {
-            continue;
-        }
-        let path = format!("nodes[{i}]");
-        let mesh = node
-            .mesh
-            .and_then(|m| glb.gltf.meshes.get(m))
-            .ok_or_else(|| bad(format!("{path}.mesh"), "an obstacle node needs a mesh"))?;
-        let mut points: Vec<[f64; 3]> = Vec::new();
-        for p in &mesh.primitives {
-            let Some(&a) = p.attributes.get("POSITION") else { continue };
-            let rows = glb.rows(a, &["VEC3"])?;
-            if points.len() + rows.len() > max_vertices {
-                return Err(bad(&path, format!("its mesh has over {max_vertices} vertices, the limit of an obstacle")));
-            }
-            for r in rows {
-                let v = world[i].transform_point(&Point3::new(r[0], r[1], r[2]));
-                points.push([v.x, v.y, v.z]);
-            }
-        }
-        let base = node.name.clone().unwrap_or_else(|| format!("node {i}"));
-        let id = if ids.contains(&base) { format!("{base} #{i}") } else { base };
-        ids.push(id.clone());
-        out.push(json!({ "id": id, "shape": { "type": "convex", "points": points }, "position": [0.0, 0.0, 0.0] }));
-    }
-    Ok(out)
-}
-
 /// A world rotation of the figure turned back into the rig's frame: the
 /// rig bone that plays figure joint `j` at the figure's pose `frames`
 /// (`W' = Δh·S⁻¹·F'·F(rest)⁻¹·S·W₀`, the fit run backwards).
@@ -311,40 +263,4 @@ fn bone_rotation(read: &Read<'_>, root_turn: UnitQuaternion<f64>, frames: &Frame
     let node = read.rig.bones[&j];
     let w0 = read.rig.bind[&node].0;
     root_turn * s.inverse() * frames.joint[j].rotation * read.rest.joint[j].rotation.inverse() * s * w0
-}
-
-/// A bone map as text: a built-in map's name, or a map object in JSON
-/// (as `?map=` and `--map` take it).
-///
-/// # Errors
-/// 422 at `map` (with the path inside the object) for JSON that is not a
-/// bone map.
-pub fn parse_map(text: &str) -> Result<MapRef, Problem> {
-    if !text.trim_start().starts_with('{') {
-        return Ok(MapRef::Name(text.to_owned()));
-    }
-    let mut de = serde_json::Deserializer::from_str(text);
-    serde_path_to_error::deserialize::<_, BoneMap>(&mut de).map(MapRef::Custom).map_err(|e| {
-        let inner = e.path().to_string();
-        let path = if inner == "." { "map".to_owned() } else { format!("map.{inner}") };
-        bad(path, e.into_inner().to_string())
-    })
-}
-
-/// Keyframe times as text, comma-separated seconds (as `?times=` and
-/// `--times` take them); `path` names the parameter.
-///
-/// # Errors
-/// 422 at `path[k]` for an entry that is not a finite number.
-pub fn parse_times(text: &str, path: &str) -> Result<Vec<f64>, Problem> {
-    text.split(',')
-        .enumerate()
-        .map(|(k, t)| {
-            t.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| bad(format!("{path}[{k}]"), format!("'{}' is not a number of seconds", t.trim())))
-        })
-        .collect()
 }
