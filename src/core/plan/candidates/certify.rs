@@ -126,22 +126,13 @@ impl Generator<'_, '_, '_> {
     }
 
     /// One step of a run's certification (see [`Generator::certify_runs`]):
-    /// the path check of its latest descent's result, and on failure a
+    /// the path check of its latest descent's end, and on failure a
     /// re-descent watching where it failed; its verdict once it has one.
     fn step(&mut self, c: &mut Certifying, dofs: &[usize]) -> Option<Option<(usize, bool)>> {
         // The descent's end, where its path is known to fail (it then goes
-        // on from there); else, of the first descent, its most stable valid
-        // iterate, and of a re-descent its most advanced one: a re-descent
-        // walks from a posture whose path failed towards where the watched
-        // places hold, so its most stable iterates are those nearest that
-        // failure (checking them first cost load scenes a check and a
-        // re-descent each from about the same place).
+        // on from there), else its most stable valid iterate.
         let last = c.tail.last().copied().filter(|i| self.failed_at.contains_key(i));
-        let chosen = || match c.redescents {
-            0 => self.best_valid(&c.tail),
-            _ => c.tail.iter().rev().copied().find(|&i| self.out[i].status == Status::Valid),
-        };
-        let Some(end) = last.or_else(chosen) else {
+        let Some(end) = last.or_else(|| self.best_valid(&c.tail)) else {
             return Some(self.back_along(&c.run));
         };
         let verdict = match self.out[end].status {
