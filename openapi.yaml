@@ -230,7 +230,8 @@ paths:
             not read or breaks the option's rule is a 422 at `frames`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/frames'
+            type: integer
+            minimum: 2
         - name: clearance
           in: query
           required: false
@@ -241,7 +242,8 @@ paths:
             not read or breaks the option's rule is a 422 at `clearance`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/clearance'
+            type: number
+            minimum: 0
         - name: proximity
           in: query
           required: false
@@ -252,7 +254,7 @@ paths:
             not read or breaks the option's rule is a 422 at `proximity`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/proximity'
+            type: number
         - name: divergence_limit_deg
           in: query
           required: false
@@ -263,7 +265,9 @@ paths:
             not read or breaks the option's rule is a 422 at `divergence_limit_deg`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/divergence_limit_deg'
+            type: number
+            minimum: 0
+            maximum: 90
         - name: max_keyframes_inserted
           in: query
           required: false
@@ -274,7 +278,8 @@ paths:
             not read or breaks the option's rule is a 422 at `max_keyframes_inserted`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/max_keyframes_inserted'
+            type: integer
+            minimum: 0
         - name: self_collision
           in: query
           required: false
@@ -285,7 +290,7 @@ paths:
             not read or breaks the option's rule is a 422 at `self_collision`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/self_collision'
+            type: boolean
         - name: caution
           in: query
           required: false
@@ -296,7 +301,9 @@ paths:
             not read or breaks the option's rule is a 422 at `caution`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/caution'
+            type: number
+            minimum: 0
+            maximum: 1
         - name: deadline_ms
           in: query
           required: false
@@ -307,7 +314,8 @@ paths:
             not read or breaks the option's rule is a 422 at `deadline_ms`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/deadline_ms'
+            type: integer
+            minimum: 1
         - name: include_frames
           in: query
           required: false
@@ -318,7 +326,7 @@ paths:
             not read or breaks the option's rule is a 422 at `include_frames`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/include_frames'
+            type: boolean
         - name: include_candidates
           in: query
           required: false
@@ -329,7 +337,7 @@ paths:
             not read or breaks the option's rule is a 422 at `include_candidates`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/include_candidates'
+            type: boolean
         - name: output_rate_hz
           in: query
           required: false
@@ -340,7 +348,9 @@ paths:
             not read or breaks the option's rule is a 422 at `output_rate_hz`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/output_rate_hz'
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1000
         - name: clamp_to_limits
           in: query
           required: false
@@ -351,7 +361,7 @@ paths:
             not read or breaks the option's rule is a 422 at `clamp_to_limits`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/clamp_to_limits'
+            type: boolean
         - name: include_positions
           in: query
           required: false
@@ -362,7 +372,7 @@ paths:
             not read or breaks the option's rule is a 422 at `include_positions`. A 422
             with a JSON body.
           schema:
-            $ref: '#/components/schemas/Options/properties/include_positions'
+            type: boolean
       requestBody:
         description: >-
           JSON, or a binary glTF 2.0 scene with a rig (`model/gltf-binary`);
