@@ -19,6 +19,7 @@ mod golden;
 mod grpc_contract;
 mod grpc_service;
 mod import_bvh;
+mod mix_sample;
 mod openapi_defaults;
 mod openapi_lint;
 mod oracle;
