@@ -231,6 +231,7 @@ paths:
             with a JSON body.
           schema:
             type: integer
+            description: A count of samples.
             minimum: 2
         - name: clearance
           in: query
@@ -243,6 +244,7 @@ paths:
             with a JSON body.
           schema:
             type: number
+            description: Metres (centimetres under `unreal`).
             minimum: 0
         - name: proximity
           in: query
@@ -255,6 +257,7 @@ paths:
             with a JSON body.
           schema:
             type: number
+            description: Metres (centimetres under `unreal`).
         - name: divergence_limit_deg
           in: query
           required: false
@@ -279,6 +282,7 @@ paths:
             with a JSON body.
           schema:
             type: integer
+            description: A count of via points.
             minimum: 0
         - name: self_collision
           in: query
@@ -302,6 +306,7 @@ paths:
             with a JSON body.
           schema:
             type: number
+            description: A dimensionless weight.
             minimum: 0
             maximum: 1
         - name: deadline_ms
