@@ -112,7 +112,7 @@ struct Probe {
     gaps: Vec<f64>,
     /// The farthest any arm limb's capsule end lies from a model DOF's
     /// joint: a step of `h` radians moves no limb point farther than
-    /// `|h|` times this.
+    /// `|h|` times this (0 in a probe of a Jacobian, which needs none).
     lever: f64,
     /// The ellipsoid class the divergence residual used.
     class: Ellipsoid,
@@ -418,12 +418,16 @@ impl Generator<'_, '_, '_> {
                 *x = watch_residual(w, *x, weight);
             }
         }
+        // Only a probe a Jacobian may be taken about needs its lever; a
+        // probe of the Jacobian itself (with `frame`) never is one.
         let mut lever: f64 = 0.0;
-        for &l in &arm.limbs {
-            let c = &self.caps[l];
-            for &d in &arm.dofs {
-                let o = self.frames.origin(sk.dof_owner(d).0);
-                lever = lever.max((c.a - o).norm()).max((c.b - o).norm());
+        if frame.is_none() {
+            for &l in &arm.limbs {
+                let c = &self.caps[l];
+                for &d in &arm.dofs {
+                    let o = self.frames.origin(sk.dof_owner(d).0);
+                    lever = lever.max((c.a - o).norm()).max((c.b - o).norm());
+                }
             }
         }
         Some(Probe { r, gaps, lever, class, axis })
