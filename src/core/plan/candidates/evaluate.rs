@@ -120,7 +120,8 @@ impl Generator<'_, '_, '_> {
             }
         }
         forward_subtree(sk, &cand.pose, &mut self.frames, &arm.joints);
-        self.caps.clone_from(&self.base_caps);
+        // Only the arm's capsules move (here and in the descents' probes):
+        // the rest are q*'s, as `Generator::new` made them.
         for &l in &arm.limbs {
             let limb = &sk.limbs[l];
             self.caps[l] = Capsule::of(limb, &self.frames.joint[limb.joint]);
