@@ -13,10 +13,10 @@
 use crate::service::auth::require_token;
 use crate::service::compress::Drain;
 use crate::service::errors::{method_not_allowed, not_found, panic_response};
-use crate::service::handlers;
 use crate::service::observe::{observe, X_REQUEST_ID};
 use crate::service::state::AppState;
 use crate::service::viewer;
+use crate::service::{answer, handlers};
 use axum::extract::DefaultBodyLimit;
 use axum::http::{header, HeaderName, HeaderValue, Method};
 use axum::routing::{on, MethodFilter, MethodRouter};
@@ -160,7 +160,7 @@ pub fn cors(origins: &[String]) -> Option<CorsLayer> {
             .expose_headers([
                 X_REQUEST_ID.clone(),
                 header::RETRY_AFTER,
-                handlers::X_VIAPOINT_STATUS,
+                answer::X_VIAPOINT_STATUS,
                 HeaderName::from_static("grpc-status"),
                 HeaderName::from_static("grpc-message"),
                 HeaderName::from_static("grpc-status-details-bin"),

@@ -10,11 +10,11 @@ use crate::api::export::ExportFormat;
 use crate::api::import::PARSE_BYTES_PER_BODY_BYTE;
 use crate::api::problem::Problem;
 use crate::api::request::parse_batch;
-use crate::api::{BatchItem, Engine};
-use crate::core::plan::Verdict;
+use crate::api::BatchItem;
+use crate::service::answer::{held, on_pool, refused, status_value, X_VIAPOINT_STATUS};
 use crate::service::batch;
 use crate::service::body::JsonBody;
-use crate::service::budget::{check_answer_frames, reserve_within, to_json_within, AnswerCap, AnswerRefused, Hold};
+use crate::service::budget::{check_answer_frames, reserve_within, to_json_within, AnswerCap, Hold};
 use crate::service::errors::ApiError;
 use crate::service::hooks::{Delay, DelayAt, PanicAt};
 use crate::service::metrics::Outcome;
@@ -27,7 +27,7 @@ use crate::service::streamed::{self, StreamedAnswer};
 use axum::body::Bytes;
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Extension, Path, RawQuery, State};
-use axum::http::{header, HeaderMap, HeaderName, HeaderValue, StatusCode};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
 use tracing::{error, Instrument};
@@ -59,37 +59,9 @@ impl ItemAnswer {
     }
 }
 
-/// The problem of an answer that could not be written within its bounds.
-pub(crate) fn refused(r: AnswerRefused) -> ApiError {
-    match r {
-        AnswerRefused::TooLarge(max) => ApiError::Problem(AnswerRefused::too_large(max)),
-        AnswerRefused::Budget(e) => ApiError::OverBudget { total: e.total },
-    }
-}
-
 fn to_json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     // Answers hold only finite numbers and strings: serialising cannot fail.
     serde_json::to_vec(v).expect("answers serialise")
-}
-
-/// Admits a request (after a wait in the waiting room, or 503 when there
-/// is no place within its bounds) and runs `job` on a worker
-/// with the engine, arming the test panic hook when enabled. (The test
-/// delay hook is the job's to apply, where its computing begins: [`Delay`].)
-pub(crate) async fn on_pool<T: Send + 'static>(
-    s: &AppState,
-    headers: &HeaderMap,
-    job: impl FnOnce(&Engine) -> T + Send + 'static,
-) -> Result<Result<T, Panicked>, ApiError> {
-    let ticket = s.pool.admit(None).await?;
-    let engine = s.engine.clone();
-    let panic = PanicAt::from_headers(s.test_hooks, headers).job();
-    Ok(ticket
-        .run(move || {
-            PanicAt::trigger(panic);
-            job(&engine)
-        })
-        .await)
 }
 
 /// `POST /v1/plan`: the JSON answer, or by the `Accept` header a glTF or
@@ -125,10 +97,6 @@ pub async fn plan(
             s.metrics.observe_plan(&outcome);
             let mut hold = hold;
             hold.merge(file_hold);
-            let status = match status {
-                Verdict::CollisionFree => HeaderValue::from_static("collision_free"),
-                Verdict::Unresolved => HeaderValue::from_static("unresolved"),
-            };
             let disposition = match format {
                 ExportFormat::Gltf => HeaderValue::from_static("attachment; filename=\"plan.glb\""),
                 ExportFormat::Bvh => HeaderValue::from_static("attachment; filename=\"plan.bvh\""),
@@ -137,7 +105,7 @@ pub async fn plan(
                 (header::CONTENT_TYPE, HeaderValue::from_static(format.media_type())),
                 (header::CONTENT_DISPOSITION, disposition),
                 (header::VARY, HeaderValue::from_static("accept")),
-                (X_VIAPOINT_STATUS, status),
+                (X_VIAPOINT_STATUS, status_value(status)),
             ];
             Ok(held((StatusCode::OK, headers, file).into_response(), hold))
         }
@@ -151,9 +119,6 @@ pub async fn plan(
         }
     }
 }
-
-/// The plan's status on a glTF or BVH answer, which has no JSON to carry it.
-pub const X_VIAPOINT_STATUS: HeaderName = HeaderName::from_static("x-viapoint-status");
 
 /// `POST /v1/plan` answered in JSON: the body read within the limits, the
 /// answer within `--max-answer-frames`, `--max-answer-bytes` and the
@@ -443,37 +408,6 @@ pub async fn metrics(State(s): State<AppState>) -> Response {
 /// `GET /openapi.yaml`.
 pub async fn openapi() -> Response {
     ([(header::CONTENT_TYPE, HeaderValue::from_static("application/yaml"))], OPENAPI_YAML).into_response()
-}
-
-/// `res` with its body holding `hold` until the body is sent or dropped.
-pub(crate) fn held(res: Response, hold: Hold) -> Response {
-    res.map(|body| axum::body::Body::new(HeldBody { body, _hold: hold }))
-}
-
-/// A response body that holds its share of the memory budget.
-struct HeldBody {
-    body: axum::body::Body,
-    _hold: Hold,
-}
-
-impl http_body::Body for HeldBody {
-    type Data = Bytes;
-    type Error = axum::Error;
-
-    fn poll_frame(
-        mut self: std::pin::Pin<&mut Self>,
-        cx: &mut std::task::Context<'_>,
-    ) -> std::task::Poll<Option<Result<http_body::Frame<Bytes>, axum::Error>>> {
-        std::pin::Pin::new(&mut self.body).poll_frame(cx)
-    }
-
-    fn is_end_stream(&self) -> bool {
-        self.body.is_end_stream()
-    }
-
-    fn size_hint(&self) -> http_body::SizeHint {
-        self.body.size_hint()
-    }
 }
 
 fn json(status: StatusCode, body: impl Into<axum::body::Body>) -> Response {

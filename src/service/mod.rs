@@ -7,6 +7,7 @@
 //! - [`state`] — what every handler shares ([`state::AppState`]), built from the settings.
 //! - [`app`] — the route table and layers ([`app::app`]).
 //! - [`handlers`] — the endpoints.
+//! - [`answer`] — what every endpoint does with its work and answer: the pool hand-over, the held body, the status header.
 //! - [`batch`] — the batch envelope's rules and the fan-out of its items
 //!   onto the pool, shared by the HTTP and gRPC batch calls.
 //! - [`body`] — the JSON body extractor (415, 413, 408), its bytes reserved first.
@@ -30,6 +31,7 @@
 //! service on port 0 and stop it when they like; [`serve`] is what the
 //! binary calls.
 
+pub mod answer;
 pub mod app;
 pub mod auth;
 pub mod batch;

@@ -7,11 +7,10 @@
 use crate::api::problem::Problem;
 use crate::api::rig::{self, glb::READ_BYTES_PER_FILE_BYTE, RigQuery};
 use crate::core::error::did_you_mean;
-use crate::core::plan::Verdict;
+use crate::service::answer::{held, on_pool, refused, status_value, X_VIAPOINT_STATUS};
 use crate::service::body::read_limited;
 use crate::service::budget::{reserve_within, Hold};
 use crate::service::errors::ApiError;
-use crate::service::handlers::{held, on_pool, refused, X_VIAPOINT_STATUS};
 use crate::service::metrics::Outcome;
 use crate::service::negotiate::{media_range, specificity};
 use crate::service::state::AppState;
@@ -163,15 +162,11 @@ pub async fn plan(
             s.metrics.observe_plan(&outcome);
             let mut hold = hold;
             hold.merge(file_hold);
-            let status = match status {
-                Verdict::CollisionFree => HeaderValue::from_static("collision_free"),
-                Verdict::Unresolved => HeaderValue::from_static("unresolved"),
-            };
             let headers = [
                 (header::CONTENT_TYPE, HeaderValue::from_static(GLB)),
                 (header::CONTENT_DISPOSITION, HeaderValue::from_static("attachment; filename=\"corrected.glb\"")),
                 (header::VARY, HeaderValue::from_static("accept, content-type")),
-                (X_VIAPOINT_STATUS, status),
+                (X_VIAPOINT_STATUS, status_value(status)),
             ];
             Ok(held((StatusCode::OK, headers, file).into_response(), hold))
         }

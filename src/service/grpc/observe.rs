@@ -10,7 +10,7 @@
 //! bytes stay reserved until the answer is sent.
 
 use super::planner::HeldAnswer;
-use crate::service::handlers::held;
+use crate::service::answer::held;
 use crate::service::observe::{BodyWatch, Watched};
 use crate::service::state::AppState;
 use axum::body::Body;
