@@ -232,7 +232,7 @@ impl Engine {
         p.warnings.splice(0..0, warnings);
         place_answer(&mut p, &scene, &given_roots, convention);
         if include_positions {
-            positions::attach(&mut p, &scene, convention);
+            p.attach_positions(&scene, convention);
         }
         p.convert_to(convention);
         p.stats.elapsed_ms = started.elapsed().as_secs_f64() * 1e3;

@@ -5,16 +5,13 @@
 //! placed where its root stands at that time. An engine reads where the
 //! hand is at a via point without rebuilding the figure's kinematics.
 //!
-//! Computed from the answer itself: each pose as written (the joints an
-//! input keyframe does not name at rest, as the contract says), placed by
-//! the root at its time, by the same forward kinematics the planner checks
-//! with.
+//! Computed by the same forward kinematics the planner checks with; the
+//! answer attaches them to each pose as written
+//! (`Plan::attach_positions`).
 
 use crate::api::convention::Convention;
-use crate::api::response::{Plan, PoseOut};
-use crate::core::kinematics::{forward_placed_into, Frames};
+use crate::core::kinematics::Frames;
 use crate::core::mobility::{task_point, TaskPoint};
-use crate::core::scene::Scene;
 use crate::core::skeleton::Skeleton;
 use nalgebra::Point3;
 use serde::ser::{SerializeMap, Serializer};
@@ -72,40 +69,6 @@ impl PositionsOut {
                     })
                     .collect(),
             ),
-        }
-    }
-}
-
-/// Writes `positions` on every keyframe and frame of `p`, the answer to a
-/// request in `convention` planned as `scene`.
-pub(crate) fn attach(p: &mut Plan, scene: &Scene, convention: Convention) {
-    let sk = &scene.skeleton;
-    let mut frames = Frames::new(sk);
-    let mut pose = vec![0.0; sk.dof_count];
-    let mut at = |time: f64, written: &PoseOut| {
-        pose_of(sk, written, &mut pose);
-        forward_placed_into(sk, &pose, scene.placement.at(time), &mut frames);
-        Some(PositionsOut::of(sk, &frames, convention))
-    };
-    for k in &mut p.keyframes {
-        k.positions = at(k.time, &k.pose);
-    }
-    for f in p.frames.iter_mut().flatten() {
-        f.positions = at(f.time, &f.pose);
-    }
-}
-
-/// The full pose vector of a pose as the answer writes it: the joints it
-/// names (every one the skeleton's: the answer was written from it), the
-/// others at rest.
-fn pose_of(sk: &Skeleton, written: &PoseOut, pose: &mut [f64]) {
-    pose.fill(0.0);
-    for (name, angles) in &written.0 {
-        if let Some(j) = sk.joint_index(name) {
-            let first = sk.joints[j].first_dof;
-            for (k, a) in angles.iter().enumerate().take(sk.joints[j].dofs.len()) {
-                pose[first + k] = *a;
-            }
         }
     }
 }

@@ -6,10 +6,11 @@
 use crate::api::convention::Convention;
 use crate::api::positions::PositionsOut;
 use crate::core::collision::{Obstacle, Other};
-use crate::core::kinematics::joint_rotation;
+use crate::core::kinematics::{forward_placed_into, joint_rotation, Frames};
 use crate::core::mobility::{Ellipsoid, TaskPoint};
 use crate::core::plan::{self, Interpolation, Outcome, Reason, Verdict, WarningKind};
 use crate::core::plan::{Candidate, Status};
+use crate::core::scene::Scene;
 use crate::core::skeleton::Skeleton;
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::ser::{SerializeMap, Serializer};
@@ -47,6 +48,21 @@ impl PoseOut {
                 })
                 .collect(),
         )
+    }
+
+    /// The full pose vector of this pose as the answer writes it into
+    /// `pose`: the joints it names (every one the skeleton's: the answer was
+    /// written from it), the others at rest.
+    fn write_into(&self, sk: &Skeleton, pose: &mut [f64]) {
+        pose.fill(0.0);
+        for (name, angles) in &self.0 {
+            if let Some(j) = sk.joint_index(name) {
+                let first = sk.joints[j].first_dof;
+                for (k, a) in angles.iter().enumerate().take(sk.joints[j].dofs.len()) {
+                    pose[first + k] = *a;
+                }
+            }
+        }
     }
 }
 
@@ -528,6 +544,27 @@ impl Plan {
                 *d = convention.length_out(*d);
             }
             w.message = convention.text_out(&w.message);
+        }
+    }
+
+    /// Writes `positions` on every keyframe and frame, the answer to a
+    /// request in `convention` planned as `scene`: each pose as written (the
+    /// joints an input keyframe does not name at rest, as the contract
+    /// says), placed by the root at its time.
+    pub(crate) fn attach_positions(&mut self, scene: &Scene, convention: Convention) {
+        let sk = &scene.skeleton;
+        let mut frames = Frames::new(sk);
+        let mut pose = vec![0.0; sk.dof_count];
+        let mut at = |time: f64, written: &PoseOut| {
+            written.write_into(sk, &mut pose);
+            forward_placed_into(sk, &pose, scene.placement.at(time), &mut frames);
+            Some(PositionsOut::of(sk, &frames, convention))
+        };
+        for k in &mut self.keyframes {
+            k.positions = at(k.time, &k.pose);
+        }
+        for f in self.frames.iter_mut().flatten() {
+            f.positions = at(f.time, &f.pose);
         }
     }
 }
