@@ -11,7 +11,7 @@ use std::time::Instant;
 use viapoint::api::{Engine, PlanRequest};
 use viapoint::core::kinematics::forward;
 use viapoint::core::plan::{plan, VERIFY_CLEARANCE_FRACTION};
-use viapoint::core::skeleton::{builtin, Skeleton};
+use viapoint::core::skeleton::{builtin, LimbId, Skeleton};
 use viapoint::core::spline::Spline;
 
 #[test]
@@ -313,7 +313,7 @@ pub(crate) fn dense_min_distance(
     let mut min = f64::INFINITY;
     for i in 0..=n {
         let f = forward(sk, &spline.eval(t0 + (t1 - t0) * i as f64 / n as f64));
-        let capsule = |l: usize| {
+        let capsule = |l: LimbId| {
             let limb = &sk.limbs[l];
             Capsule::new(f.point(limb.joint, &limb.start), f.point(limb.joint, &limb.end), limb.radius)
         };

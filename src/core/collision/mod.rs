@@ -20,27 +20,34 @@ mod obstacle;
 pub use capsule::{capsules_into, Capsule};
 pub use obstacle::{unit_quaternion, Obstacle, ObstacleSpec, ShapeSpec};
 
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{typed_index, LimbId, Skeleton};
 use nalgebra::{Point3, Vector3};
 
 // ---------------------------------------------------------------------------
 // What a limb can hit
 // ---------------------------------------------------------------------------
 
+typed_index!(
+    /// An obstacle of a scene: its position in the request's obstacles
+    /// ([`Scene::obstacles`](crate::core::scene::Scene::obstacles)), a typed
+    /// index as the skeleton's are ([`LimbId`]).
+    ObstacleId
+);
+
 /// The other side of a contact: a scene obstacle or a body limb.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Other {
-    /// Index into the request's obstacles.
-    Obstacle(usize),
-    /// Index into the skeleton's limbs (self-collision).
-    Limb(usize),
+    /// One of the request's obstacles.
+    Obstacle(ObstacleId),
+    /// One of the skeleton's limbs (self-collision).
+    Limb(LimbId),
 }
 
 /// One checked pair: an arm limb and what it must keep clear of.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct Pair {
     /// The arm limb.
-    pub limb: usize,
+    pub limb: LimbId,
     /// The obstacle or body limb.
     pub other: Other,
 }
@@ -52,7 +59,7 @@ pub fn pairs(sk: &Skeleton, obstacle_count: usize, self_collision: bool) -> Vec<
     for arm in &sk.arms {
         for &l in &arm.limbs {
             for o in 0..obstacle_count {
-                v.push(Pair { limb: l, other: Other::Obstacle(o) });
+                v.push(Pair { limb: l, other: Other::Obstacle(ObstacleId(o)) });
             }
         }
     }

@@ -12,7 +12,7 @@
 use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::forward;
 use crate::core::scene::Keyframe;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{LimbId, Skeleton};
 
 /// How far beyond twice the clearance (metres) a pair must stay whatever
 /// the arm does to be left out: the stages' thresholds are at most
@@ -71,7 +71,7 @@ pub fn within_reach(
 /// can be from joint `shoulder`'s origin in any posture: the offsets of the joints below it down to the limb's,
 /// then the limb's own farthest point and radius. `None` when the limb
 /// does not hang below that joint.
-fn reach_from(sk: &Skeleton, chain: &[usize], shoulder: usize, l: usize) -> Option<f64> {
+fn reach_from(sk: &Skeleton, chain: &[usize], shoulder: usize, l: LimbId) -> Option<f64> {
     let limb = &sk.limbs[l];
     let at = chain.iter().position(|&j| j == shoulder)?;
     let below: f64 = chain[at + 1..].iter().map(|&j| sk.joints[j].offset.norm()).sum();
@@ -122,7 +122,7 @@ mod tests {
             let f = forward(&sk, &pose);
             for p in &out {
                 let Other::Limb(b) = p.other else { panic!("only self-collision pairs are left out") };
-                let cap = |l: usize| Capsule::of(&sk.limbs[l], &f.joint[sk.limbs[l].joint]);
+                let cap = |l: LimbId| Capsule::of(&sk.limbs[l], &f.joint[sk.limbs[l].joint]);
                 let d = cap(p.limb).distance(&cap(b));
                 assert!(d >= 2.0 * 0.005 + APART_MARGIN, "{} – {} at {d}", sk.limbs[p.limb].name, sk.limbs[b].name);
             }

@@ -33,6 +33,7 @@ use crate::core::plan::outcome::{Bake, BakedFrame};
 use crate::core::plan::verify::{advance, certified_between, Advance, SpeedBounds, SPEED_PIECES};
 use crate::core::plan::warnings::{Interpolation, Warning};
 use crate::core::plan::Planner;
+use crate::core::skeleton::LimbId;
 use crate::core::spline::Spline;
 use nalgebra::{Translation3, UnitQuaternion};
 
@@ -274,7 +275,7 @@ impl Planner<'_> {
         let mut queries = 0u64;
         let result = {
             let this = &*self;
-            let capsule = |l: usize, s: f64| this.playback_capsule(interpolation, &a.frame, &b.frame, l, s);
+            let capsule = |l: LimbId, s: f64| this.playback_capsule(interpolation, &a.frame, &b.frame, l, s);
             let mut distance = |_: usize, t: f64| {
                 let s = (t - ta) / (tb - ta);
                 let c = capsule(pair.limb, s);
@@ -312,7 +313,7 @@ impl Planner<'_> {
         interpolation: Interpolation,
         a: &BakedFrame,
         b: &BakedFrame,
-        limb: usize,
+        limb: LimbId,
         s: f64,
     ) -> Capsule {
         let sk = self.sk;
@@ -341,7 +342,7 @@ impl Planner<'_> {
 }
 
 /// The other limb of a self-collision pair.
-fn other_limb(pair: &Pair) -> Option<usize> {
+fn other_limb(pair: &Pair) -> Option<LimbId> {
     match pair.other {
         Other::Limb(l) => Some(l),
         Other::Obstacle(_) => None,
@@ -374,6 +375,7 @@ fn merged(pairs: &[Pair], mut found: Vec<(Interpolation, usize, [f64; 2], f64)>)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::collision::ObstacleId;
     use crate::core::testing::walking_scene as scene;
 
     #[test]
@@ -392,7 +394,7 @@ mod tests {
             for interpolation in INTERPOLATIONS {
                 let (joints, root) = planner.playback_speeds(interpolation, &a.frame, &b.frame, h);
                 let steps = 400;
-                for l in 0..scene.skeleton.limbs.len() {
+                for l in scene.skeleton.limb_ids() {
                     let mut fastest: f64 = 0.0;
                     for k in 0..steps {
                         let (s0, s1) = (k as f64 / steps as f64, (k + 1) as f64 / steps as f64);
@@ -402,9 +404,9 @@ mod tests {
                         fastest = fastest.max((c1.a - c0.a).norm() / dt).max((c1.b - c0.b).norm() / dt);
                     }
                     let bound = joints[l] + root[l];
-                    assert!(fastest <= bound * (1.0 + 1e-9), "{interpolation:?} limb {l}: {fastest} > {bound}");
+                    assert!(fastest <= bound * (1.0 + 1e-9), "{interpolation:?} limb {l:?}: {fastest} > {bound}");
                     // Not a vacuous bound: within a few times the true speed.
-                    assert!(bound < 20.0 * fastest.max(1e-3), "{interpolation:?} limb {l}: {bound} vs {fastest}");
+                    assert!(bound < 20.0 * fastest.max(1e-3), "{interpolation:?} limb {l:?}: {bound} vs {fastest}");
                 }
             }
         }
@@ -421,13 +423,13 @@ mod tests {
         for (s, f) in [(0.0, &a.frame), (1.0, &b.frame)] {
             forward_placed_into(&scene.skeleton, &f.pose, f.root, &mut frames);
             for interpolation in INTERPOLATIONS {
-                for l in 0..scene.skeleton.limbs.len() {
+                for l in scene.skeleton.limb_ids() {
                     let c = planner.playback_capsule(interpolation, &a.frame, &b.frame, l, s);
                     let limb = &scene.skeleton.limbs[l];
                     let expect = Capsule::of(limb, &frames.joint[limb.joint]);
                     assert!(
                         (c.a - expect.a).norm() < 1e-12 && (c.b - expect.b).norm() < 1e-12,
-                        "{interpolation:?} {l}"
+                        "{interpolation:?} {l:?}"
                     );
                 }
             }
@@ -436,7 +438,10 @@ mod tests {
 
     #[test]
     fn findings_merge_per_interpolation_and_pair_over_adjacent_intervals() {
-        let pairs = [Pair { limb: 3, other: Other::Obstacle(0) }, Pair { limb: 4, other: Other::Obstacle(0) }];
+        let pairs = [
+            Pair { limb: LimbId(3), other: Other::Obstacle(ObstacleId(0)) },
+            Pair { limb: LimbId(4), other: Other::Obstacle(ObstacleId(0)) },
+        ];
         let found = vec![
             (Interpolation::Slerp, 0, [0.2, 0.3], 0.004),
             (Interpolation::Linear, 0, [0.3, 0.4], 0.003),
@@ -449,7 +454,7 @@ mod tests {
             .iter()
             .map(|w| match w {
                 Warning::PlaybackClearance { interpolation, interval, pair: Some((p, d)) } => {
-                    (*interpolation, p.limb, *interval, *d)
+                    (*interpolation, p.limb.index(), *interval, *d)
                 }
                 other => panic!("{other:?}"),
             })

@@ -198,9 +198,10 @@ impl Planner<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::collision::Other;
+    use crate::core::collision::{ObstacleId, Other};
+    use crate::core::skeleton::LimbId;
 
-    const PAIR: Pair = Pair { limb: 3, other: Other::Obstacle(0) };
+    const PAIR: Pair = Pair { limb: LimbId(3), other: Other::Obstacle(ObstacleId(0)) };
 
     #[test]
     fn samples_are_even_and_end_exactly_at_the_last_keyframe() {

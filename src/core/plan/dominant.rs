@@ -10,7 +10,7 @@
 
 use crate::core::collision::{Obstacle, Other};
 use crate::core::plan::detect::Interval;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{LimbId, Skeleton};
 use std::cmp::Ordering;
 
 /// The interval to correct first. `intervals` must not be empty.
@@ -30,7 +30,7 @@ pub fn select_dominant(sk: &Skeleton, obstacles: &[Obstacle], intervals: Vec<Int
 fn dominance<'n>(
     a: &Interval,
     b: &Interval,
-    limb_name: &dyn Fn(usize) -> &'n str,
+    limb_name: &dyn Fn(LimbId) -> &'n str,
     other_name: &dyn Fn(&Other) -> &'n str,
 ) -> Ordering {
     (b.end - b.start)
@@ -44,11 +44,11 @@ fn dominance<'n>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::collision::Pair;
+    use crate::core::collision::{ObstacleId, Pair};
 
     fn iv(limb: usize, other: usize, start: f64, end: f64, depth: f64) -> Interval {
         Interval {
-            pair: Pair { limb, other: Other::Obstacle(other) },
+            pair: Pair { limb: LimbId(limb), other: Other::Obstacle(ObstacleId(other)) },
             start,
             end,
             outer: (start, end),
@@ -89,11 +89,11 @@ mod tests {
         // Limb 1 is "a_limb", which sorts before limb 0 "b_limb".
         let a = iv(0, 0, 0.2, 0.4, -0.01);
         let b = iv(1, 0, 0.2, 0.4, -0.01);
-        assert_eq!(pick(vec![a.clone(), b.clone()]).pair.limb, 1);
-        assert_eq!(pick(vec![b, a]).pair.limb, 1);
+        assert_eq!(pick(vec![a.clone(), b.clone()]).pair.limb, LimbId(1));
+        assert_eq!(pick(vec![b, a]).pair.limb, LimbId(1));
         // Same limb: obstacle 1 is "Y", before "Z".
         let c = iv(0, 0, 0.2, 0.4, -0.01);
         let e = iv(0, 1, 0.2, 0.4, -0.01);
-        assert_eq!(pick(vec![c, e]).pair.other, Other::Obstacle(1));
+        assert_eq!(pick(vec![c, e]).pair.other, Other::Obstacle(ObstacleId(1)));
     }
 }

@@ -7,6 +7,7 @@ use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use crate::core::plan::warnings::Warning;
+use crate::core::skeleton::LimbId;
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
 
@@ -70,7 +71,7 @@ pub struct Correction {
     /// Arm index.
     pub arm: usize,
     /// The task limb (the intersected limb whose extremity is nearest).
-    pub limb: usize,
+    pub limb: LimbId,
     /// What it keeps clear of.
     pub other: Other,
     /// Hand or elbow.
@@ -93,8 +94,8 @@ pub struct Correction {
 pub struct Unresolved {
     /// Arm index, when the limb belongs to an arm.
     pub arm: Option<usize>,
-    /// Limb index.
-    pub limb: usize,
+    /// The limb in collision.
+    pub limb: LimbId,
     /// Obstacle or body limb.
     pub other: Other,
     /// Seconds.

@@ -11,7 +11,7 @@ use crate::core::collision::{pair_distance, Capsule, Other, Pair};
 use crate::core::kinematics::{forward_placed, Frames};
 use crate::core::mobility::{task_point, TaskPoint};
 use crate::core::plan::Planner;
-use crate::core::skeleton::Arm;
+use crate::core::skeleton::{Arm, LimbId};
 use crate::core::spline::Spline;
 use nalgebra::{Point3, Vector3};
 
@@ -20,12 +20,12 @@ use nalgebra::{Point3, Vector3};
 pub struct Task {
     /// The intersected limb whose extremity is closest (reported as the
     /// correction's limb).
-    pub limb: usize,
+    pub limb: LimbId,
     /// Its extremity.
     pub point: TaskPoint,
     /// The limb that ends at the task point (the upper arm for the elbow,
     /// the hand-point limb for the hand): its gap is what `proximity` bounds.
-    pub extremity_limb: usize,
+    pub extremity_limb: LimbId,
     /// The extremity's interpolated world velocity at TCol, m/s.
     pub velocity: Vector3<f64>,
 }
@@ -36,7 +36,7 @@ pub struct Task {
 const VELOCITY_STEP_FRACTION: f64 = 1e-4;
 
 /// The extremity a limb stands for.
-pub fn extremity(arm: &Arm, limb: usize) -> TaskPoint {
+pub fn extremity(arm: &Arm, limb: LimbId) -> TaskPoint {
     if limb == arm.upper {
         TaskPoint::Elbow
     } else {
@@ -46,8 +46,8 @@ pub fn extremity(arm: &Arm, limb: usize) -> TaskPoint {
 
 /// Of the `(limb, gap of its extremity to the obstacle)` touching it, the
 /// nearest; the first listed on ties.
-pub fn nearest(touching: &[(usize, f64)]) -> Option<usize> {
-    let mut best: Option<(f64, usize)> = None;
+pub fn nearest(touching: &[(LimbId, f64)]) -> Option<LimbId> {
+    let mut best: Option<(f64, LimbId)> = None;
     for &(l, gap) in touching {
         if best.is_none_or(|(g, _)| gap < g) {
             best = Some((gap, l));
@@ -125,8 +125,9 @@ mod tests {
 
     #[test]
     fn the_nearest_extremity_wins_and_ties_keep_the_first() {
-        assert_eq!(nearest(&[(4, 0.03), (5, 0.01), (6, 0.02)]), Some(5));
-        assert_eq!(nearest(&[(4, 0.01), (5, 0.01)]), Some(4));
+        let l = LimbId;
+        assert_eq!(nearest(&[(l(4), 0.03), (l(5), 0.01), (l(6), 0.02)]), Some(l(5)));
+        assert_eq!(nearest(&[(l(4), 0.01), (l(5), 0.01)]), Some(l(4)));
         assert_eq!(nearest(&[]), None);
     }
 }

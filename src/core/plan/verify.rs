@@ -17,7 +17,7 @@ use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::Planner;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{LimbId, Skeleton};
 use crate::core::spline::Spline;
 use nalgebra::Isometry3;
 
@@ -127,7 +127,7 @@ impl SpeedBounds {
 
     /// Bound on how far any point of `limb` (plus `other`, for a limb pair)
     /// travels between `ta` and `tb`, metres.
-    pub fn travel(&self, limb: usize, other: Option<usize>, ta: f64, tb: f64) -> f64 {
+    pub fn travel(&self, limb: LimbId, other: Option<LimbId>, ta: f64, tb: f64) -> f64 {
         let mut total = 0.0;
         let mut t = ta;
         let mut piece = self.piece_at(ta);
@@ -144,7 +144,7 @@ impl SpeedBounds {
     /// Bound on the speed (m/s) at which `limb` and `other` (a body limb)
     /// approach each other on `piece`, or, without `other`, at which `limb`
     /// moves in the world (towards any obstacle).
-    pub fn pair_speed(&self, piece: usize, limb: usize, other: Option<usize>) -> f64 {
+    pub fn pair_speed(&self, piece: usize, limb: LimbId, other: Option<LimbId>) -> f64 {
         match other {
             Some(b) => self.bounds[piece][limb] + self.bounds[piece][b],
             None => self.world.as_ref().map_or(self.bounds[piece][limb], |w| w[piece][limb]),
@@ -252,7 +252,9 @@ impl Planner<'_> {
         // joints at the top of their chain.
         let t0 = spline.span().0;
         let start_pose = spline.eval(t0);
-        let fixed: Vec<Option<Capsule>> = (0..self.sk.limbs.len())
+        let fixed: Vec<Option<Capsule>> = self
+            .sk
+            .limb_ids()
             .map(|l| {
                 let world = speeds.world.as_ref().unwrap_or(&speeds.bounds);
                 world.iter().all(|piece| piece[l] == 0.0).then(|| self.limb_capsule(&start_pose, t0, l))
@@ -383,7 +385,7 @@ impl Planner<'_> {
                     return None;
                 }
                 spline.eval_into(t, &mut pose);
-                let capsule = |l: usize| {
+                let capsule = |l: LimbId| {
                     cache.fixed[l].unwrap_or_else(|| {
                         let (from, rel) = cache.prefixes[l];
                         this.limb_capsule_from(&pose, l, from, this.placement.place(t, &rel))
@@ -454,13 +456,13 @@ impl Planner<'_> {
 
     /// World capsule of one limb at `pose` and time `t` (for the figure's
     /// placement then), computing only its joint chain.
-    pub(super) fn limb_capsule(&self, pose: &[f64], t: f64, limb: usize) -> Capsule {
+    pub(super) fn limb_capsule(&self, pose: &[f64], t: f64, limb: LimbId) -> Capsule {
         self.limb_capsule_from(pose, limb, 0, self.placement.place(t, &Isometry3::identity()))
     }
 
     /// As [`Planner::limb_capsule`], starting at chain position `from` with
     /// `iso` the world frame reached there (a cached, unmoving prefix, placed).
-    fn limb_capsule_from(&self, pose: &[f64], limb: usize, from: usize, iso: Isometry3<f64>) -> Capsule {
+    fn limb_capsule_from(&self, pose: &[f64], limb: LimbId, from: usize, iso: Isometry3<f64>) -> Capsule {
         let l = &self.sk.limbs[limb];
         let iso = chain_frame(self.sk, pose, &self.chains[limb][from..], iso);
         Capsule::of(l, &iso)
@@ -517,18 +519,18 @@ mod tests {
             for k in 0..=steps {
                 let t = k as f64 * dt;
                 spline.eval_into(t, &mut q);
-                let caps: Vec<Capsule> = (0..limbs).map(|l| planner.limb_capsule(&q, t, l)).collect();
+                let caps: Vec<Capsule> = scene.skeleton.limb_ids().map(|l| planner.limb_capsule(&q, t, l)).collect();
                 if k > 0 {
                     let piece = speeds.piece_at(t - 0.5 * dt);
-                    for l in 0..limbs {
+                    for l in scene.skeleton.limb_ids() {
                         let (a, b): (&Capsule, &Capsule) = (&prev[l], &caps[l]);
                         let v = (b.a - a.a).norm().max((b.b - a.b).norm()) / dt;
-                        assert!(v <= speeds.pair_speed(piece, l, None) * (1.0 + 1e-6) + 1e-9, "limb {l} at {t}");
+                        assert!(v <= speeds.pair_speed(piece, l, None) * (1.0 + 1e-6) + 1e-9, "limb {l:?} at {t}");
                     }
                     // Two limbs' ends approach each other no faster than
                     // their joint speeds allow: the root turns and carries
                     // both, which changes no distance between them.
-                    let (x, y) = (3, limbs - 1);
+                    let (x, y) = (LimbId(3), LimbId(limbs - 1));
                     let gap = |c: &[Capsule]| (c[x].a - c[y].a).norm();
                     let v = (gap(&caps) - gap(&prev)).abs() / dt;
                     assert!(v <= speeds.pair_speed(piece, x, Some(y)) * (1.0 + 1e-6) + 1e-9, "pair at {t}");
@@ -550,9 +552,9 @@ mod tests {
     fn travel_sums_piece_bounds_over_the_span() {
         let mut b = uniform(1.0);
         b.bounds[SPEED_PIECES - 1][0] = 3.0; // the last eighth is faster
-        assert!((b.travel(0, None, 0.0, 0.5) - 0.5).abs() < 1e-12);
+        assert!((b.travel(LimbId(0), None, 0.0, 0.5) - 0.5).abs() < 1e-12);
         let last = 1.0 / SPEED_PIECES as f64;
-        assert!((b.travel(0, None, 0.0, 1.0) - (1.0 - last + 3.0 * last)).abs() < 1e-12);
+        assert!((b.travel(LimbId(0), None, 0.0, 1.0) - (1.0 - last + 3.0 * last)).abs() < 1e-12);
         assert_eq!(b.piece_at(1.0), SPEED_PIECES - 1);
         assert_eq!(b.piece_at(0.0), 0);
     }

@@ -6,7 +6,7 @@
 use super::joints::{is_descendant, JointTree};
 use super::limbs::Limbs;
 use super::spec::ArmSpec;
-use super::{validate_name, Arm, Joint};
+use super::{validate_name, Arm, Joint, LimbId};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 
@@ -50,9 +50,9 @@ struct Parts {
     shoulder: usize,
     elbow: usize,
     wrist: Option<usize>,
-    upper: usize,
-    lower: usize,
-    hand: Option<usize>,
+    upper: LimbId,
+    lower: LimbId,
+    hand: Option<LimbId>,
 }
 
 /// Looks up every name of arm `i`; `None` when one is unknown (recorded,
@@ -63,9 +63,9 @@ fn resolve(e: &mut Errors, i: usize, a: &ArmSpec, tree: &JointTree, limbs: &Limb
     let shoulder = joints.resolve(e, p("shoulder"), &a.shoulder);
     let elbow = joints.resolve(e, p("elbow"), &a.elbow);
     let wrist = optional(e, joints, p("wrist"), a.wrist.as_deref());
-    let upper = limbs.resolve(e, p("upper"), &a.upper);
-    let lower = limbs.resolve(e, p("lower"), &a.lower);
-    let hand = optional(e, limbs, p("hand"), a.hand.as_deref());
+    let upper = limbs.resolve(e, p("upper"), &a.upper).map(LimbId);
+    let lower = limbs.resolve(e, p("lower"), &a.lower).map(LimbId);
+    let hand = optional(e, limbs, p("hand"), a.hand.as_deref()).map(|h| h.map(LimbId));
     Some(Parts { shoulder: shoulder?, elbow: elbow?, wrist: wrist?, upper: upper?, lower: lower?, hand: hand? })
 }
 
@@ -122,7 +122,7 @@ fn assemble(a: &ArmSpec, parts: Parts, tree: &JointTree, limbs: &[super::Limb], 
     let mut dofs: Vec<usize> = (0..joints[shoulder].dofs.len()).map(|k| joints[shoulder].first_dof + k).collect();
     dofs.push(joints[elbow].first_dof);
     let mut sub = subtree(children, shoulder);
-    let arm_limbs: Vec<usize> = (0..limbs.len()).filter(|&l| sub.contains(&limbs[l].joint)).collect();
+    let arm_limbs: Vec<LimbId> = (0..limbs.len()).map(LimbId).filter(|&l| sub.contains(&limbs[l].joint)).collect();
     // Arm joints parents-first, so an arm can be re-posed on its own.
     let mut rank = vec![0; joints.len()];
     for (k, &j) in tree.fk_order.iter().enumerate() {

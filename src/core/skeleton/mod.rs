@@ -10,11 +10,14 @@
 //! (the self-collision pairs).
 
 mod arms;
+mod ids;
 mod joints;
 mod limbs;
 mod pairs;
 mod spec;
 
+pub(crate) use ids::typed_index;
+pub use ids::LimbId;
 pub use spec::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 
 use crate::core::error::{Error, Errors, NameIndex};
@@ -100,7 +103,7 @@ pub struct Skeleton {
     /// Total DOF count: the length of a pose vector.
     pub dof_count: usize,
     /// Limb pairs checked for self-collision: (arm limb, other limb).
-    pub self_pairs: Vec<(usize, usize)>,
+    pub self_pairs: Vec<(LimbId, LimbId)>,
     /// The JSON it was built from, for echoing.
     pub spec: SkeletonSpec,
     joint_names: NameIndex,
@@ -168,21 +171,21 @@ pub struct Arm {
     pub elbow: usize,
     /// Wrist joint index.
     pub wrist: Option<usize>,
-    /// Upper-arm limb index.
-    pub upper: usize,
-    /// Forearm limb index.
-    pub lower: usize,
-    /// Hand limb index.
-    pub hand: Option<usize>,
+    /// Upper-arm limb.
+    pub upper: LimbId,
+    /// Forearm limb.
+    pub lower: LimbId,
+    /// Hand limb.
+    pub hand: Option<LimbId>,
     /// Pose-vector indices of the model's DOFs: the shoulder's DOFs, then the
     /// elbow's first DOF (flexion). Every other arm DOF is frozen.
     pub dofs: Vec<usize>,
     /// Every joint from the shoulder down (the shoulder's subtree), parents first.
     pub joints: Vec<usize>,
     /// Every limb carried by those joints: the limbs that move with the arm.
-    pub limbs: Vec<usize>,
+    pub limbs: Vec<LimbId>,
     /// The limb whose distal end is the hand point (hand, else forearm).
-    pub hand_point_limb: usize,
+    pub hand_point_limb: LimbId,
 }
 
 impl Skeleton {
@@ -225,9 +228,9 @@ impl Skeleton {
         self.arm_names.get(name)
     }
 
-    /// Index of the limb named `name`.
-    pub fn limb_index(&self, name: &str) -> Option<usize> {
-        self.limb_names.get(name)
+    /// The limb named `name`.
+    pub fn limb_index(&self, name: &str) -> Option<LimbId> {
+        self.limb_names.get(name).map(LimbId)
     }
 
     /// The joint names, for lookups that report unknown names.
@@ -238,6 +241,11 @@ impl Skeleton {
     /// The arm names, for lookups that report unknown names.
     pub fn arm_names(&self) -> &NameIndex {
         &self.arm_names
+    }
+
+    /// Every limb, in declared order.
+    pub fn limb_ids(&self) -> impl Iterator<Item = LimbId> {
+        (0..self.limbs.len()).map(LimbId)
     }
 
     /// The limb names, for lookups that report unknown names.
@@ -262,7 +270,7 @@ impl Skeleton {
     }
 
     /// The arm a limb belongs to, if any.
-    pub fn arm_of_limb(&self, limb: usize) -> Option<usize> {
+    pub fn arm_of_limb(&self, limb: LimbId) -> Option<usize> {
         self.arms.iter().position(|a| a.limbs.contains(&limb))
     }
 }

@@ -1,17 +1,17 @@
 //! Step 4 of [`Skeleton::from_spec`](super::Skeleton::from_spec): the limb
 //! pairs checked for self-collision (docs/contract.md §2).
 
-use super::{Arm, Joint, Limb};
+use super::{Arm, Joint, Limb, LimbId};
 
 /// Non-adjacent (arm limb, other limb) pairs: adjacent are limbs carried by
 /// the same joint, by a joint and its parent, and the upper arm with the
 /// limbs of the joint its shoulder hangs from. A pair of two arm limbs is
 /// listed once, from its lower index.
-pub(super) fn self_collision_pairs(joints: &[Joint], limbs: &[Limb], arms: &[Arm]) -> Vec<(usize, usize)> {
-    let hangs_from = |upper: usize, other: usize| {
+pub(super) fn self_collision_pairs(joints: &[Joint], limbs: &[Limb], arms: &[Arm]) -> Vec<(LimbId, LimbId)> {
+    let hangs_from = |upper: LimbId, other: LimbId| {
         arms.iter().any(|arm| arm.upper == upper && Some(limbs[other].joint) == joints[arm.shoulder].parent)
     };
-    let adjacent = |a: usize, b: usize| {
+    let adjacent = |a: LimbId, b: LimbId| {
         let (ja, jb) = (limbs[a].joint, limbs[b].joint);
         ja == jb
             || joints[ja].parent == Some(jb)
@@ -19,11 +19,11 @@ pub(super) fn self_collision_pairs(joints: &[Joint], limbs: &[Limb], arms: &[Arm
             || hangs_from(a, b)
             || hangs_from(b, a)
     };
-    let in_arm = |l: usize| arms.iter().any(|arm| arm.limbs.contains(&l));
+    let in_arm = |l: LimbId| arms.iter().any(|arm| arm.limbs.contains(&l));
     let mut pairs = Vec::new();
     for arm in arms {
         for &a in &arm.limbs {
-            for b in 0..limbs.len() {
+            for b in (0..limbs.len()).map(LimbId) {
                 if a == b || adjacent(a, b) || (in_arm(b) && b < a) {
                     continue;
                 }
@@ -36,12 +36,12 @@ pub(super) fn self_collision_pairs(joints: &[Joint], limbs: &[Limb], arms: &[Arm
 
 #[cfg(test)]
 mod tests {
-    use super::super::builtin;
+    use super::super::{builtin, LimbId};
 
     #[test]
     fn self_collision_pairs_skip_adjacent_limbs() {
         let s = builtin("adult-50th").unwrap();
-        let name = |i: usize| s.limbs[i].name.as_str();
+        let name = |i: LimbId| s.limbs[i].name.as_str();
         let has = |a: &str, b: &str| {
             s.self_pairs.iter().any(|&(x, y)| (name(x) == a && name(y) == b) || (name(x) == b && name(y) == a))
         };
@@ -66,7 +66,7 @@ mod tests {
         let mut seen = std::collections::HashSet::new();
         for &(a, b) in &s.self_pairs {
             assert!(s.arm_of_limb(a).is_some(), "the first limb of a pair moves with an arm");
-            assert!(seen.insert((a.min(b), a.max(b))), "pair ({a}, {b}) is listed twice");
+            assert!(seen.insert((a.min(b), a.max(b))), "pair ({a:?}, {b:?}) is listed twice");
         }
     }
 }

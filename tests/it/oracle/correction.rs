@@ -155,7 +155,7 @@ pub(super) fn check_correction(case: &Case, k: usize) -> Checked {
 pub(super) fn first_collision(
     case: &Case,
     keys: &[(f64, Vec<f64>)],
-) -> Result<Option<(usize, usize, usize, f64, f64)>, String> {
+) -> Result<Option<(usize, LimbId, usize, f64, f64)>, String> {
     let sk = &case.sk;
     let keyframes: Vec<Value> = keys
         .iter()
@@ -184,7 +184,7 @@ pub(super) fn first_collision(
     if plan["status"] == "collision_free" {
         return Ok(None);
     }
-    let mut longest: Option<(usize, usize, usize, f64, f64)> = None;
+    let mut longest: Option<(usize, LimbId, usize, f64, f64)> = None;
     let mut other = Vec::new();
     for u in plan["unresolved"].as_array().expect("unresolved") {
         let (start, end) = (u["interval"][0].as_f64().expect("start"), u["interval"][1].as_f64().expect("end"));
@@ -214,7 +214,7 @@ pub(super) fn task_at(
     o: &Obstacle,
     f: &Frames,
     clearance: f64,
-    colliding: usize,
+    colliding: LimbId,
 ) -> TaskPoint {
     let hand = {
         let l = &sk.limbs[arm.hand_point_limb];
@@ -222,7 +222,7 @@ pub(super) fn task_at(
     };
     let elbow = v3(&f.origin(arm.elbow));
     let gap = |p: &V3| norm(&sub(&v3(&o.closest_point(p)), p));
-    let touching: Vec<usize> = arm.limbs.iter().copied().filter(|&l| !o.clear(&limb(sk, f, l), clearance)).collect();
+    let touching: Vec<LimbId> = arm.limbs.iter().copied().filter(|&l| !o.clear(&limb(sk, f, l), clearance)).collect();
     let candidates = if touching.is_empty() { vec![colliding] } else { touching };
     let best = candidates
         .iter()

@@ -87,7 +87,7 @@ pub(super) struct Limb {
     pub(super) h: f64,
 }
 
-pub(super) fn limb(sk: &Skeleton, frames: &Frames, l: usize) -> Limb {
+pub(super) fn limb(sk: &Skeleton, frames: &Frames, l: LimbId) -> Limb {
     let limb = &sk.limbs[l];
     let (a, b) = (v3(&frames.point(limb.joint, &limb.start)), v3(&frames.point(limb.joint, &limb.end)));
     Limb { a, b, r: limb.radius, h: 0.5 * norm(&sub(&b, &a)) }

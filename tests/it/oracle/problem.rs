@@ -41,12 +41,12 @@ pub(super) struct Problem<'a> {
     pub(super) o: usize,
     pub(super) task: TaskPoint,
     /// The limb whose distance to O `proximity` bounds.
-    pub(super) task_limb: usize,
+    pub(super) task_limb: LimbId,
     pub(super) clearance: f64,
     pub(super) proximity: f64,
     /// Self-collision pairs that involve a limb of the arm (none when
     /// self-collision is off).
-    pub(super) self_pairs: Vec<(usize, usize)>,
+    pub(super) self_pairs: Vec<(LimbId, LimbId)>,
     /// Pose-vector indices of the arm's four model DOFs, and their limits.
     pub(super) dofs: [usize; 4],
     pub(super) limits: [(f64, f64); 4],
@@ -94,8 +94,8 @@ pub(super) struct PathCheck {
 /// obstacle other than O, or a self-collision pair.
 #[derive(Clone, Copy)]
 pub(super) enum Watched {
-    Obstacle(usize, usize),
-    Limbs(usize, usize),
+    Obstacle(LimbId, usize),
+    Limbs(LimbId, LimbId),
 }
 
 impl<'a> Problem<'a> {
@@ -131,7 +131,7 @@ impl<'a> Problem<'a> {
         let below_elbow = arm.joints.iter().copied().filter(|&j| sk.is_ancestor_or_self(arm.elbow, j)).collect();
         let q_star = spline(&keys).eval(t);
         let frames_star = forward(sk, &q_star);
-        let caps_star = (0..sk.limbs.len()).map(|l| limb(sk, &frames_star, l)).collect();
+        let caps_star = sk.limb_ids().map(|l| limb(sk, &frames_star, l)).collect();
         let mut p = Problem {
             sk,
             arm,
@@ -201,7 +201,7 @@ impl<'a> Problem<'a> {
     }
 
     pub(super) fn all_caps(&self, f: &Frames) -> Vec<Limb> {
-        (0..self.sk.limbs.len()).map(|l| limb(self.sk, f, l)).collect()
+        self.sk.limb_ids().map(|l| limb(self.sk, f, l)).collect()
     }
 
     pub(super) fn proximity_ok(&self, caps: &[Limb]) -> bool {
@@ -211,7 +211,7 @@ impl<'a> Problem<'a> {
     /// Limb `l` clear of every obstacle and of the body limbs it is paired
     /// with; with `outside_arm_only`, only the pairs whose other limb is off
     /// the arm (those do not depend on the elbow).
-    pub(super) fn limb_clear(&self, caps: &[Limb], l: usize, outside_arm_only: bool) -> bool {
+    pub(super) fn limb_clear(&self, caps: &[Limb], l: LimbId, outside_arm_only: bool) -> bool {
         if !self.obstacles.iter().all(|o| o.clear(&caps[l], self.clearance)) {
             return false;
         }

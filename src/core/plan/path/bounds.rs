@@ -4,6 +4,7 @@
 use super::PathCheck;
 use crate::core::collision::Pair;
 use crate::core::plan::verify::certified_between;
+use crate::core::skeleton::LimbId;
 use crate::core::spline::Spline;
 
 /// Halvings of a time step the continuous certificate may make before it
@@ -81,7 +82,7 @@ impl PathCheck<'_> {
     /// `reach` holds `R` of each model DOF at the two ends.
     pub(super) fn arm_speed_bound(
         &self,
-        l: usize,
+        l: LimbId,
         arm_speed: &[f64],
         reach: (&[f64], &[f64]),
         dt: f64,
@@ -103,7 +104,7 @@ impl PathCheck<'_> {
     /// (see [`PathCheck::arm_speed_bound`]).
     pub(super) fn reach_bound(
         &self,
-        l: usize,
+        l: LimbId,
         k: usize,
         arm_speed: &[f64],
         (ra, rb): (f64, f64),

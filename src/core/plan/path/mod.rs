@@ -29,7 +29,7 @@ use crate::core::collision::{
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
-use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
 /// Grid steps on each side of the via point, between it and its
@@ -151,7 +151,7 @@ pub struct PathCheck<'a> {
     /// What the last watch placed, for the differences at the same pose.
     watched: screen::Watched,
     /// The limbs outside the arm that the checked pairs read.
-    body_limbs: Vec<usize>,
+    body_limbs: Vec<LimbId>,
     /// The frame the arm hangs from, when it is the same at every instant
     /// (the placement and every joint above the shoulder stand still).
     still_above: Option<nalgebra::Isometry3<f64>>,
@@ -190,7 +190,7 @@ impl<'a> PathCheck<'a> {
     ) -> Self {
         let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
-        let mut body_limbs: Vec<usize> =
+        let mut body_limbs: Vec<LimbId> =
             pairs.iter().flat_map(|&p| place::pair_limbs(p)).filter(|l| !arm.limbs.contains(l)).collect();
         body_limbs.sort_unstable();
         body_limbs.dedup();

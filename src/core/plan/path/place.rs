@@ -6,6 +6,7 @@
 use super::PathCheck;
 use crate::core::collision::{pair_distance_lower_bound, pair_separation, Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward_subtree};
+use crate::core::skeleton::LimbId;
 use crate::core::spline::Spline;
 
 impl PathCheck<'_> {
@@ -90,7 +91,7 @@ impl PathCheck<'_> {
     }
 
     /// Limb `l`'s capsule when it is the same at every instant.
-    pub(super) fn still_capsule(&self, l: usize) -> Option<Capsule> {
+    pub(super) fn still_capsule(&self, l: LimbId) -> Option<Capsule> {
         self.still_limbs[l].then(|| self.caps[0][l])
     }
 
@@ -124,7 +125,7 @@ impl PathCheck<'_> {
 }
 
 /// The limbs whose capsules a pair's distance reads.
-pub(super) fn pair_limbs(pair: Pair) -> impl Iterator<Item = usize> {
+pub(super) fn pair_limbs(pair: Pair) -> impl Iterator<Item = LimbId> {
     let other = match pair.other {
         Other::Limb(b) => Some(b),
         Other::Obstacle(_) => None,

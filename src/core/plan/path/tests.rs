@@ -1,6 +1,7 @@
 //! Tests of the path check's closed forms (see the parent module).
 
 use super::*;
+use crate::core::collision::ObstacleId;
 
 #[test]
 fn overshoot_is_the_cubic_s_interior_extreme_past_the_limit() {
@@ -24,7 +25,10 @@ fn overshoot_is_the_cubic_s_interior_extreme_past_the_limit() {
 
 #[test]
 fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked() {
-    let (a, b) = (Pair { limb: 7, other: Other::Obstacle(0) }, Pair { limb: 8, other: Other::Limb(0) });
+    let (a, b) = (
+        Pair { limb: LimbId(7), other: Other::Obstacle(ObstacleId(0)) },
+        Pair { limb: LimbId(8), other: Other::Limb(LimbId(0)) },
+    );
     let c = Certificate {
         times: vec![0.0, 0.25, 0.5, 0.75, 1.0],
         pairs: vec![a, b],
@@ -37,7 +41,11 @@ fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked()
     assert_eq!(c.covers(b, &[0.0, 0.75, 1.0]), [false, false], "an unchecked end");
     assert_eq!(c.covers(a, &[0.1, 0.5, 1.0]), [false, true], "an end that is not a checked instant");
     assert_eq!(c.covers(a, &[0.0, 1.0]), [true]);
-    assert_eq!(c.covers(Pair { limb: 9, other: Other::Obstacle(0) }, &samples), [false, false], "a pair not checked");
+    assert_eq!(
+        c.covers(Pair { limb: LimbId(9), other: Other::Obstacle(ObstacleId(0)) }, &samples),
+        [false, false],
+        "a pair not checked"
+    );
 }
 
 /// The right arm of a Cy-like motion past `obstacles` (the examples'
@@ -118,7 +126,7 @@ impl Fixture {
             self.arm(),
             obstacles,
             pairs,
-            Other::Obstacle(0),
+            Other::Obstacle(ObstacleId(0)),
             0.005,
             &self.spline,
             &self.samples,
@@ -187,7 +195,7 @@ fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
             for s in 0..=steps {
                 let t = ta + h * s as f64;
                 for &l in &arm.limbs {
-                    check.place_pair_at(&trial, t, Pair { limb: l, other: Other::Obstacle(0) });
+                    check.place_pair_at(&trial, t, Pair { limb: l, other: Other::Obstacle(ObstacleId(0)) });
                 }
                 let caps: Vec<Capsule> = arm.limbs.iter().map(|&l| check.work_caps[l]).collect();
                 // Each limb's reach from each model DOF's joint, from the
@@ -208,13 +216,13 @@ fn the_arm_s_speed_bounds_hold_along_trials_that_swing_it_widely() {
                         let r = (c.a.coords - o).norm().max((c.b.coords - o).norm()) + c.r;
                         let at = |i: usize| reach[i * stride + n * arm.dofs.len() + k];
                         let bound = check.reach_bound(l, k, &arm_speed, (at(i), at(i + 1)), tb - ta, i);
-                        assert!(r <= bound + 1e-12, "limb {l}, DOF {k} at {t}: reach {r} > {bound}");
+                        assert!(r <= bound + 1e-12, "limb {l:?}, DOF {k} at {t}: reach {r} > {bound}");
                     }
                 }
                 if let Some(prev) = prev {
                     for (n, &l) in arm.limbs.iter().enumerate() {
                         let v = (caps[n].a - prev[n].a).norm().max((caps[n].b - prev[n].b).norm()) / h;
-                        assert!(v <= speeds[i][l] * (1.0 + 1e-9) + 1e-12, "limb {l} at {t}: {v} > {}", speeds[i][l]);
+                        assert!(v <= speeds[i][l] * (1.0 + 1e-9) + 1e-12, "limb {l:?} at {t}: {v} > {}", speeds[i][l]);
                     }
                 }
                 prev = Some(caps);
@@ -382,7 +390,7 @@ fn a_check_from_detection_s_placements_judges_as_one_that_places_everything() {
                 own.place_pair_at(&trial, t, pair);
                 given.place_pair_at(&trial, t, pair);
                 for l in place::pair_limbs(pair) {
-                    assert_eq!(given.work_caps[l], own.work_caps[l], "limb {l} at {t}");
+                    assert_eq!(given.work_caps[l], own.work_caps[l], "limb {l:?} at {t}");
                 }
             }
         }
