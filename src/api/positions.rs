@@ -56,9 +56,7 @@ impl PositionsOut {
     pub fn of(sk: &Skeleton, frames: &Frames, convention: Convention) -> Self {
         let out = |p: Point3<f64>| convention.point_out([p.x, p.y, p.z]);
         PositionsOut {
-            joints: Named(
-                sk.joints.iter().enumerate().map(|(j, joint)| (joint.name.clone(), out(frames.origin(j)))).collect(),
-            ),
+            joints: Named(sk.joint_ids().map(|j| (sk.joints[j].name.clone(), out(frames.origin(j)))).collect()),
             arms: Named(
                 sk.arms
                     .iter()

@@ -11,7 +11,7 @@ use crate::core::mobility::{Ellipsoid, TaskPoint};
 use crate::core::plan::{self, Interpolation, Outcome, Reason, Verdict, WarningKind};
 use crate::core::plan::{Candidate, Status};
 use crate::core::scene::Scene;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
@@ -33,12 +33,12 @@ impl Serialize for PoseOut {
 impl PoseOut {
     /// Every joint with DOFs.
     pub fn full(sk: &Skeleton, pose: &[f64]) -> Self {
-        let joints: Vec<usize> = (0..sk.joints.len()).filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
+        let joints: Vec<JointId> = sk.joint_ids().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
         Self::of(sk, pose, &joints)
     }
 
     /// The listed joints.
-    pub fn of(sk: &Skeleton, pose: &[f64], joints: &[usize]) -> Self {
+    pub fn of(sk: &Skeleton, pose: &[f64], joints: &[JointId]) -> Self {
         PoseOut(
             joints
                 .iter()
@@ -475,7 +475,7 @@ impl WarningOut {
 impl CorrectionOut {
     fn new(sk: &Skeleton, obstacles: &[Obstacle], c: &plan::Correction) -> Self {
         let arm = &sk.arms[c.arm];
-        let joints: Vec<usize> = arm.joints.iter().copied().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
+        let joints: Vec<JointId> = arm.joints.iter().copied().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
         let candidate = |c: &Candidate| CandidateOut {
             pose: PoseOut::of(sk, &c.pose, &joints),
             status: c.status,

@@ -8,7 +8,7 @@
 use super::*;
 use crate::api::request::sections::Broken;
 use crate::core::error::{FieldError, MAX_REPORTED_ERRORS};
-use crate::core::skeleton::LIMIT_SLACK_DEG;
+use crate::core::skeleton::{JointId, LIMIT_SLACK_DEG};
 
 /// Default `options.clamp_to_limits`: off, so an angle beyond a limit is a
 /// mistake the client hears about (422) unless it asks for clamping.
@@ -383,7 +383,7 @@ pub(super) fn pose_vector(
     path: &str,
     e: &mut Errors,
     mut clamp: Option<(usize, &mut Vec<WarningOut>)>,
-) -> (Vec<f64>, Vec<usize>) {
+) -> (Vec<f64>, Vec<JointId>) {
     let mut q = vec![0.0; sk.dof_count];
     let mut given = Vec::with_capacity(pose.len());
     for (name, angles) in pose {

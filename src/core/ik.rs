@@ -20,7 +20,7 @@
 
 use crate::core::kinematics::{forward_subtree, point_jacobian_column, Frames};
 use crate::core::mobility::{task_point, TaskPoint};
-use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, JointId, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Isometry3, Matrix3x4, Point3, Rotation3, Unit, UnitQuaternion, Vector3};
 use std::f64::consts::{PI, TAU};
 
@@ -87,7 +87,7 @@ impl ArmIk {
         if axes[0].dot(&axes[1]).abs() > PERPENDICULAR_COS || axes[1].dot(&axes[2]).abs() > PERPENDICULAR_COS {
             return None;
         }
-        let own = |j: usize, from: usize| {
+        let own = |j: JointId, from: usize| {
             let joint = &sk.joints[j];
             joint.dofs.iter().enumerate().skip(from).fold(UnitQuaternion::identity(), |r, (k, d)| {
                 r * UnitQuaternion::from_axis_angle(&d.axis, q_star[joint.first_dof + k].to_radians())

@@ -6,7 +6,7 @@
 //! survive a round trip bit for bit); this module converts to radians, and
 //! every Jacobian it returns is per radian.
 
-use crate::core::skeleton::{Joint, Skeleton};
+use crate::core::skeleton::{Joint, JointId, Skeleton};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// World frames of one pose: one isometry per joint and the world axis of
@@ -45,12 +45,12 @@ impl Frames {
     }
 
     /// Origin of joint `j` in world coordinates.
-    pub fn origin(&self, j: usize) -> Point3<f64> {
+    pub fn origin(&self, j: JointId) -> Point3<f64> {
         Point3::from(self.joint[j].translation.vector)
     }
 
     /// A point given in joint `j`'s frame, in world coordinates.
-    pub fn point(&self, j: usize, local: &Point3<f64>) -> Point3<f64> {
+    pub fn point(&self, j: JointId, local: &Point3<f64>) -> Point3<f64> {
         self.joint[j] * local
     }
 }
@@ -87,13 +87,13 @@ pub fn forward_placed_into(sk: &Skeleton, pose: &[f64], base: Isometry3<f64>, ou
 /// Recomputes only the joints of `joints` (which must be listed parents
 /// first and closed under descent), trusting every other joint's frame and
 /// the placement `out.base`.
-pub fn forward_subtree(sk: &Skeleton, pose: &[f64], out: &mut Frames, joints: &[usize]) {
+pub fn forward_subtree(sk: &Skeleton, pose: &[f64], out: &mut Frames, joints: &[JointId]) {
     for &j in joints {
         update_joint(sk, pose, out, j);
     }
 }
 
-fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
+fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: JointId) {
     let joint = &sk.joints[j];
     let parent = match joint.parent {
         Some(p) => out.joint[p],
@@ -112,7 +112,7 @@ fn update_joint(sk: &Skeleton, pose: &[f64], out: &mut Frames, j: usize) {
 fn joint_frame(
     sk: &Skeleton,
     pose: &[f64],
-    j: usize,
+    j: JointId,
     parent: Isometry3<f64>,
     mut axes: Option<&mut [Vector3<f64>]>,
 ) -> Isometry3<f64> {
@@ -132,7 +132,7 @@ fn joint_frame(
 /// parent's frame: `Rot(axis₁, q₁) · Rot(axis₂, q₂) · …`, the rotation
 /// [`forward`] composes, as a unit quaternion (identity for a joint
 /// without DOFs). What an engine's bone holds as its local rotation.
-pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: usize) -> UnitQuaternion<f64> {
+pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: JointId) -> UnitQuaternion<f64> {
     let joint = &sk.joints[j];
     joint_rotation(joint, &pose[joint.first_dof..joint.first_dof + joint.dofs.len()])
 }
@@ -173,7 +173,7 @@ pub fn forward_rotations_into(
 }
 
 /// The joints from the root down to `joint`, root first.
-pub fn chain(sk: &Skeleton, joint: usize) -> Vec<usize> {
+pub fn chain(sk: &Skeleton, joint: JointId) -> Vec<JointId> {
     let mut c = vec![joint];
     while let Some(p) = c.last().and_then(|&j| sk.joints[j].parent) {
         c.push(p);
@@ -185,7 +185,7 @@ pub fn chain(sk: &Skeleton, joint: usize) -> Vec<usize> {
 /// The world frame at the end of `chain` (a root-first run of [`chain`])
 /// starting from `start`, the frame of the joint above its first element:
 /// forward kinematics of one limb without the rest of the body.
-pub fn chain_frame(sk: &Skeleton, pose: &[f64], chain: &[usize], start: Isometry3<f64>) -> Isometry3<f64> {
+pub fn chain_frame(sk: &Skeleton, pose: &[f64], chain: &[JointId], start: Isometry3<f64>) -> Isometry3<f64> {
     chain.iter().fold(start, |iso, &j| joint_frame(sk, pose, j, iso, None))
 }
 
@@ -195,7 +195,7 @@ pub fn chain_frame(sk: &Skeleton, pose: &[f64], chain: &[usize], start: Isometry
 pub fn point_jacobian_column(
     sk: &Skeleton,
     frames: &Frames,
-    carrier: usize,
+    carrier: JointId,
     p: &Point3<f64>,
     dof: usize,
 ) -> Vector3<f64> {
@@ -224,7 +224,7 @@ mod tests {
             *v = 7.0 + 3.0 * i as f64;
         }
         let f = forward(&sk, &q);
-        for j in 0..sk.joints.len() {
+        for j in sk.joint_ids() {
             let c = chain(&sk, j);
             assert_eq!(c.last(), Some(&j));
             assert!(sk.joints[c[0]].parent.is_none(), "starts at the root");
@@ -249,7 +249,7 @@ mod tests {
             UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.8),
         );
         let by_angles = forward_placed(&sk, &q, base);
-        let rotations: Vec<_> = (0..sk.joints.len()).map(|j| local_rotation(&sk, &q, j)).collect();
+        let rotations: Vec<_> = sk.joint_ids().map(|j| local_rotation(&sk, &q, j)).collect();
         let mut by_rotations = Frames::new(&sk);
         forward_rotations_into(&sk, &rotations, base, &mut by_rotations);
         for j in 0..sk.joints.len() {

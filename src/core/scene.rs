@@ -4,7 +4,7 @@
 
 use crate::core::collision::Obstacle;
 use crate::core::placement::Placement;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -16,7 +16,7 @@ pub struct Keyframe {
     /// Full pose vector, degrees (joints missing from the request at 0).
     pub pose: Vec<f64>,
     /// Joints the request gave, in skeleton order: echoed as given.
-    pub given: Vec<usize>,
+    pub given: Vec<JointId>,
 }
 
 /// Planner options (docs/contract.md §2, "Options"). [`Options::default`] is

@@ -197,7 +197,7 @@ fn oblique_axes_and_joints_without_dofs_are_written_as_euler_angles() {
     )
     .unwrap();
     let sk = Skeleton::from_spec(spec, &Limits::default()).unwrap();
-    let chans: Vec<bvh::Channels> = (0..sk.joints.len()).map(|j| bvh::channels(&sk, j, false)).collect();
+    let chans: Vec<bvh::Channels> = sk.joint_ids().map(|j| bvh::channels(&sk, j, false)).collect();
     // base: one channel about +Y; sh: oblique axes; fixed: none; el: X twice.
     assert_eq!(chans[0], bvh::Channels::Dofs(vec![(1, 1.0)]));
     assert!(chans[1..].iter().all(|c| *c == bvh::Channels::Zxy), "{chans:?}");

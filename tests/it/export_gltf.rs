@@ -45,10 +45,8 @@ fn export(body: &str, rate: Option<f64>) -> (Glb, Value) {
 fn joint_error(glb: &Glb, sk: &Skeleton, channels: &[(usize, String, Vec<Vec<f64>>)], s: usize, pose: &[f64]) -> f64 {
     let world = glb.world_at(channels, s);
     let fk = forward(sk, pose);
-    sk.joints
-        .iter()
-        .enumerate()
-        .map(|(j, joint)| (world[glb.node_index(&joint.name)].translation.vector - fk.origin(j).coords).norm())
+    sk.joint_ids()
+        .map(|j| (world[glb.node_index(&sk.joints[j].name)].translation.vector - fk.origin(j).coords).norm())
         .fold(0.0, f64::max)
 }
 
@@ -143,7 +141,7 @@ fn the_skin_binds_the_rest_pose_and_markers_sit_at_the_via_points() {
         let j = sk.joint_index(glb.doc["nodes"][node]["name"].as_str().unwrap()).unwrap();
         let m = Matrix4::from_column_slice(&ibm[k]);
         let product = m * rest.joint[j].to_homogeneous();
-        assert!((product - Matrix4::identity()).abs().max() < 1e-6, "joint {j}: {product}");
+        assert!((product - Matrix4::identity()).abs().max() < 1e-6, "joint {j:?}: {product}");
     }
     // The body's vertices are bound to one joint each, weight 1.
     let prim = &glb.doc["meshes"][0]["primitives"][0];
@@ -203,13 +201,13 @@ fn a_root_transform_animates_the_root_joint() {
     };
     let glb = parse(&gltf::write_glb(&scene));
     let channels = glb.channels(glb.animation("corrected"));
-    assert!(channels.iter().any(|(n, p, _)| *n == sk.fk_order[0] && p == "translation"));
+    assert!(channels.iter().any(|(n, p, _)| *n == sk.fk_order[0].index() && p == "translation"));
     let mut worst: f64 = 0.0;
     for (s, &time) in t.iter().enumerate() {
         let world = glb.world_at(&channels, s);
         let fk = forward(&sk, &spline.eval(time));
-        for (j, joint) in sk.joints.iter().enumerate() {
-            let p = world[glb.node_index(&joint.name)].translation.vector;
+        for j in sk.joint_ids() {
+            let p = world[glb.node_index(&sk.joints[j].name)].translation.vector;
             worst = worst.max((Point3::from(p) - place(time) * fk.origin(j)).norm());
         }
     }
@@ -250,7 +248,7 @@ fn a_placed_moving_figure_is_exported_where_it_stands() {
     for animation in ["corrected", "original"] {
         let channels = glb.channels(glb.animation(animation));
         let track = |path: &str| {
-            channels.iter().find(|(n, p, _)| *n == pelvis && p == path).map(|(_, _, out)| out.clone()).unwrap()
+            channels.iter().find(|(n, p, _)| *n == pelvis.index() && p == path).map(|(_, _, out)| out.clone()).unwrap()
         };
         let (translation, rotation) = (track("translation"), track("rotation"));
         assert_eq!(translation.len(), frames.len());

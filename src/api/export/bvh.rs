@@ -25,7 +25,7 @@
 //!   offset and those that do not agree.
 
 use super::Clip;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
 use std::fmt::Write;
 
@@ -41,7 +41,7 @@ pub enum Channels {
 
 /// The channels of joint `j` (`placed`: the root carries a root transform,
 /// which only Euler angles can hold).
-pub fn channels(sk: &Skeleton, j: usize, placed: bool) -> Channels {
+pub fn channels(sk: &Skeleton, j: JointId, placed: bool) -> Channels {
     let joint = &sk.joints[j];
     if placed || joint.dofs.is_empty() {
         return Channels::Zxy;
@@ -93,10 +93,10 @@ pub fn from_zxy_degrees(a: [f64; 3]) -> UnitQuaternion<f64> {
 pub fn write_bvh(sk: &Skeleton, clip: &Clip, rate_hz: f64) -> String {
     let root = sk.fk_order[0];
     let placed = clip.root.is_some();
-    let chans: Vec<Channels> = (0..sk.joints.len()).map(|j| channels(sk, j, j == root && placed)).collect();
+    let chans: Vec<Channels> = sk.joint_ids().map(|j| channels(sk, j, j == root && placed)).collect();
     let mut children = vec![Vec::new(); sk.joints.len()];
-    for (j, joint) in sk.joints.iter().enumerate() {
-        if let Some(p) = joint.parent {
+    for j in sk.joint_ids() {
+        if let Some(p) = sk.joints[j].parent {
             children[p].push(j);
         }
     }
@@ -137,7 +137,7 @@ pub fn write_bvh(sk: &Skeleton, clip: &Clip, rate_hz: f64) -> String {
 }
 
 /// Joints in the order BVH lists them: depth first, children in skeleton order.
-fn depth_first(root: usize, children: &[Vec<usize>]) -> Vec<usize> {
+fn depth_first(root: JointId, children: &[Vec<JointId>]) -> Vec<JointId> {
     let mut out = Vec::with_capacity(children.len());
     let mut stack = vec![root];
     while let Some(j) = stack.pop() {
@@ -147,7 +147,7 @@ fn depth_first(root: usize, children: &[Vec<usize>]) -> Vec<usize> {
     out
 }
 
-fn hierarchy(sk: &Skeleton, j: usize, depth: usize, chans: &[Channels], children: &[Vec<usize>], s: &mut String) {
+fn hierarchy(sk: &Skeleton, j: JointId, depth: usize, chans: &[Channels], children: &[Vec<JointId>], s: &mut String) {
     let joint = &sk.joints[j];
     let pad = "\t".repeat(depth);
     let is_root = joint.parent.is_none();

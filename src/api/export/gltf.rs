@@ -24,7 +24,7 @@
 
 use super::{mesh, Clip, ExportScene, Marker};
 use crate::core::kinematics::forward;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde_json::{json, Map, Value};
 
@@ -138,7 +138,7 @@ fn positions(v: &[Point3<f64>]) -> Vec<f32> {
 
 /// A joint's local rotation at a pose: the product of its DOF rotations in
 /// declared order (docs/contract.md §2.1).
-pub fn local_rotation(sk: &Skeleton, joint: usize, pose: &[f64]) -> UnitQuaternion<f64> {
+pub fn local_rotation(sk: &Skeleton, joint: JointId, pose: &[f64]) -> UnitQuaternion<f64> {
     let j = &sk.joints[joint];
     j.dofs.iter().enumerate().fold(UnitQuaternion::identity(), |r, (k, dof)| {
         r * UnitQuaternion::from_axis_angle(&dof.axis, pose[j.first_dof + k].to_radians())
@@ -153,7 +153,8 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
     let mut meshes: Vec<Value> = Vec::new();
     // Materials are added as first used: validators flag unused ones.
     let mut materials = vec![material("body", [0.80, 0.62, 0.50, 1.0], false)];
-    let root = sk.fk_order[0];
+    // Node j is joint j: the glTF node indices are the joints' positions.
+    let root = sk.fk_order[0].index();
 
     // Joint nodes: node j is joint j, at its rest offset.
     for j in &sk.joints {
@@ -187,7 +188,7 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
         let (cv, ct) = mesh::capsule(frame * limb.start, frame * limb.end, limb.radius);
         let base = v.len() as u32;
         t.extend(ct.iter().map(|tri| tri.map(|i| i + base)));
-        bound.extend(std::iter::repeat_n(limb.joint, cv.len()));
+        bound.extend(std::iter::repeat_n(limb.joint.index(), cv.len()));
         v.extend(cv);
     }
     let weights: Vec<f32> = bound.iter().flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
@@ -315,7 +316,8 @@ fn animation(sk: &Skeleton, clip: &Clip, input: usize, bin: &mut Bin) -> Value {
     let root = sk.fk_order[0];
     let mut samplers = Vec::new();
     let mut channels = Vec::new();
-    for (j, joint) in sk.joints.iter().enumerate() {
+    for j in sk.joint_ids() {
+        let joint = &sk.joints[j];
         let placed = j == root && clip.root.is_some();
         if joint.dofs.is_empty() && !placed {
             continue;
@@ -341,11 +343,12 @@ fn animation(sk: &Skeleton, clip: &Clip, input: usize, bin: &mut Bin) -> Value {
         }
         let output = bin.floats(&out, "VEC4", 4, false, None);
         samplers.push(json!({ "input": input, "output": output, "interpolation": "LINEAR" }));
-        channels.push(json!({ "sampler": samplers.len() - 1, "target": { "node": j, "path": "rotation" } }));
+        channels.push(json!({ "sampler": samplers.len() - 1, "target": { "node": j.index(), "path": "rotation" } }));
         if placed {
             let output = bin.floats(&translations, "VEC3", 3, false, None);
             samplers.push(json!({ "input": input, "output": output, "interpolation": "LINEAR" }));
-            channels.push(json!({ "sampler": samplers.len() - 1, "target": { "node": j, "path": "translation" } }));
+            channels
+                .push(json!({ "sampler": samplers.len() - 1, "target": { "node": j.index(), "path": "translation" } }));
         }
     }
     json!({ "name": clip.name, "samplers": samplers, "channels": channels })

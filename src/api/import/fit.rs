@@ -8,7 +8,7 @@
 
 use super::{split, Clamp};
 use crate::core::kinematics::Frames;
-use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{JointId, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -21,7 +21,7 @@ use std::collections::BTreeMap;
 pub fn fit_pose(
     sk: &Skeleton,
     rest: &Frames,
-    turns: &BTreeMap<usize, UnitQuaternion<f64>>,
+    turns: &BTreeMap<JointId, UnitQuaternion<f64>>,
     at: (usize, f64),
     clamped: &mut Vec<Clamp>,
 ) -> Vec<f64> {

@@ -54,7 +54,7 @@ use crate::api::response::{quaternion, RootOut, WarningOut};
 use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::forward;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 pub use angles::split;
 pub use fit::fit_pose;
 pub use maps::{builtin_map, BoneMap, MapRef, BUILTIN_MAPS};
@@ -269,10 +269,10 @@ pub fn import_with(
         let source = source_rotations(clip, t);
         let root_inv = source[resolved.root].inverse();
         let s = resolved.source_rotation;
-        let turns: BTreeMap<usize, UnitQuaternion<f64>> =
+        let turns: BTreeMap<JointId, UnitQuaternion<f64>> =
             resolved.bones.iter().map(|(&j, &b)| (j, s * (root_inv * source[b]) * s.inverse())).collect();
         let q = fit::fit_pose(sk, &rest_frames, &turns, (index, t), &mut clamped);
-        let mut mapped: Vec<usize> = resolved.bones.keys().copied().collect();
+        let mut mapped: Vec<JointId> = resolved.bones.keys().copied().collect();
         mapped.sort_unstable();
         let root = root_scale.map(|scale| figure_root(sk, clip, &resolved, t, scale));
         keyframes.push(ImportedKeyframe { time: t, pose: crate::api::response::PoseOut::of(sk, &q, &mapped), root });
@@ -317,8 +317,10 @@ fn figure_root(sk: &Skeleton, clip: &BvhClip, resolved: &Resolved, t: f64, scale
 
 /// A map checked against a skeleton and a clip.
 struct Resolved {
+    /// The clip's root bone.
     root: usize,
-    bones: BTreeMap<usize, usize>,
+    /// The clip's bone that drives each mapped joint.
+    bones: BTreeMap<JointId, usize>,
     rest_pose: Vec<f64>,
     source_rotation: UnitQuaternion<f64>,
 }

@@ -21,7 +21,7 @@ use super::glb::{bad, Glb};
 use crate::api::import::{builtin_map, BoneMap, MapRef};
 use crate::api::problem::Problem;
 use crate::core::error::{did_you_mean, Errors};
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use serde_json::Value;
 use std::collections::BTreeMap;
 
@@ -63,15 +63,15 @@ pub struct Found {
     /// The root bone's node (the figure's root joint, `pelvis`).
     pub root: usize,
     /// Figure joint (index into `adult-50th`) → the rig's node, the root's included.
-    pub bones: BTreeMap<usize, usize>,
+    pub bones: BTreeMap<JointId, usize>,
     /// Where each joint's bone was named, for the errors about it
     /// (`map.bones.r_elbow`, `extensions.VRM.humanoid.humanBones[7]`).
-    pub paths: BTreeMap<usize, String>,
+    pub paths: BTreeMap<JointId, String>,
 }
 
 impl Found {
     /// The path that names joint `j`'s bone (`map.bones.<joint>` when none does).
-    pub fn path(&self, builtin: &Skeleton, j: usize) -> String {
+    pub fn path(&self, builtin: &Skeleton, j: JointId) -> String {
         self.paths.get(&j).cloned().unwrap_or_else(|| format!("map.bones.{}", builtin.joints[j].name))
     }
 }

@@ -30,7 +30,7 @@ use super::glb::{bad, Glb};
 use super::tree::{origin_of, rotation_of, Tree};
 use crate::api::import::split;
 use crate::api::problem::Problem;
-use crate::core::skeleton::{InertiaSpec, Skeleton, SkeletonSpec};
+use crate::core::skeleton::{InertiaSpec, JointId, Skeleton, SkeletonSpec};
 use nalgebra::{Matrix4, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -66,7 +66,7 @@ pub struct Rig {
     /// The figure, in the request format.
     pub spec: SkeletonSpec,
     /// Figure joint → the rig's node.
-    pub bones: BTreeMap<usize, usize>,
+    pub bones: BTreeMap<JointId, usize>,
     /// The rig's root bone (the figure's root joint, `pelvis`).
     pub root: usize,
     /// From the rig's frame to the figure's: a turn about +Y.
@@ -99,7 +99,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
         }
     }
     let bind = bind_pose(glb, tree, root, &bones.values().copied().collect::<Vec<_>>())?;
-    let pos = |j: usize| bind[&bones[&j]].1;
+    let pos = |j: JointId| bind[&bones[&j]].1;
     let joint = |name: &str| builtin.joint_index(name);
 
     // The figure's facing: its left shoulder at +X.
@@ -116,7 +116,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
     };
 
     // The rig's rest in the figure's angles, parents first.
-    let segment = |j: usize| {
+    let segment = |j: JointId| {
         SEGMENTS
             .iter()
             .find(|(a, _)| *a == builtin.joints[j].name)
@@ -168,7 +168,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
     let mut offset: Vec<Vector3<f64>> = builtin.joints.iter().map(|j| j.offset).collect();
     let body = match (rs, ls) {
         (Some(r), Some(l)) => {
-            let adult = |j: usize| crate::core::kinematics::forward(builtin, &vec![0.0; builtin.dof_count]).origin(j);
+            let adult = |j: JointId| crate::core::kinematics::forward(builtin, &vec![0.0; builtin.dof_count]).origin(j);
             snap((pos(l) - pos(r)).norm() / (adult(l) - adult(r)).norm())
         }
         _ => 1.0,
@@ -200,7 +200,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
         let j = limb.joint;
         let s = scale[j];
         let place = |p: [f64; 3]| -> [f64; 3] {
-            let child = (0..builtin.joints.len()).find(|&c| {
+            let child = builtin.joint_ids().find(|&c| {
                 builtin.joints[c].parent == Some(j)
                     && bones.contains_key(&c)
                     && builtin.joints[c].offset == Vector3::from(p)

@@ -40,7 +40,7 @@ use crate::api::response::Plan;
 use crate::api::{Engine, DEFAULT_SKELETON};
 use crate::core::error::did_you_mean;
 use crate::core::kinematics::{forward, Frames};
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 pub use bones::RIG_MAPS;
 use figure::Rig;
 use glb::{bad, Glb};
@@ -258,7 +258,7 @@ fn pick_animation(glb: &Glb<'_>, name: Option<&str>) -> Result<usize, Problem> {
 /// A world rotation of the figure turned back into the rig's frame: the
 /// rig bone that plays figure joint `j` at the figure's pose `frames`
 /// (`W' = Δh·S⁻¹·F'·F(rest)⁻¹·S·W₀`, the fit run backwards).
-fn bone_rotation(read: &Read<'_>, root_turn: UnitQuaternion<f64>, frames: &Frames, j: usize) -> UnitQuaternion<f64> {
+fn bone_rotation(read: &Read<'_>, root_turn: UnitQuaternion<f64>, frames: &Frames, j: JointId) -> UnitQuaternion<f64> {
     let s = read.rig.turn;
     let node = read.rig.bones[&j];
     let w0 = read.rig.bind[&node].0;

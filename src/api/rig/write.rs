@@ -29,7 +29,7 @@ use crate::api::response::Plan;
 use crate::core::kinematics::forward;
 use crate::core::plan::Outcome;
 use crate::core::scene::Scene;
-use crate::core::skeleton::SkeletonSpec;
+use crate::core::skeleton::{JointId, SkeletonSpec};
 use crate::core::spline::Spline;
 use nalgebra::{Matrix4, UnitQuaternion};
 use serde_json::{json, Value};
@@ -127,7 +127,7 @@ pub fn corrected(read: &Read<'_>, scene: &Scene, outcome: &Outcome, rate_hz: f64
     }
 
     // The bones of the corrected arms, parents first.
-    let mut replaced: Vec<(usize, usize)> = Vec::new();
+    let mut replaced: Vec<(JointId, usize)> = Vec::new();
     for c in &outcome.corrections {
         let arm = &sk.arms[c.arm];
         for j in [Some(arm.shoulder), Some(arm.elbow), arm.wrist].into_iter().flatten() {

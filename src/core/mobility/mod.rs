@@ -20,7 +20,7 @@
 //! are still reported in joint coordinates, the ones the contract names.
 
 use crate::core::kinematics::Frames;
-use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::skeleton::{Arm, JointId, Skeleton};
 use nalgebra::{DMatrix, Dyn, Matrix3, Matrix3x4, Matrix4, OMatrix, Point3, SymmetricEigen, Vector3, U3};
 
 /// Ellipsoid-shape tolerance τ (docs/contract.md §3 step 6): two eigenvalues
@@ -76,7 +76,7 @@ pub struct Mobility {
 }
 
 /// World position of an arm's task point.
-pub fn task_point(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> (Point3<f64>, usize) {
+pub fn task_point(sk: &Skeleton, arm: &Arm, frames: &Frames, point: TaskPoint) -> (Point3<f64>, JointId) {
     match point {
         TaskPoint::Elbow => (frames.origin(arm.elbow), arm.elbow),
         TaskPoint::Hand => {
@@ -114,7 +114,7 @@ struct Column {
     axis: Vector3<f64>,
     origin: Point3<f64>,
     /// The joint whose subtree this coordinate moves.
-    carries: usize,
+    carries: JointId,
 }
 
 /// The arm's model DOFs as coordinates (joint coordinates, the chart).
@@ -181,7 +181,7 @@ fn inertia_in(sk: &Skeleton, arm: &Arm, frames: &Frames, cols: &[Option<Column>;
 }
 
 /// The task point's Jacobian in the given coordinates.
-fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; 4], carrier: usize, p: &Point3<f64>) -> Matrix3x4<f64> {
+fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; 4], carrier: JointId, p: &Point3<f64>) -> Matrix3x4<f64> {
     let mut j = Matrix3x4::<f64>::zeros();
     for (k, col) in cols.iter().enumerate() {
         if let Some(col) = col.filter(|col| sk.is_ancestor_or_self(col.carries, carrier)) {

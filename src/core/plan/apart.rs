@@ -12,7 +12,7 @@
 use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::forward;
 use crate::core::scene::Keyframe;
-use crate::core::skeleton::{LimbId, Skeleton};
+use crate::core::skeleton::{JointId, LimbId, Skeleton};
 
 /// How far beyond twice the clearance (metres) a pair must stay whatever
 /// the arm does to be left out: the stages' thresholds are at most
@@ -25,7 +25,7 @@ pub const APART_MARGIN: f64 = 0.01;
 /// ([`crate::core::kinematics::chain`]).
 pub fn within_reach(
     sk: &Skeleton,
-    chains: &[Vec<usize>],
+    chains: &[Vec<JointId>],
     keyframes: &[Keyframe],
     pairs: Vec<Pair>,
     clearance: f64,
@@ -39,7 +39,7 @@ pub fn within_reach(
                 && !sk.arms.iter().any(|arm| arm.dofs.contains(&d))
         })
         .collect();
-    let joint_fixed = |j: usize| {
+    let joint_fixed = |j: JointId| {
         let joint = &sk.joints[j];
         (joint.first_dof..joint.first_dof + joint.dofs.len()).all(|d| fixed[d])
     };
@@ -71,7 +71,7 @@ pub fn within_reach(
 /// can be from joint `shoulder`'s origin in any posture: the offsets of the joints below it down to the limb's,
 /// then the limb's own farthest point and radius. `None` when the limb
 /// does not hang below that joint.
-fn reach_from(sk: &Skeleton, chain: &[usize], shoulder: usize, l: LimbId) -> Option<f64> {
+fn reach_from(sk: &Skeleton, chain: &[JointId], shoulder: JointId, l: LimbId) -> Option<f64> {
     let limb = &sk.limbs[l];
     let at = chain.iter().position(|&j| j == shoulder)?;
     let below: f64 = chain[at + 1..].iter().map(|&j| sk.joints[j].offset.norm()).sum();
@@ -84,7 +84,7 @@ mod tests {
     use crate::core::collision::pairs;
     use crate::core::kinematics::chain;
 
-    fn chains(sk: &Skeleton) -> Vec<Vec<usize>> {
+    fn chains(sk: &Skeleton) -> Vec<Vec<JointId>> {
         sk.limbs.iter().map(|l| chain(sk, l.joint)).collect()
     }
     use crate::core::skeleton::builtin;
@@ -134,7 +134,7 @@ mod tests {
         // The right knee bends between the keyframes: the right shank and
         // foot are no longer fixed relative to the arms' frames.
         let sk = builtin("adult-50th").unwrap();
-        let knee = sk.joints.iter().position(|j| j.name == "r_knee").unwrap();
+        let knee = sk.joint_index("r_knee").unwrap();
         let d = sk.joints[knee].first_dof;
         let still = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[])];
         let bent = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[(d, 40.0)])];

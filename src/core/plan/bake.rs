@@ -145,7 +145,7 @@ impl Planner<'_> {
     fn checked(&mut self, spline: &Spline, t: f64, extra: bool) -> Checked {
         let sk = self.sk;
         let pose = spline.eval(t);
-        let rotations: Vec<UnitQuaternion<f64>> = (0..sk.joints.len()).map(|j| local_rotation(sk, &pose, j)).collect();
+        let rotations: Vec<UnitQuaternion<f64>> = sk.joint_ids().map(|j| local_rotation(sk, &pose, j)).collect();
         let root = self.placement.at(t);
         let mut frames = Frames::new(sk);
         let mut caps = Vec::new();

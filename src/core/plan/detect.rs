@@ -7,7 +7,7 @@ use crate::core::collision::{
 };
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::plan::Planner;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use crate::core::spline::Spline;
 
 /// A run of consecutive colliding samples of one pair.
@@ -48,7 +48,7 @@ pub fn sample_times(first: f64, last: f64, frames: usize) -> Vec<f64> {
 /// for bit (every coefficient but the first is zero: the keyframes'
 /// differences are exactly zero), so every other joint's frame is the same
 /// at every instant.
-pub fn moving_joints(sk: &Skeleton, spline: &Spline) -> Vec<usize> {
+pub fn moving_joints(sk: &Skeleton, spline: &Spline) -> Vec<JointId> {
     let dof_moves: Vec<bool> =
         (0..sk.dof_count).map(|d| (0..spline.segments()).any(|seg| spline.max_speed(seg, d) != 0.0)).collect();
     let mut moves = vec![false; sk.joints.len()];
@@ -247,7 +247,7 @@ mod tests {
         let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
         let spline = Spline::interpolate(&[0.0, 1.0], &poses);
         let moving = moving_joints(&sk, &spline);
-        let name = |j: usize| sk.joints[j].name.as_str();
+        let name = |j: JointId| sk.joints[j].name.as_str();
         assert!(moving.iter().any(|&j| name(j) == "r_elbow") && moving.iter().any(|&j| name(j) == "l_elbow"));
         assert!(!moving.iter().any(|&j| name(j) == "r_knee" || name(j) == "pelvis"), "{moving:?}");
         let mut frames = forward(&sk, &spline.eval(0.0));

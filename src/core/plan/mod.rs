@@ -43,7 +43,7 @@ use crate::core::collision::{capsules_into, pairs, Capsule, Pair};
 use crate::core::kinematics::{chain, forward_placed_into, Frames};
 use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{JointId, Skeleton};
 use crate::core::spline::Spline;
 pub use bake::{grid_len, grid_times, rate_refusal};
 use candidates::Counters;
@@ -115,7 +115,7 @@ pub(crate) struct Planner<'a> {
     /// self-collision pairs when on), in a fixed order.
     pairs: Vec<Pair>,
     /// Joint chain root → carrier for each limb, for cheap single-limb FK.
-    chains: Vec<Vec<usize>>,
+    chains: Vec<Vec<JointId>>,
     /// Per limb and DOF: bound on the distance from the DOF's joint to any
     /// point of the limb (0 when the DOF does not move the limb).
     levers: Vec<Vec<f64>>,
@@ -136,7 +136,7 @@ pub(crate) struct Planner<'a> {
     sampled: Vec<(Frames, Vec<Capsule>)>,
     /// The joints the last detection's spline moves (forward-kinematics
     /// order), when the placement stands still; `None` when it moves.
-    moving: Option<Vec<usize>>,
+    moving: Option<Vec<JointId>>,
     /// `[pair][sample interval]`: whether the path check of the last
     /// correction that moved the pair certified it clear over that interval
     /// of the current animation (verification skips those).
@@ -146,7 +146,7 @@ pub(crate) struct Planner<'a> {
 impl<'a> Planner<'a> {
     fn new(scene: &'a Scene) -> Self {
         let sk = &*scene.skeleton;
-        let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+        let chains: Vec<Vec<JointId>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let all = pairs(sk, scene.obstacles.len(), scene.options.self_collision);
         let pairs = apart::within_reach(sk, &chains, &scene.keyframes, all, scene.options.clearance);
         let levers = verify::lever_arms(sk, &chains);

@@ -7,7 +7,7 @@ use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use crate::core::plan::warnings::Warning;
-use crate::core::skeleton::LimbId;
+use crate::core::skeleton::{JointId, LimbId};
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
 
@@ -51,7 +51,7 @@ pub struct PlannedKey {
     pub pose: Vec<f64>,
     /// For an input keyframe, the joints its request named (echoed as given);
     /// `None` for an inserted one.
-    pub given: Option<Vec<usize>>,
+    pub given: Option<Vec<JointId>>,
     /// Index into [`Outcome::corrections`] of the correction that last set it.
     pub correction: Option<usize>,
 }

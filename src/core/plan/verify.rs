@@ -17,7 +17,7 @@ use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward};
 use crate::core::plan::detect::Interval;
 use crate::core::plan::Planner;
-use crate::core::skeleton::{LimbId, Skeleton};
+use crate::core::skeleton::{JointId, LimbId, Skeleton};
 use crate::core::spline::Spline;
 use nalgebra::Isometry3;
 
@@ -55,7 +55,7 @@ pub const MIN_VERIFY_TRAVEL: f64 = 1e-6;
 /// Per limb and DOF: a bound on the distance from the DOF's joint to any
 /// point of the limb (the offsets below it on the chain plus the limb's own
 /// reach), 0 when the DOF does not move the limb.
-pub fn lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<Vec<f64>> {
+pub fn lever_arms(sk: &Skeleton, chains: &[Vec<JointId>]) -> Vec<Vec<f64>> {
     sk.limbs
         .iter()
         .zip(chains)
@@ -78,7 +78,7 @@ pub fn lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<Vec<f64>> {
 /// (the root joint's parent frame) to any point of the limb, whatever the
 /// pose: every offset down its chain plus the limb's own reach. A turning
 /// root moves the limb's points at most this far per radian.
-pub fn root_lever_arms(sk: &Skeleton, chains: &[Vec<usize>]) -> Vec<f64> {
+pub fn root_lever_arms(sk: &Skeleton, chains: &[Vec<JointId>]) -> Vec<f64> {
     sk.limbs
         .iter()
         .zip(chains)

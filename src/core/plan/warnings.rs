@@ -5,7 +5,7 @@
 //! keyframe interval where it happens is reported with its worst angle.
 
 use crate::core::collision::Pair;
-use crate::core::skeleton::{Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{JointId, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 use serde::Serialize;
 
@@ -44,9 +44,9 @@ pub enum Interpolation {
 pub enum Warning {
     /// The spline leaves a DOF's limits between two keyframes.
     LimitOvershoot {
-        /// Joint index.
-        joint: usize,
-        /// DOF index within the joint.
+        /// The joint.
+        joint: JointId,
+        /// The DOF's number among the joint's own.
         dof: usize,
         /// Keyframe interval concerned, seconds.
         interval: [f64; 2],
@@ -91,7 +91,8 @@ fn excess(v: f64, lo: f64, hi: f64) -> f64 {
 pub fn limit_overshoots(sk: &Skeleton, spline: &Spline) -> Vec<Warning> {
     let times = spline.times();
     let mut out = Vec::new();
-    for (j, joint) in sk.joints.iter().enumerate() {
+    for j in sk.joint_ids() {
+        let joint = &sk.joints[j];
         for (k, dof) in joint.dofs.iter().enumerate() {
             let d = joint.first_dof + k;
             for seg in 0..spline.segments() {

@@ -6,7 +6,7 @@
 use super::joints::{is_descendant, JointTree};
 use super::limbs::Limbs;
 use super::spec::ArmSpec;
-use super::{validate_name, Arm, Joint, LimbId};
+use super::{validate_name, Arm, Joint, JointId, LimbId};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 
@@ -47,9 +47,9 @@ pub(super) fn build(specs: &[ArmSpec], tree: &JointTree, limbs: &Limbs, limits: 
 /// An arm's joints and limbs, by index.
 #[derive(Debug, Clone, Copy)]
 struct Parts {
-    shoulder: usize,
-    elbow: usize,
-    wrist: Option<usize>,
+    shoulder: JointId,
+    elbow: JointId,
+    wrist: Option<JointId>,
     upper: LimbId,
     lower: LimbId,
     hand: Option<LimbId>,
@@ -60,9 +60,9 @@ struct Parts {
 fn resolve(e: &mut Errors, i: usize, a: &ArmSpec, tree: &JointTree, limbs: &Limbs) -> Option<Parts> {
     let p = |f: &str| format!("arms[{i}].{f}");
     let (joints, limbs) = (&tree.names, &limbs.names);
-    let shoulder = joints.resolve(e, p("shoulder"), &a.shoulder);
-    let elbow = joints.resolve(e, p("elbow"), &a.elbow);
-    let wrist = optional(e, joints, p("wrist"), a.wrist.as_deref());
+    let shoulder = joints.resolve(e, p("shoulder"), &a.shoulder).map(JointId);
+    let elbow = joints.resolve(e, p("elbow"), &a.elbow).map(JointId);
+    let wrist = optional(e, joints, p("wrist"), a.wrist.as_deref()).map(|w| w.map(JointId));
     let upper = limbs.resolve(e, p("upper"), &a.upper).map(LimbId);
     let lower = limbs.resolve(e, p("lower"), &a.lower).map(LimbId);
     let hand = optional(e, limbs, p("hand"), a.hand.as_deref()).map(|h| h.map(LimbId));
@@ -116,7 +116,7 @@ fn check_chain(e: &mut Errors, i: usize, a: &ArmSpec, parts: &Parts, joints: &[J
 
 /// The arm of a valid chain: the model's DOFs (the shoulder's, then the
 /// elbow's flexion), the shoulder's subtree parents-first, and its limbs.
-fn assemble(a: &ArmSpec, parts: Parts, tree: &JointTree, limbs: &[super::Limb], children: &[Vec<usize>]) -> Arm {
+fn assemble(a: &ArmSpec, parts: Parts, tree: &JointTree, limbs: &[super::Limb], children: &[Vec<JointId>]) -> Arm {
     let Parts { shoulder, elbow, wrist, upper, lower, hand } = parts;
     let joints = &tree.joints;
     let mut dofs: Vec<usize> = (0..joints[shoulder].dofs.len()).map(|k| joints[shoulder].first_dof + k).collect();
@@ -156,18 +156,18 @@ fn check_disjoint(e: &mut Errors, arms: &[Arm]) {
 }
 
 /// Each joint's children, in declared order.
-fn children_of(joints: &[Joint]) -> Vec<Vec<usize>> {
+fn children_of(joints: &[Joint]) -> Vec<Vec<JointId>> {
     let mut c = vec![Vec::new(); joints.len()];
     for (i, j) in joints.iter().enumerate() {
         if let Some(p) = j.parent {
-            c[p].push(i);
+            c[p].push(JointId(i));
         }
     }
     c
 }
 
 /// `root` and every joint below it, in index order.
-fn subtree(children: &[Vec<usize>], root: usize) -> Vec<usize> {
+fn subtree(children: &[Vec<JointId>], root: JointId) -> Vec<JointId> {
     let mut out = vec![root];
     let mut k = 0;
     while k < out.len() {

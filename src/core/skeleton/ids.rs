@@ -69,6 +69,12 @@ macro_rules! typed_index {
 pub(crate) use typed_index;
 
 typed_index!(
+    /// A joint of a skeleton: its position in [`Skeleton::joints`](super::Skeleton::joints)
+    /// (and in every table laid out by joint, such as a pose's frames).
+    JointId
+);
+
+typed_index!(
     /// A limb of a skeleton: its position in [`Skeleton::limbs`](super::Skeleton::limbs)
     /// (and in every table laid out by limb, such as a pose's capsules).
     LimbId

@@ -3,7 +3,7 @@
 //! found, and the joints are ordered parents-first.
 
 use super::spec::JointSpec;
-use super::{validate_name, vec3, Dof, Joint, AXIS_MIN_NORM, DOF_LIMIT_BOUND_DEG, MAX_DOFS_PER_JOINT};
+use super::{validate_name, vec3, Dof, Joint, JointId, AXIS_MIN_NORM, DOF_LIMIT_BOUND_DEG, MAX_DOFS_PER_JOINT};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 use nalgebra::{Unit, Vector3};
@@ -15,8 +15,8 @@ pub(super) struct JointTree {
     pub joints: Vec<Joint>,
     /// Their names.
     pub names: NameIndex,
-    /// Joint indices, every parent before its children.
-    pub fk_order: Vec<usize>,
+    /// The joints, every parent before its children.
+    pub fk_order: Vec<JointId>,
     /// Total DOF count: the length of a pose vector.
     pub dof_count: usize,
 }
@@ -39,7 +39,7 @@ pub(super) fn build(specs: &[JointSpec], limits: &Limits) -> Result<JointTree, E
     let mut dof_count = 0;
     for (i, j) in specs.iter().enumerate() {
         let p = |f: &str| format!("joints[{i}].{f}");
-        let parent = parent(&mut e, &names, i, j, &p("parent"));
+        let parent = parent(&mut e, &names, i, j, &p("parent")).map(JointId);
         let offset = vec3(&mut e, &p("offset"), j.offset, limits);
         if j.dofs.len() > MAX_DOFS_PER_JOINT {
             e.push(p("dofs"), format!("{} DOFs; a joint has 0 to {MAX_DOFS_PER_JOINT}", j.dofs.len()));
@@ -121,13 +121,13 @@ fn check_single_root(e: &mut Errors, specs: &[JointSpec]) {
 
 /// Parents-first order (by depth, then declared order), or the index of a
 /// joint on a cycle.
-fn topological_order(joints: &[Joint]) -> Result<Vec<usize>, usize> {
+fn topological_order(joints: &[Joint]) -> Result<Vec<JointId>, usize> {
     let n = joints.len();
     let mut depth: Vec<Option<usize>> = vec![None; n];
     for start in 0..n {
         // Walk up to a joint of known depth; more than n steps means a cycle.
         let mut path = Vec::new();
-        let mut j = start;
+        let mut j = JointId(start);
         while depth[j].is_none() {
             path.push(j);
             if path.len() > n {
@@ -149,13 +149,13 @@ fn topological_order(joints: &[Joint]) -> Result<Vec<usize>, usize> {
             depth[k] = known;
         }
     }
-    let mut order: Vec<usize> = (0..n).collect();
+    let mut order: Vec<JointId> = (0..n).map(JointId).collect();
     order.sort_by_key(|&j| (depth[j], j));
     Ok(order)
 }
 
 /// Whether `j` is a strict descendant of `a`. The tree is acyclic here.
-pub(super) fn is_descendant(joints: &[Joint], mut j: usize, a: usize) -> bool {
+pub(super) fn is_descendant(joints: &[Joint], mut j: JointId, a: JointId) -> bool {
     let mut steps = 0;
     while let Some(p) = joints[j].parent {
         if p == a {
@@ -198,11 +198,11 @@ mod tests {
         // Declared child first: the order puts the root first anyway.
         let specs = [joint("hand", Some("arm"), 1), joint("arm", Some("root"), 3), joint("root", None, 0)];
         let t = build(&specs, &Limits::default()).unwrap();
-        assert_eq!(t.fk_order, [2, 1, 0]);
+        assert_eq!(t.fk_order, [2, 1, 0].map(JointId));
         assert_eq!(t.dof_count, 4);
         assert_eq!(t.joints[0].first_dof, 0);
         assert_eq!(t.joints[1].first_dof, 1);
-        assert_eq!(t.joints[0].parent, Some(1));
+        assert_eq!(t.joints[0].parent, Some(JointId(1)));
         assert_eq!(t.names.get("root"), Some(2));
     }
 

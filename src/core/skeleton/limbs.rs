@@ -3,7 +3,7 @@
 //! and an inertia tensor about it (docs/contract.md §2).
 
 use super::spec::{InertiaSpec, LimbSpec};
-use super::{validate_name, vec3, Limb, MAX_LIMB_MASS_KG, MAX_LIMB_RADIUS_M};
+use super::{validate_name, vec3, JointId, Limb, MAX_LIMB_MASS_KG, MAX_LIMB_RADIUS_M};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 use nalgebra::{Matrix3, Point3};
@@ -40,7 +40,7 @@ pub(super) fn build(specs: &[LimbSpec], joint_names: &NameIndex, limits: &Limits
         let p = |f: &str| format!("limbs[{i}].{f}");
         validate_name(&mut e, &p("name"), &l.name, limits);
         names.register(&mut e, p("name"), &l.name);
-        let joint = joint_names.resolve(&mut e, p("joint"), &l.joint);
+        let joint = joint_names.resolve(&mut e, p("joint"), &l.joint).map(JointId);
         let start = Point3::from(vec3(&mut e, &p("start"), l.start, limits));
         let end = Point3::from(vec3(&mut e, &p("end"), l.end, limits));
         if e.finite(|| p("radius"), l.radius) && !(l.radius > 0.0 && l.radius <= MAX_LIMB_RADIUS_M) {
@@ -156,7 +156,7 @@ mod tests {
     #[test]
     fn a_limb_is_carried_by_its_joint_with_its_centre_of_mass() {
         let l = build(&[limb()], &joints(), &Limits::default()).unwrap();
-        assert_eq!(l.limbs[0].joint, 1);
+        assert_eq!(l.limbs[0].joint, JointId(1));
         assert!((l.limbs[0].com.y + 0.25 * 0.43).abs() < 1e-15);
         assert_eq!(l.names.get("r_forearm"), Some(0));
     }

@@ -4,7 +4,7 @@
 //!
 //! [`SkeletonSpec`] is the JSON form, read and written with serde;
 //! [`Skeleton`] is the validated form the pipeline works on, with names
-//! resolved to indices, axes normalised, limits in degrees and inertia
+//! resolved to typed indices ([`JointId`], [`LimbId`]: module `ids`), axes normalised, limits in degrees and inertia
 //! tensors computed. [`Skeleton::from_spec`] validates in four steps, one
 //! module each: `joints` (the tree), `limbs`, `arms`, and `pairs`
 //! (the self-collision pairs).
@@ -17,7 +17,7 @@ mod pairs;
 mod spec;
 
 pub(crate) use ids::typed_index;
-pub use ids::LimbId;
+pub use ids::{JointId, LimbId};
 pub use spec::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 
 use crate::core::error::{Error, Errors, NameIndex};
@@ -98,8 +98,8 @@ pub struct Skeleton {
     pub limbs: Vec<Limb>,
     /// Arms, in declared order.
     pub arms: Vec<Arm>,
-    /// Joint indices, every parent before its children.
-    pub fk_order: Vec<usize>,
+    /// The joints, every parent before its children.
+    pub fk_order: Vec<JointId>,
     /// Total DOF count: the length of a pose vector.
     pub dof_count: usize,
     /// Limb pairs checked for self-collision: (arm limb, other limb).
@@ -116,8 +116,8 @@ pub struct Skeleton {
 pub struct Joint {
     /// Name.
     pub name: String,
-    /// Parent joint index.
-    pub parent: Option<usize>,
+    /// Parent joint.
+    pub parent: Option<JointId>,
     /// Origin in the parent frame at rest, metres.
     pub offset: Vector3<f64>,
     /// DOFs in application order.
@@ -144,8 +144,8 @@ pub struct Dof {
 pub struct Limb {
     /// Name.
     pub name: String,
-    /// Carrying joint index.
-    pub joint: usize,
+    /// Carrying joint.
+    pub joint: JointId,
     /// Segment start, carrying joint frame.
     pub start: Point3<f64>,
     /// Segment end, carrying joint frame.
@@ -165,12 +165,12 @@ pub struct Limb {
 pub struct Arm {
     /// Name.
     pub name: String,
-    /// Shoulder joint index.
-    pub shoulder: usize,
-    /// Elbow joint index.
-    pub elbow: usize,
-    /// Wrist joint index.
-    pub wrist: Option<usize>,
+    /// Shoulder joint.
+    pub shoulder: JointId,
+    /// Elbow joint.
+    pub elbow: JointId,
+    /// Wrist joint.
+    pub wrist: Option<JointId>,
     /// Upper-arm limb.
     pub upper: LimbId,
     /// Forearm limb.
@@ -181,7 +181,7 @@ pub struct Arm {
     /// elbow's first DOF (flexion). Every other arm DOF is frozen.
     pub dofs: Vec<usize>,
     /// Every joint from the shoulder down (the shoulder's subtree), parents first.
-    pub joints: Vec<usize>,
+    pub joints: Vec<JointId>,
     /// Every limb carried by those joints: the limbs that move with the arm.
     pub limbs: Vec<LimbId>,
     /// The limb whose distal end is the hand point (hand, else forearm).
@@ -218,9 +218,14 @@ impl Skeleton {
         })
     }
 
-    /// Index of the joint named `name`.
-    pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.joint_names.get(name)
+    /// The joint named `name`.
+    pub fn joint_index(&self, name: &str) -> Option<JointId> {
+        self.joint_names.get(name).map(JointId)
+    }
+
+    /// Every joint, in declared order.
+    pub fn joint_ids(&self) -> impl Iterator<Item = JointId> {
+        (0..self.joints.len()).map(JointId)
     }
 
     /// Index of the arm named `name`.
@@ -253,11 +258,12 @@ impl Skeleton {
         &self.limb_names
     }
 
-    /// `(joint, dof)` of a pose-vector index.
-    pub fn dof_owner(&self, dof: usize) -> (usize, usize) {
+    /// `(joint, dof)` of a pose-vector index: the joint and the DOF's
+    /// number among the joint's own.
+    pub fn dof_owner(&self, dof: usize) -> (JointId, usize) {
         for (j, joint) in self.joints.iter().enumerate() {
             if dof < joint.first_dof + joint.dofs.len() {
-                return (j, dof - joint.first_dof);
+                return (JointId(j), dof - joint.first_dof);
             }
         }
         // A pose index is always below dof_count, which the loop covers.
@@ -265,7 +271,7 @@ impl Skeleton {
     }
 
     /// Whether joint `a` lies on the path from joint `j` up to the root (inclusive of `j`).
-    pub fn is_ancestor_or_self(&self, a: usize, j: usize) -> bool {
+    pub fn is_ancestor_or_self(&self, a: JointId, j: JointId) -> bool {
         joints::is_descendant(&self.joints, j, a) || a == j
     }
 

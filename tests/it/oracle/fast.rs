@@ -95,7 +95,7 @@ pub(super) fn rotate_about(p: &V3, o: &V3, u: &V3, angle: f64) -> V3 {
 /// What [`fast_theta`] needs of the skeleton, as plain numbers.
 pub(super) struct FastModel {
     /// Per model DOF: the joint that owns it.
-    pub(super) owners: [usize; 4],
+    pub(super) owners: [JointId; 4],
     pub(super) limbs: Vec<FastLimb>,
     /// Which model DOFs move the task point.
     pub(super) moves_point: [bool; 4],
@@ -135,7 +135,7 @@ impl FastModel {
 /// An arm limb for [`fast_theta`].
 pub(super) struct FastLimb {
     /// Carrying joint.
-    pub(super) joint: usize,
+    pub(super) joint: JointId,
     pub(super) mass: f64,
     /// Centre of mass and inertia tensor about it, carrying joint's frame.
     pub(super) com: Point3<f64>,

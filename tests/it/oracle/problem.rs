@@ -51,7 +51,7 @@ pub(super) struct Problem<'a> {
     pub(super) dofs: [usize; 4],
     pub(super) limits: [(f64, f64); 4],
     /// The arm's joints that the elbow flexion moves, parents first.
-    pub(super) below_elbow: Vec<usize>,
+    pub(super) below_elbow: Vec<JointId>,
     /// T, and the keyframes in force when the correction was made.
     pub(super) t: f64,
     pub(super) keys: Vec<(f64, Vec<f64>)>,

@@ -29,7 +29,7 @@ use crate::core::collision::{
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
-use crate::core::skeleton::{Arm, LimbId, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
 /// Grid steps on each side of the via point, between it and its
@@ -74,7 +74,7 @@ pub struct Motion<'a> {
     pub root_levers: &'a [f64],
     /// Per limb: its joints from the root down (see
     /// [`crate::core::kinematics::chain`]), to place one limb alone.
-    pub chains: &'a [Vec<usize>],
+    pub chains: &'a [Vec<JointId>],
 }
 
 /// The figure as detection placed it, for a path check in the world's
@@ -86,7 +86,7 @@ pub struct Sampled<'s> {
     /// The joints the animation moves, forward-kinematics order, when the
     /// placement stands still: every other joint's frame is the same at
     /// any instant as at the samples.
-    pub moving: Option<&'s [usize]>,
+    pub moving: Option<&'s [JointId]>,
 }
 
 /// One correction's path check: the animation before it, at the instants
@@ -120,7 +120,7 @@ pub struct PathCheck<'a> {
     /// value of a DOF by δ moves that DOF by `basis(t)·δ` at `t`.
     basis: Spline,
     /// The joints above the shoulder, root first: where the arm hangs from.
-    above_shoulder: Vec<usize>,
+    above_shoulder: Vec<JointId>,
     /// The animation before the correction (for the other DOFs' speeds).
     spline: Spline,
     /// The placement over time.
@@ -128,7 +128,7 @@ pub struct PathCheck<'a> {
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
     /// Per limb: its joints from the root down.
-    chains: &'a [Vec<usize>],
+    chains: &'a [Vec<JointId>],
     /// Per interval between checked instants and per limb: the speed bound
     /// (m/s) its points get from the DOFs outside the arm's model.
     other_speeds: Vec<Vec<f64>>,
@@ -141,7 +141,7 @@ pub struct PathCheck<'a> {
     /// Per model DOF of the arm: its joint, and the model DOFs on joints
     /// below it (they alone, with the DOFs outside the model, change how
     /// far the arm's points are from that joint).
-    model_joints: Vec<usize>,
+    model_joints: Vec<JointId>,
     below: Vec<Vec<usize>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,

@@ -5,7 +5,7 @@
 use super::{overshoot, PathCheck, PathVerdict, Watch, PATH_MARGIN_FRACTION};
 use crate::core::collision::{pair_separation, Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward_subtree};
-use crate::core::skeleton::{Arm, Skeleton};
+use crate::core::skeleton::{Arm, JointId, Skeleton};
 use crate::core::spline::Spline;
 use nalgebra::{Point3, Vector3};
 
@@ -77,7 +77,7 @@ impl Placed {
     /// The pair's capsules with the arm's limbs among them turned by
     /// `angle` radians about model DOF `k`'s axis (owned by joint `j`),
     /// to first order.
-    fn turned(&self, sk: &Skeleton, arm: &Arm, pair: Pair, j: usize, k: usize, angle: f64) -> [Capsule; 2] {
+    fn turned(&self, sk: &Skeleton, arm: &Arm, pair: Pair, j: JointId, k: usize, angle: f64) -> [Capsule; 2] {
         let axis = self.axes[k] * angle;
         let o = self.origins[k];
         let limbs = [Some(pair.limb), if let Other::Limb(b) = pair.other { Some(b) } else { None }];

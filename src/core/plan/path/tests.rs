@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::core::collision::ObstacleId;
+use crate::core::skeleton::JointId;
 
 #[test]
 fn overshoot_is_the_cubic_s_interior_extreme_past_the_limit() {
@@ -52,7 +53,7 @@ fn a_certificate_covers_an_interval_only_where_every_instant_in_it_was_checked()
 /// keyframes), with what a path check of it needs.
 struct Fixture {
     scene: crate::core::scene::Scene,
-    chains: Vec<Vec<usize>>,
+    chains: Vec<Vec<JointId>>,
     levers: Vec<Vec<f64>>,
     root_levers: Vec<f64>,
     spline: Spline,
@@ -70,7 +71,7 @@ impl Fixture {
         use crate::core::plan::verify::{lever_arms, root_lever_arms};
         let scene = crate::core::testing::arm_scene(from, to, obstacles);
         let sk = &*scene.skeleton;
-        let chains: Vec<Vec<usize>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
+        let chains: Vec<Vec<JointId>> = sk.limbs.iter().map(|l| chain(sk, l.joint)).collect();
         let (levers, root_levers) = (lever_arms(sk, &chains), root_lever_arms(sk, &chains));
         let poses: Vec<&[f64]> = scene.keyframes.iter().map(|k| k.pose.as_slice()).collect();
         let spline = Spline::interpolate(&[0.0, 1.0], &poses);
