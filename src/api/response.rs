@@ -44,7 +44,7 @@ impl PoseOut {
                 .iter()
                 .map(|&j| {
                     let joint = &sk.joints[j];
-                    (joint.name.clone(), pose[joint.first_dof..joint.first_dof + joint.dofs.len()].to_vec())
+                    (joint.name.clone(), pose[joint.pose_span()].to_vec())
                 })
                 .collect(),
         )
@@ -57,9 +57,9 @@ impl PoseOut {
         pose.fill(0.0);
         for (name, angles) in &self.0 {
             if let Some(j) = sk.joint_index(name) {
-                let first = sk.joints[j].first_dof;
-                for (k, a) in angles.iter().enumerate().take(sk.joints[j].dofs.len()) {
-                    pose[first + k] = *a;
+                let joint = &sk.joints[j];
+                for (k, a) in angles.iter().enumerate().take(joint.dofs.len()) {
+                    pose[joint.dof(k)] = *a;
                 }
             }
         }

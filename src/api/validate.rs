@@ -443,7 +443,7 @@ pub(super) fn pose_vector(
                     ),
                 }
             }
-            q[joint.first_dof + k] = a;
+            q[joint.dof(k)] = a;
         }
     }
     given.sort_unstable();

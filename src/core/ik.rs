@@ -90,7 +90,7 @@ impl ArmIk {
         let own = |j: JointId, from: usize| {
             let joint = &sk.joints[j];
             joint.dofs.iter().enumerate().skip(from).fold(UnitQuaternion::identity(), |r, (k, d)| {
-                r * UnitQuaternion::from_axis_angle(&d.axis, q_star[joint.first_dof + k].to_radians())
+                r * UnitQuaternion::from_axis_angle(&d.axis, q_star[joint.dof(k)].to_radians())
             })
         };
         let mut base = frames.joint[arm.shoulder];
@@ -411,7 +411,7 @@ pub fn solve_ik(
 mod tests {
     use super::*;
     use crate::core::kinematics::forward;
-    use crate::core::skeleton::builtin;
+    use crate::core::skeleton::{builtin, DofId};
 
     fn with(arm: &Arm, base: &[f64], a: &ArmAngles) -> Vec<f64> {
         let mut q = base.to_vec();
@@ -434,7 +434,7 @@ mod tests {
                 let mut q = vec![0.0; sk.dof_count];
                 for j in &sk.joints {
                     for (k, d) in j.dofs.iter().enumerate() {
-                        q[j.first_dof + k] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
+                        q[j.dof(k)] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
                     }
                 }
                 let f = forward(&sk, &q);
@@ -553,7 +553,7 @@ mod tests {
         let (p, _) = task_point(&sk, arm, &forward(&sk, &sol), TaskPoint::Hand);
         assert!((p - goal).norm() < IK_TOLERANCE);
         // Only the model DOFs moved.
-        for d in 0..sk.dof_count {
+        for d in (0..sk.dof_count).map(DofId) {
             if !arm.dofs.contains(&d) {
                 assert_eq!(sol[d], q[d]);
             }

@@ -6,7 +6,7 @@
 //! survive a round trip bit for bit); this module converts to radians, and
 //! every Jacobian it returns is per radian.
 
-use crate::core::skeleton::{Joint, JointId, Skeleton};
+use crate::core::skeleton::{DofId, Joint, JointId, Skeleton};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// World frames of one pose: one isometry per joint and the world axis of
@@ -119,7 +119,7 @@ fn joint_frame(
     let joint = &sk.joints[j];
     let mut iso = parent * Translation3::from(joint.offset);
     for (k, dof) in joint.dofs.iter().enumerate() {
-        let i = joint.first_dof + k;
+        let i = joint.dof(k);
         if let Some(axes) = axes.as_deref_mut() {
             axes[i] = iso.rotation * dof.axis.into_inner();
         }
@@ -134,7 +134,7 @@ fn joint_frame(
 /// without DOFs). What an engine's bone holds as its local rotation.
 pub fn local_rotation(sk: &Skeleton, pose: &[f64], j: JointId) -> UnitQuaternion<f64> {
     let joint = &sk.joints[j];
-    joint_rotation(joint, &pose[joint.first_dof..joint.first_dof + joint.dofs.len()])
+    joint_rotation(joint, &pose[joint.pose_span()])
 }
 
 /// [`local_rotation`] of `joint` from its own angles (degrees, one per DOF
@@ -197,7 +197,7 @@ pub fn point_jacobian_column(
     frames: &Frames,
     carrier: JointId,
     p: &Point3<f64>,
-    dof: usize,
+    dof: DofId,
 ) -> Vector3<f64> {
     let (owner, _) = sk.dof_owner(dof);
     if !sk.is_ancestor_or_self(owner, carrier) {
@@ -291,7 +291,7 @@ mod tests {
 
         // Right abduction 90° alone puts the elbow out to the side (−X).
         let mut q = vec![0.0; sk.dof_count];
-        q[sk.joints[sh].first_dof + 1] = 90.0;
+        q[sk.joints[sh].dof(1)] = 90.0;
         let f = forward(&sk, &q);
         approx(f.origin(el), [-0.565, 1.425, 0.0]);
 

@@ -28,7 +28,7 @@ pub fn walking_scene(seed: u64) -> crate::core::scene::Scene {
         let mut q = vec![0.0; sk.dof_count];
         for j in &sk.joints {
             for (k, d) in j.dofs.iter().enumerate() {
-                q[j.first_dof + k] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
+                q[j.dof(k)] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
             }
         }
         q
@@ -63,7 +63,7 @@ pub fn arm_scene(
         let mut q = vec![0.0; sk.dof_count];
         let shoulder = &sk.joints[sk.joint_index("r_shoulder").expect("built in")];
         let elbow = &sk.joints[sk.joint_index("r_elbow").expect("built in")];
-        q[shoulder.first_dof..shoulder.first_dof + FLEXION].copy_from_slice(&a[..FLEXION]);
+        q[shoulder.pose_span()].copy_from_slice(&a[..FLEXION]);
         q[elbow.first_dof] = a[FLEXION];
         q
     };

@@ -92,7 +92,7 @@ fn worst_overshoot(spline: &Spline) -> f64 {
         let q = spline.eval(t0 + (t1 - t0) * i as f64 / 4000.0);
         for j in &sk.joints {
             for (k, d) in j.dofs.iter().enumerate() {
-                let v = q[j.first_dof + k];
+                let v = q[j.dof(k)];
                 worst = worst.max(v - d.max_deg).max(d.min_deg - v);
             }
         }

@@ -23,7 +23,7 @@ fn via(plan: &Value) -> Vec<f64> {
     for (name, angles) in inserted[0]["pose"].as_object().unwrap() {
         let j = &sk.joints[sk.joint_index(name).unwrap()];
         for (i, a) in angles.as_array().unwrap().iter().enumerate() {
-            q[j.first_dof + i] = a.as_f64().unwrap();
+            q[j.dof(i)] = a.as_f64().unwrap();
         }
     }
     q

@@ -300,7 +300,7 @@ pub(crate) fn dense_min_distance(
             for (name, angles) in k["pose"].as_object().unwrap() {
                 let j = &sk.joints[sk.joint_index(name).unwrap()];
                 for (i, a) in angles.as_array().unwrap().iter().enumerate() {
-                    q[j.first_dof + i] = a.as_f64().unwrap();
+                    q[j.dof(i)] = a.as_f64().unwrap();
                 }
             }
             q

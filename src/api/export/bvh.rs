@@ -118,7 +118,7 @@ pub fn write_bvh(sk: &Skeleton, clip: &Clip, rate_hz: f64) -> String {
             }
             match &chans[j] {
                 Channels::Dofs(c) => {
-                    line.extend(c.iter().enumerate().map(|(k, &(_, sign))| sign * pose[joint.first_dof + k]));
+                    line.extend(c.iter().enumerate().map(|(k, &(_, sign))| sign * pose[joint.dof(k)]));
                     line.extend(padding(c).map(|_| 0.0));
                 }
                 Channels::Zxy => {

@@ -141,7 +141,7 @@ fn positions(v: &[Point3<f64>]) -> Vec<f32> {
 pub fn local_rotation(sk: &Skeleton, joint: JointId, pose: &[f64]) -> UnitQuaternion<f64> {
     let j = &sk.joints[joint];
     j.dofs.iter().enumerate().fold(UnitQuaternion::identity(), |r, (k, dof)| {
-        r * UnitQuaternion::from_axis_angle(&dof.axis, pose[j.first_dof + k].to_radians())
+        r * UnitQuaternion::from_axis_angle(&dof.axis, pose[j.dof(k)].to_radians())
     })
 }
 

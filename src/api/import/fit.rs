@@ -48,7 +48,7 @@ pub fn fit_pose(
                         limits: limits[k],
                     });
                 }
-                q[joint.first_dof + k] = kept;
+                q[joint.dof(k)] = kept;
             }
         }
         world[j] = parent * crate::api::export::gltf::local_rotation(sk, j, &q);

@@ -382,7 +382,7 @@ fn resolve(sk: &Skeleton, clip: &BvhClip, map: &BoneMap) -> Result<Resolved, Pro
             if !a.is_finite() || a.abs() > 360.0 {
                 e.push(format!("{path}[{k}]"), format!("must be a finite angle within ±360 degrees, got {a}"));
             }
-            rest_pose[joint.first_dof + k] = a;
+            rest_pose[joint.dof(k)] = a;
         }
     }
     let source_rotation = match map.source_rotation {

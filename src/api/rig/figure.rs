@@ -150,7 +150,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
             let axes: Vec<_> = jt.dofs.iter().map(|d| d.axis).collect();
             let limits: Vec<_> = jt.dofs.iter().map(|d| (d.min_deg, d.max_deg)).collect();
             for (k, (_, kept)) in split(&axes, &limits, &arc).into_iter().enumerate() {
-                rest_pose[jt.first_dof + k] = if kept.abs() < SCALE_SNAP { 0.0 } else { kept };
+                rest_pose[jt.dof(k)] = if kept.abs() < SCALE_SNAP { 0.0 } else { kept };
             }
             local = crate::api::export::gltf::local_rotation(builtin, j, &rest_pose);
         }

@@ -202,7 +202,7 @@ impl Engine {
                 .joints
                 .iter()
                 .filter(|j| !j.dofs.is_empty())
-                .map(|j| (j.name.clone(), json!(q[j.first_dof..j.first_dof + j.dofs.len()])))
+                .map(|j| (j.name.clone(), json!(q[j.pose_span()])))
                 .collect();
             // The figure's frame in the world: turned back from the figure's
             // facing, moved and turned as the root bone.

@@ -12,7 +12,7 @@ fn random_pose(sk: &Skeleton, rng: &mut Rng) -> Vec<f64> {
     let mut q = vec![0.0; sk.dof_count];
     for j in &sk.joints {
         for (k, d) in j.dofs.iter().enumerate() {
-            q[j.first_dof + k] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
+            q[j.dof(k)] = d.min_deg + (d.max_deg - d.min_deg) * rng.next();
         }
     }
     q

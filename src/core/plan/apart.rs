@@ -12,7 +12,7 @@
 use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::forward;
 use crate::core::scene::Keyframe;
-use crate::core::skeleton::{JointId, LimbId, Skeleton};
+use crate::core::skeleton::{DofId, JointId, LimbId, Skeleton};
 
 /// How far beyond twice the clearance (metres) a pair must stay whatever
 /// the arm does to be left out: the stages' thresholds are at most
@@ -36,12 +36,12 @@ pub fn within_reach(
     let fixed: Vec<bool> = (0..sk.dof_count)
         .map(|d| {
             keyframes.iter().all(|k| k.pose[d].to_bits() == first.pose[d].to_bits())
-                && !sk.arms.iter().any(|arm| arm.dofs.contains(&d))
+                && !sk.arms.iter().any(|arm| arm.dofs.contains(&DofId(d)))
         })
         .collect();
     let joint_fixed = |j: JointId| {
         let joint = &sk.joints[j];
-        (joint.first_dof..joint.first_dof + joint.dofs.len()).all(|d| fixed[d])
+        joint.pose_span().all(|d| fixed[d])
     };
     let frames = forward(sk, &first.pose);
     pairs
@@ -90,7 +90,7 @@ mod tests {
     use crate::core::skeleton::builtin;
     use crate::core::testing::Rng;
 
-    fn keyframe(sk: &Skeleton, time: f64, set: &[(usize, f64)]) -> Keyframe {
+    fn keyframe(sk: &Skeleton, time: f64, set: &[(DofId, f64)]) -> Keyframe {
         let mut pose = vec![0.0; sk.dof_count];
         for &(d, v) in set {
             pose[d] = v;

@@ -242,7 +242,7 @@ impl Planner<'_> {
         let mut dof_speed = vec![0.0; sk.dof_count];
         for joint in &sk.joints {
             for k in 0..joint.dofs.len() {
-                let d = joint.first_dof + k;
+                let d = joint.dof(k);
                 dof_speed[d] = match interpolation {
                     Interpolation::Linear => (b.pose[d] - a.pose[d]).abs().to_radians() / h,
                     Interpolation::Slerp if k == 0 => {
@@ -325,7 +325,7 @@ impl Planner<'_> {
                 Interpolation::Linear => {
                     let angles: Vec<f64> = (0..joint.dofs.len())
                         .map(|k| {
-                            let d = joint.first_dof + k;
+                            let d = joint.dof(k);
                             a.pose[d] + (b.pose[d] - a.pose[d]) * s
                         })
                         .collect();

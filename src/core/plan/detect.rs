@@ -54,8 +54,7 @@ pub fn moving_joints(sk: &Skeleton, spline: &Spline) -> Vec<JointId> {
     let mut moves = vec![false; sk.joints.len()];
     for &j in &sk.fk_order {
         let joint = &sk.joints[j];
-        moves[j] = joint.parent.is_some_and(|p| moves[p])
-            || (joint.first_dof..joint.first_dof + joint.dofs.len()).any(|d| dof_moves[d]);
+        moves[j] = joint.parent.is_some_and(|p| moves[p]) || joint.pose_span().any(|d| dof_moves[d]);
     }
     sk.fk_order.iter().copied().filter(|&j| moves[j]).collect()
 }

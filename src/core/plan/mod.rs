@@ -301,7 +301,7 @@ impl<'a> Planner<'a> {
                 // Take the new arm's posture, keep the other arm's correction.
                 for &j in &self.sk.arms[arm].joints {
                     let joint = &self.sk.joints[j];
-                    let r = joint.first_dof..joint.first_dof + joint.dofs.len();
+                    let r = joint.pose_span();
                     keys[k].pose[r.clone()].copy_from_slice(&pose[r]);
                 }
                 keys[k].correction = Some(index);

@@ -66,7 +66,7 @@ pub fn lever_arms(sk: &Skeleton, chains: &[Vec<JointId>]) -> Vec<Vec<f64>> {
                 let below: f64 = chain[k + 1..].iter().map(|&c| sk.joints[c].offset.norm()).sum();
                 let joint = &sk.joints[j];
                 for d in 0..joint.dofs.len() {
-                    per_dof[joint.first_dof + d] = below + reach;
+                    per_dof[joint.dof(d)] = below + reach;
                 }
             }
             per_dof
@@ -270,7 +270,7 @@ impl Planner<'_> {
             .map(|chain| {
                 let still = chain.iter().take_while(|&&j| {
                     let joint = &self.sk.joints[j];
-                    (joint.first_dof..joint.first_dof + joint.dofs.len()).all(|d| !moving[d])
+                    joint.pose_span().all(|d| !moving[d])
                 });
                 match still.last() {
                     Some(&j) => (chain.iter().position(|&c| c == j).map_or(0, |k| k + 1), frames.joint[j]),

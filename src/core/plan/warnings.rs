@@ -94,10 +94,10 @@ pub fn limit_overshoots(sk: &Skeleton, spline: &Spline) -> Vec<Warning> {
     for j in sk.joint_ids() {
         let joint = &sk.joints[j];
         for (k, dof) in joint.dofs.iter().enumerate() {
-            let d = joint.first_dof + k;
+            let d = joint.dof(k);
             for seg in 0..spline.segments() {
                 let mut worst: Option<f64> = None;
-                for (_, v) in spline.interior_extremes(seg, d) {
+                for (_, v) in spline.interior_extremes(seg, d.index()) {
                     let over = excess(v, dof.min_deg, dof.max_deg);
                     if over > LIMIT_SLACK_DEG && worst.is_none_or(|w| over > excess(w, dof.min_deg, dof.max_deg)) {
                         worst = Some(v);

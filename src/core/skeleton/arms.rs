@@ -6,7 +6,7 @@
 use super::joints::{is_descendant, JointTree};
 use super::limbs::Limbs;
 use super::spec::ArmSpec;
-use super::{validate_name, Arm, Joint, JointId, LimbId};
+use super::{validate_name, Arm, DofId, Joint, JointId, LimbId};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 
@@ -119,7 +119,7 @@ fn check_chain(e: &mut Errors, i: usize, a: &ArmSpec, parts: &Parts, joints: &[J
 fn assemble(a: &ArmSpec, parts: Parts, tree: &JointTree, limbs: &[super::Limb], children: &[Vec<JointId>]) -> Arm {
     let Parts { shoulder, elbow, wrist, upper, lower, hand } = parts;
     let joints = &tree.joints;
-    let mut dofs: Vec<usize> = (0..joints[shoulder].dofs.len()).map(|k| joints[shoulder].first_dof + k).collect();
+    let mut dofs: Vec<DofId> = (0..joints[shoulder].dofs.len()).map(|k| joints[shoulder].dof(k)).collect();
     dofs.push(joints[elbow].first_dof);
     let mut sub = subtree(children, shoulder);
     let arm_limbs: Vec<LimbId> = (0..limbs.len()).map(LimbId).filter(|&l| sub.contains(&limbs[l].joint)).collect();

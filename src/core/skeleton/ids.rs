@@ -75,6 +75,16 @@ typed_index!(
 );
 
 typed_index!(
+    /// A DOF of a skeleton: its position in a pose vector (and in every
+    /// table laid out like one, such as a pose's world axes). Not the DOF's
+    /// number among its joint's own (`dof_owner` gives both), nor its place
+    /// among an arm's model DOFs: those stay plain numbers, as does the
+    /// dimension of a spline, which also interpolates the arm's model DOFs
+    /// alone.
+    DofId
+);
+
+typed_index!(
     /// A limb of a skeleton: its position in [`Skeleton::limbs`](super::Skeleton::limbs)
     /// (and in every table laid out by limb, such as a pose's capsules).
     LimbId

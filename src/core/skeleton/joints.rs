@@ -3,7 +3,7 @@
 //! found, and the joints are ordered parents-first.
 
 use super::spec::JointSpec;
-use super::{validate_name, vec3, Dof, Joint, JointId, AXIS_MIN_NORM, DOF_LIMIT_BOUND_DEG, MAX_DOFS_PER_JOINT};
+use super::{validate_name, vec3, Dof, DofId, Joint, JointId, AXIS_MIN_NORM, DOF_LIMIT_BOUND_DEG, MAX_DOFS_PER_JOINT};
 use crate::core::error::{Error, Errors, NameIndex};
 use crate::core::limits::Limits;
 use nalgebra::{Unit, Vector3};
@@ -45,7 +45,7 @@ pub(super) fn build(specs: &[JointSpec], limits: &Limits) -> Result<JointTree, E
             e.push(p("dofs"), format!("{} DOFs; a joint has 0 to {MAX_DOFS_PER_JOINT}", j.dofs.len()));
         }
         let dofs = dofs(&mut e, i, j, limits);
-        joints.push(Joint { name: j.name.clone(), parent, offset, first_dof: dof_count, dofs });
+        joints.push(Joint { name: j.name.clone(), parent, offset, first_dof: DofId(dof_count), dofs });
         dof_count += j.dofs.len();
     }
     check_single_root(&mut e, specs);
@@ -200,8 +200,8 @@ mod tests {
         let t = build(&specs, &Limits::default()).unwrap();
         assert_eq!(t.fk_order, [2, 1, 0].map(JointId));
         assert_eq!(t.dof_count, 4);
-        assert_eq!(t.joints[0].first_dof, 0);
-        assert_eq!(t.joints[1].first_dof, 1);
+        assert_eq!(t.joints[0].first_dof, DofId(0));
+        assert_eq!(t.joints[1].first_dof, DofId(1));
         assert_eq!(t.joints[0].parent, Some(JointId(1)));
         assert_eq!(t.names.get("root"), Some(2));
     }

@@ -4,7 +4,7 @@
 //!
 //! [`SkeletonSpec`] is the JSON form, read and written with serde;
 //! [`Skeleton`] is the validated form the pipeline works on, with names
-//! resolved to typed indices ([`JointId`], [`LimbId`]: module `ids`), axes normalised, limits in degrees and inertia
+//! resolved to typed indices ([`JointId`], [`LimbId`], [`DofId`]: module `ids`), axes normalised, limits in degrees and inertia
 //! tensors computed. [`Skeleton::from_spec`] validates in four steps, one
 //! module each: `joints` (the tree), `limbs`, `arms`, and `pairs`
 //! (the self-collision pairs).
@@ -17,7 +17,7 @@ mod pairs;
 mod spec;
 
 pub(crate) use ids::typed_index;
-pub use ids::{JointId, LimbId};
+pub use ids::{DofId, JointId, LimbId};
 pub use spec::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 
 use crate::core::error::{Error, Errors, NameIndex};
@@ -122,8 +122,20 @@ pub struct Joint {
     pub offset: Vector3<f64>,
     /// DOFs in application order.
     pub dofs: Vec<Dof>,
-    /// Index of this joint's first DOF in a pose vector.
-    pub first_dof: usize,
+    /// This joint's first DOF in a pose vector; the others follow it.
+    pub first_dof: DofId,
+}
+
+impl Joint {
+    /// The pose-vector index of this joint's `k`-th DOF.
+    pub fn dof(&self, k: usize) -> DofId {
+        DofId(self.first_dof.0 + k)
+    }
+
+    /// This joint's DOFs in a pose vector, in order: `&pose[joint.pose_span()]`.
+    pub fn pose_span(&self) -> std::ops::Range<usize> {
+        self.first_dof.0..self.first_dof.0 + self.dofs.len()
+    }
 }
 
 /// A validated DOF: unit axis, limits in degrees.
@@ -177,9 +189,9 @@ pub struct Arm {
     pub lower: LimbId,
     /// Hand limb.
     pub hand: Option<LimbId>,
-    /// Pose-vector indices of the model's DOFs: the shoulder's DOFs, then the
+    /// The model's DOFs in a pose vector: the shoulder's DOFs, then the
     /// elbow's first DOF (flexion). Every other arm DOF is frozen.
-    pub dofs: Vec<usize>,
+    pub dofs: Vec<DofId>,
     /// Every joint from the shoulder down (the shoulder's subtree), parents first.
     pub joints: Vec<JointId>,
     /// Every limb carried by those joints: the limbs that move with the arm.
@@ -260,14 +272,14 @@ impl Skeleton {
 
     /// `(joint, dof)` of a pose-vector index: the joint and the DOF's
     /// number among the joint's own.
-    pub fn dof_owner(&self, dof: usize) -> (JointId, usize) {
+    pub fn dof_owner(&self, dof: DofId) -> (JointId, usize) {
         for (j, joint) in self.joints.iter().enumerate() {
-            if dof < joint.first_dof + joint.dofs.len() {
-                return (JointId(j), dof - joint.first_dof);
+            if joint.pose_span().contains(&dof.0) {
+                return (JointId(j), dof.0 - joint.first_dof.0);
             }
         }
         // A pose index is always below dof_count, which the loop covers.
-        unreachable!("dof index {dof} out of range")
+        unreachable!("dof index {dof:?} out of range")
     }
 
     /// Whether joint `a` lies on the path from joint `j` up to the root (inclusive of `j`).

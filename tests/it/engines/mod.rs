@@ -163,7 +163,7 @@ async fn a_walking_root_is_a_collision_and_its_correction_holds_in_world_time() 
         for (name, a) in p.as_object().unwrap() {
             let j = &sk.joints[sk.joint_index(name).unwrap()];
             for (k, x) in a.as_array().unwrap().iter().enumerate() {
-                q[j.first_dof + k] = f(x);
+                q[j.dof(k)] = f(x);
             }
         }
         q
@@ -180,7 +180,7 @@ async fn a_walking_root_is_a_collision_and_its_correction_holds_in_world_time() 
             let q = spline.eval(t);
             let mut pose = serde_json::Map::new();
             for j in &sk.joints {
-                pose.insert(j.name.clone(), json!(q[j.first_dof..j.first_dof + j.dofs.len()]));
+                pose.insert(j.name.clone(), json!(q[j.pose_span()]));
             }
             let frames = fig.world(&lerp_root(&r0, &r1, t / 1.2), &fig.rotations_of(&Value::Object(pose)));
             best = best.min(fig.gap(&frames, &obstacles));

@@ -164,7 +164,7 @@ pub(super) fn first_collision(
                 .joints
                 .iter()
                 .filter(|j| !j.dofs.is_empty())
-                .map(|j| (j.name.clone(), q[j.first_dof..j.first_dof + j.dofs.len()].to_vec().into()))
+                .map(|j| (j.name.clone(), q[j.pose_span()].to_vec().into()))
                 .collect();
             serde_json::json!({ "time": t, "pose": pose })
         })

@@ -102,7 +102,7 @@ pub(super) struct FastModel {
 }
 
 impl FastModel {
-    pub(super) fn new(sk: &Skeleton, arm: &Arm, dofs: &[usize; 4], task: TaskPoint) -> Self {
+    pub(super) fn new(sk: &Skeleton, arm: &Arm, dofs: &[DofId; 4], task: TaskPoint) -> Self {
         let owners = dofs.map(|d| sk.dof_owner(d).0);
         let carrier = match task {
             TaskPoint::Elbow => arm.elbow,

@@ -12,7 +12,7 @@ pub(super) fn write_pose(sk: &Skeleton, pose: &Value, q: &mut [f64]) {
     for (name, angles) in pose.as_object().expect("pose object") {
         let j = &sk.joints[sk.joint_index(name).unwrap_or_else(|| panic!("unknown joint {name}"))];
         for (i, a) in angles.as_array().expect("angles").iter().enumerate() {
-            q[j.first_dof + i] = a.as_f64().expect("angle");
+            q[j.dof(i)] = a.as_f64().expect("angle");
         }
     }
 }
@@ -48,7 +48,7 @@ pub(super) struct Problem<'a> {
     /// self-collision is off).
     pub(super) self_pairs: Vec<(LimbId, LimbId)>,
     /// Pose-vector indices of the arm's four model DOFs, and their limits.
-    pub(super) dofs: [usize; 4],
+    pub(super) dofs: [DofId; 4],
     pub(super) limits: [(f64, f64); 4],
     /// The arm's joints that the elbow flexion moves, parents first.
     pub(super) below_elbow: Vec<JointId>,
@@ -123,7 +123,7 @@ impl<'a> Problem<'a> {
         } else {
             Vec::new()
         };
-        let dofs: [usize; 4] = arm.dofs.clone().try_into().expect("four model DOFs");
+        let dofs: [DofId; 4] = arm.dofs.clone().try_into().expect("four model DOFs");
         let limits = dofs.map(|d| {
             let (j, k) = sk.dof_owner(d);
             (sk.joints[j].dofs[k].min_deg, sk.joints[j].dofs[k].max_deg)
@@ -314,7 +314,7 @@ impl<'a> Problem<'a> {
             Some(k) => {
                 for &j in &self.arm.joints {
                     let joint = &self.sk.joints[j];
-                    let r = joint.first_dof..joint.first_dof + joint.dofs.len();
+                    let r = joint.pose_span();
                     keys[k].1[r.clone()].copy_from_slice(&q[r]);
                 }
                 (keys, k)
@@ -396,7 +396,7 @@ impl<'a> Problem<'a> {
             if times[seg + 1] <= lo || times[seg] >= hi {
                 continue;
             }
-            for (_, v) in spline.interior_extremes(seg, self.dofs[k]) {
+            for (_, v) in spline.interior_extremes(seg, self.dofs[k].index()) {
                 worst = worst.max(v - max).max(min - v);
             }
         }
@@ -437,7 +437,7 @@ impl<'a> Problem<'a> {
         let watched = self.watched();
         let o = &self.obstacles[self.o];
         let on_arm: Vec<bool> =
-            (0..self.sk.dof_count).map(|d| self.arm.joints.contains(&self.sk.dof_owner(d).0)).collect();
+            (0..self.sk.dof_count).map(|d| self.arm.joints.contains(&self.sk.dof_owner(DofId(d)).0)).collect();
         for &s in hot.iter().chain(self.path.order.iter().filter(|s| !hot.contains(s))) {
             let t = self.path.samples[s];
             let pose = trial.eval(t);
@@ -480,12 +480,15 @@ impl<'a> Problem<'a> {
 
     /// Every rule, for a full pose: the first one broken.
     pub(super) fn check(&self, q: &[f64]) -> Result<(), String> {
-        for d in 0..q.len() {
+        for d in (0..q.len()).map(DofId) {
             let (j, _) = self.sk.dof_owner(d);
             if !self.dofs.contains(&d) && (q[d] - self.q_star[d]).abs() > ANGLE_SLACK_DEG {
                 return Err(format!(
-                    "changes {} DOF {d} from q* {} to {}",
-                    self.sk.joints[j].name, self.q_star[d], q[d]
+                    "changes {} DOF {} from q* {} to {}",
+                    self.sk.joints[j].name,
+                    d.index(),
+                    self.q_star[d],
+                    q[d]
                 ));
             }
         }

@@ -142,7 +142,7 @@ pub fn pose_vector(sk: &Skeleton, pose: &Value) -> Vec<f64> {
     for (name, angles) in pose.as_object().unwrap() {
         let j = &sk.joints[sk.joint_index(name).unwrap()];
         for (k, a) in angles.as_array().unwrap().iter().enumerate() {
-            q[j.first_dof + k] = a.as_f64().unwrap();
+            q[j.dof(k)] = a.as_f64().unwrap();
         }
     }
     q

@@ -141,7 +141,7 @@ impl Generator<'_, '_, '_> {
             TaskPoint::Hand => n,
             TaskPoint::Elbow => n.saturating_sub(1),
         };
-        dofs[..n].to_vec()
+        dofs[..n].iter().map(|d| d.index()).collect()
     }
 
     /// The descent stage: whether it found a posture whose path clears (the
@@ -221,7 +221,7 @@ impl Generator<'_, '_, '_> {
         let limits: Vec<(f64, f64)> = dofs
             .iter()
             .map(|&d| {
-                let (j, k) = sk.dof_owner(d);
+                let (j, k) = sk.dof_owner(DofId(d));
                 (sk.joints[j].dofs[k].min_deg, sk.joints[j].dofs[k].max_deg)
             })
             .collect();

@@ -47,7 +47,7 @@ use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence_of, preference, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
-use crate::core::skeleton::{Arm, JointId, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, DofId, JointId, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;

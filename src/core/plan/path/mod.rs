@@ -29,7 +29,7 @@ use crate::core::collision::{
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
-use crate::core::skeleton::{Arm, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, DofId, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
 /// Grid steps on each side of the via point, between it and its
@@ -260,7 +260,7 @@ impl<'a> PathCheck<'a> {
                 .map(|&d| {
                     let (j, k) = sk.dof_owner(d);
                     let dof = &sk.joints[j].dofs[k];
-                    (dof.min_deg, dof.max_deg, overshoot(spline, d, dof.min_deg, dof.max_deg).0)
+                    (dof.min_deg, dof.max_deg, overshoot(spline, d.index(), dof.min_deg, dof.max_deg).0)
                 })
                 .collect(),
             queries: 0,
@@ -294,7 +294,9 @@ impl<'a> PathCheck<'a> {
         // The DOFs outside the arm's model that move at all: the others add
         // nothing to any bound (a sum over these alone is the same sum).
         let others: Vec<usize> = (0..sk.dof_count)
-            .filter(|d| !arm.dofs.contains(d) && (0..spline.segments()).any(|seg| spline.max_speed(seg, *d) > 0.0))
+            .filter(|d| {
+                !arm.dofs.contains(&DofId(*d)) && (0..spline.segments()).any(|seg| spline.max_speed(seg, *d) > 0.0)
+            })
             .collect();
         this.other_speeds = (0..this.times.len().saturating_sub(1))
             .map(|i| {

@@ -5,7 +5,7 @@
 use super::{overshoot, PathCheck, PathVerdict, Watch, PATH_MARGIN_FRACTION};
 use crate::core::collision::{pair_separation, Capsule, Other, Pair};
 use crate::core::kinematics::{chain_frame, forward_subtree};
-use crate::core::skeleton::{Arm, JointId, Skeleton};
+use crate::core::skeleton::{Arm, DofId, JointId, Skeleton};
 use crate::core::spline::Spline;
 use nalgebra::{Point3, Vector3};
 
@@ -196,7 +196,7 @@ impl PathCheck<'_> {
     /// How far a turn of one radian about model DOF `d` can move the
     /// pair's two sides apart or together: the arm limb's lever, plus the
     /// other limb's where the other side is a limb (zero off the arm).
-    fn pair_lever(&self, pair: Pair, d: usize) -> f64 {
+    fn pair_lever(&self, pair: Pair, d: DofId) -> f64 {
         self.levers[pair.limb][d]
             + match pair.other {
                 Other::Limb(b) => self.levers[b][d],
