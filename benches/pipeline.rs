@@ -9,7 +9,7 @@ use viapoint::core::collision::{capsules_into, pair_distance, pairs};
 use viapoint::core::kinematics::forward;
 use viapoint::core::mobility::{mobility, TaskPoint};
 use viapoint::core::plan::plan;
-use viapoint::core::skeleton::builtin;
+use viapoint::core::skeleton::{builtin, FLEXION};
 
 const SCENES: &[(&str, &str)] = &[
     ("cy_right", include_str!("../examples/cy_right.json")),
@@ -42,7 +42,7 @@ fn bench_mobility(c: &mut Criterion) {
     let arm = &sk.arms[0];
     q[arm.dofs[0]] = 40.0;
     q[arm.dofs[1]] = 20.0;
-    q[arm.dofs[3]] = 70.0;
+    q[arm.dofs[FLEXION]] = 70.0;
     let frames = forward(&sk, &q);
     c.bench_function("mobility/hand", |b| b.iter(|| mobility(&sk, arm, black_box(&frames), TaskPoint::Hand)));
     c.bench_function("kinematics/forward", |b| b.iter(|| forward(&sk, black_box(&q))));

@@ -59,13 +59,9 @@ pub struct ArmIk {
     figure_down: Vector3<f64>,
 }
 
-/// The arm model's DOFs (`Arm::dofs`): the shoulder's three, then the
-/// elbow's flexion.
-pub const ARM_DOFS: usize = 4;
-
-/// Where the elbow's flexion stands among the [`ARM_DOFS`] (after the
-/// shoulder's three), in `Arm::dofs` and in an [`ArmAngles`].
-pub const FLEXION: usize = 3;
+// The arm model's DOFs are the skeleton's to define (`Arm::dofs`); named
+// here too, where the closed forms count them.
+pub use crate::core::skeleton::{ARM_DOFS, FLEXION};
 
 /// A posture of the four model DOFs, degrees, in `arm.dofs` order.
 pub type ArmAngles = [f64; ARM_DOFS];
@@ -76,7 +72,7 @@ impl ArmIk {
     pub fn new(sk: &Skeleton, arm: &Arm, frames: &Frames, q_star: &[f64]) -> Option<Self> {
         let shoulder = &sk.joints[arm.shoulder];
         let elbow = &sk.joints[arm.elbow];
-        if arm.dofs.len() != 4
+        if arm.dofs.len() != ARM_DOFS
             || shoulder.dofs.len() != 3
             || elbow.parent != Some(arm.shoulder)
             || elbow.dofs.is_empty()
@@ -369,7 +365,7 @@ pub fn solve_ik(
     // An arm has at most 3 shoulder DOFs + elbow flexion: fixed 4×4
     // algebra, unused dimensions left at zero (their step solves to zero).
     let n = arm.dofs.len();
-    debug_assert!(n <= 4);
+    debug_assert!(n <= ARM_DOFS);
     let mut q = seed.to_vec();
     let mut residual = f64::INFINITY;
     let (_, carrier) = task_point(sk, arm, frames, point);
@@ -390,7 +386,7 @@ pub fn solve_ik(
         for (i, &d) in arm.dofs.iter().enumerate() {
             b[i] -= IK_REGULARISATION * (q[d] - q_star[d]).to_radians();
         }
-        for i in 0..4 {
+        for i in 0..ARM_DOFS {
             a[(i, i)] += IK_REGULARISATION + IK_DAMPING;
         }
         let Some(step) = a.cholesky().map(|c| c.solve(&b)) else {
@@ -485,13 +481,13 @@ mod tests {
         let flexes = ik.flexions_for_reach((target - ik.shoulder()).norm());
         assert!(flexes.iter().any(|x| (x - 70.0).abs() < 1e-9), "{flexes:?}");
         let a = ik.reach_hand(&target, ik.hand_swivel(&star), 70.0).unwrap();
-        for k in 0..4 {
+        for k in 0..ARM_DOFS {
             assert!((a[k] - star[k]).abs() < 1e-7, "{a:?}");
         }
         // And for the elbow task.
         let elbow = f.origin(arm.elbow);
         let b = ik.place_elbow(&elbow, ik.elbow_swivel(&star), 70.0).unwrap();
-        for k in 0..4 {
+        for k in 0..ARM_DOFS {
             assert!((b[k] - star[k]).abs() < 1e-7, "{b:?}");
         }
     }

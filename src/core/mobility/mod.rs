@@ -20,7 +20,7 @@
 //! are still reported in joint coordinates, the ones the contract names.
 
 use crate::core::kinematics::Frames;
-use crate::core::skeleton::{Arm, JointId, Skeleton};
+use crate::core::skeleton::{Arm, JointId, Skeleton, ARM_DOFS};
 use nalgebra::{DMatrix, Dyn, Matrix3, Matrix3x4, Matrix4, OMatrix, Point3, SymmetricEigen, Vector3, U3};
 
 /// Ellipsoid-shape tolerance τ (docs/contract.md §3 step 6): two eigenvalues
@@ -101,6 +101,9 @@ pub fn inertia(sk: &Skeleton, arm: &Arm, frames: &Frames) -> DMatrix<f64> {
     DMatrix::from_fn(n, n, |r, c| i4[(r, c)])
 }
 
+// The fixed 4×4 (and 3×4) storage below is one row and column per model DOF.
+const _: () = assert!(ARM_DOFS == 4, "the mobility model's fixed storage holds ARM_DOFS = 4 DOFs");
+
 /// [`inertia`] in fixed 4×4 storage: an arm has at most 3 shoulder DOFs and
 /// the elbow's flexion; unused rows and columns stay zero.
 fn inertia4(sk: &Skeleton, arm: &Arm, frames: &Frames) -> Matrix4<f64> {
@@ -118,9 +121,9 @@ struct Column {
 }
 
 /// The arm's model DOFs as coordinates (joint coordinates, the chart).
-fn joint_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; 4] {
-    let mut cols = [None; 4];
-    for (k, &d) in arm.dofs.iter().enumerate().take(4) {
+fn joint_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; ARM_DOFS] {
+    let mut cols = [None; ARM_DOFS];
+    for (k, &d) in arm.dofs.iter().enumerate().take(ARM_DOFS) {
         let (owner, _) = sk.dof_owner(d);
         cols[k] = Some(Column { axis: frames.dof_axis[d], origin: frames.origin(owner), carries: owner });
     }
@@ -131,14 +134,14 @@ fn joint_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; 
 /// consecutive axes are not parallel (a ball joint in some Euler order), the
 /// world angular velocity about x, y and z, then the elbow's flexion; for
 /// any other shoulder, the joint coordinates themselves.
-fn regular_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; 4] {
+fn regular_columns(sk: &Skeleton, arm: &Arm, frames: &Frames) -> [Option<Column>; ARM_DOFS] {
     let mut cols = joint_columns(sk, arm, frames);
     let shoulder = &sk.joints[arm.shoulder];
     let axes: Vec<Vector3<f64>> = shoulder.dofs.iter().map(|d| d.axis.into_inner()).collect();
     let ball = axes.len() == 3
         && axes[0].cross(&axes[1]).norm() > BALL_AXIS_SINE
         && axes[1].cross(&axes[2]).norm() > BALL_AXIS_SINE;
-    if ball && arm.dofs.len() == 4 {
+    if ball && arm.dofs.len() == ARM_DOFS {
         let origin = frames.origin(arm.shoulder);
         for (k, axis) in [Vector3::x(), Vector3::y(), Vector3::z()].into_iter().enumerate() {
             cols[k] = Some(Column { axis, origin, carries: arm.shoulder });
@@ -157,7 +160,7 @@ const BALL_AXIS_SINE: f64 = 0.1;
 /// moves rigidly with the forearm ("hands are seen as extensions of
 /// forearms", section 3.2). Summing the forearm and hand separately with the
 /// same angular Jacobian equals treating them as one rigid limb.
-fn inertia_in(sk: &Skeleton, arm: &Arm, frames: &Frames, cols: &[Option<Column>; 4]) -> Matrix4<f64> {
+fn inertia_in(sk: &Skeleton, arm: &Arm, frames: &Frames, cols: &[Option<Column>; ARM_DOFS]) -> Matrix4<f64> {
     let mut i_mat = Matrix4::<f64>::zeros();
     for &l in &arm.limbs {
         let limb = &sk.limbs[l];
@@ -181,7 +184,7 @@ fn inertia_in(sk: &Skeleton, arm: &Arm, frames: &Frames, cols: &[Option<Column>;
 }
 
 /// The task point's Jacobian in the given coordinates.
-fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; 4], carrier: JointId, p: &Point3<f64>) -> Matrix3x4<f64> {
+fn jacobian_in(sk: &Skeleton, cols: &[Option<Column>; ARM_DOFS], carrier: JointId, p: &Point3<f64>) -> Matrix3x4<f64> {
     let mut j = Matrix3x4::<f64>::zeros();
     for (k, col) in cols.iter().enumerate() {
         if let Some(col) = col.filter(|col| sk.is_ancestor_or_self(col.carries, carrier)) {

@@ -4,7 +4,7 @@
 use super::*;
 use crate::core::kinematics::forward;
 use crate::core::limits::Limits;
-use crate::core::skeleton::{builtin, Skeleton, SkeletonSpec};
+use crate::core::skeleton::{builtin, Skeleton, SkeletonSpec, FLEXION};
 
 use crate::core::testing::Rng;
 
@@ -234,7 +234,7 @@ fn w_is_continuous_through_the_shoulder_gimbal_pose() {
                 q[arm.dofs[0]] = 30.0;
                 q[arm.dofs[1]] = abd;
                 q[arm.dofs[2]] = 20.0;
-                q[arm.dofs[3]] = 60.0;
+                q[arm.dofs[FLEXION]] = 60.0;
                 mobility(&sk, arm, &forward(&sk, &q), TaskPoint::Hand)
             };
             let (below, on, above) = (at(base - 0.01), at(base), at(base + 0.01));
@@ -263,7 +263,7 @@ fn w_is_continuous_through_the_shoulder_gimbal_pose() {
                     q[arm.dofs[0]] = 30.0;
                     q[arm.dofs[1]] = base;
                     q[arm.dofs[2]] = 20.0;
-                    q[arm.dofs[3]] = 60.0;
+                    q[arm.dofs[FLEXION]] = 60.0;
                     q
                 }),
                 TaskPoint::Hand,

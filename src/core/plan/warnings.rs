@@ -135,7 +135,7 @@ mod tests {
         // overshoots 150° in the first interval (a short, fast rise).
         let sk = builtin("adult-50th").unwrap();
         let arm = &sk.arms[0];
-        let d = arm.dofs[crate::core::ik::FLEXION];
+        let d = arm.dofs[crate::core::skeleton::FLEXION];
         let mut poses = vec![vec![0.0; sk.dof_count]; 3];
         poses[1][d] = 150.0;
         let refs: Vec<&[f64]> = poses.iter().map(|p| p.as_slice()).collect();

@@ -206,7 +206,7 @@ mod tests {
         let arms = build(&specs, &tree, &limbs, &Limits::default()).unwrap();
         let right = &arms.arms[arms.names.get("right").unwrap()];
         assert_eq!(right.joints[0], right.shoulder, "the shoulder heads its chain");
-        assert_eq!(right.dofs.len(), 4, "shoulder 3 DOFs + elbow flexion");
+        assert_eq!(right.dofs.len(), super::super::ARM_DOFS, "shoulder 3 DOFs + elbow flexion");
         assert_eq!(right.hand_point_limb, right.hand.unwrap());
         for &l in &right.limbs {
             assert!(right.joints.contains(&limbs.limbs[l].joint));

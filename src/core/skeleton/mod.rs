@@ -172,6 +172,15 @@ pub struct Limb {
     pub inertia: Matrix3<f64>,
 }
 
+/// The arm model's DOFs (`Arm::dofs`): the shoulder's three, then the
+/// elbow's flexion; an arm whose shoulder has fewer has fewer.
+pub const ARM_DOFS: usize = 4;
+
+/// Where the elbow's flexion stands among the [`ARM_DOFS`] (after the
+/// shoulder's three), in `Arm::dofs` and in the closed forms' postures
+/// (`ik::ArmAngles`).
+pub const FLEXION: usize = 3;
+
 /// A validated arm (docs/contract.md §2): the mobility model's chain.
 #[derive(Debug, Clone)]
 pub struct Arm {
@@ -352,7 +361,7 @@ mod tests {
         assert_eq!(s.limbs.len(), 19, "the paper's figure has 19 limbs");
         assert_eq!(s.arms.len(), 2);
         for arm in &s.arms {
-            assert_eq!(arm.dofs.len(), 4, "shoulder 3 DOFs + elbow flexion");
+            assert_eq!(arm.dofs.len(), ARM_DOFS, "shoulder 3 DOFs + elbow flexion");
         }
         assert_eq!(s.arm_index("left"), Some(1));
         assert_eq!(s.limb_index("r_hand").map(|l| s.limbs[l].name.as_str()), Some("r_hand"));
