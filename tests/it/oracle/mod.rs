@@ -110,7 +110,7 @@ use viapoint::core::kinematics::{forward, forward_subtree, Frames};
 use viapoint::core::limits::Limits;
 use viapoint::core::mobility::{classify, divergence, mobility, Ellipsoid, TaskPoint, PINV_RELATIVE_CUTOFF};
 use viapoint::core::scene::{DEFAULT_CLEARANCE, DEFAULT_PROXIMITY};
-use viapoint::core::skeleton::{builtin, Arm, DofId, JointId, LimbId, Skeleton, SkeletonSpec};
+use viapoint::core::skeleton::{builtin, Arm, DofId, JointId, LimbId, Skeleton, SkeletonSpec, LIMIT_SLACK_DEG};
 use viapoint::core::spline::Spline;
 
 /// The planner's selection may be this much less stable than the oracle's.
@@ -163,8 +163,9 @@ const FAST_THETA_CHECK: usize = 50;
 /// √(2·2⁻⁵²) rad ≈ 1e-6° (seen: 0 against 1.5e-6°); elsewhere they agree
 /// to 1e-8°.
 const FAST_THETA_TOLERANCE_DEG: f64 = 1e-5;
-/// Slack on DOF limits and on "unchanged" DOFs, degrees (rounding only).
-const ANGLE_SLACK_DEG: f64 = 1e-9;
+/// Slack on "unchanged" DOFs, degrees (rounding only). DOF limits have the
+/// contract's own slack, `LIMIT_SLACK_DEG`, as everywhere.
+const UNCHANGED_SLACK_DEG: f64 = 1e-9;
 
 fn examples_dir() -> String {
     format!("{}/examples", env!("CARGO_MANIFEST_DIR"))

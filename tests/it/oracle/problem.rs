@@ -302,7 +302,7 @@ impl<'a> Problem<'a> {
     }
 
     pub(super) fn within_limits(&self, q4: &[f64; 4]) -> bool {
-        q4.iter().zip(&self.limits).all(|(&a, &(lo, hi))| a >= lo - ANGLE_SLACK_DEG && a <= hi + ANGLE_SLACK_DEG)
+        q4.iter().zip(&self.limits).all(|(&a, &(lo, hi))| a >= lo - LIMIT_SLACK_DEG && a <= hi + LIMIT_SLACK_DEG)
     }
 
     // --- the path check ----------------------------------------------------
@@ -421,7 +421,9 @@ impl<'a> Problem<'a> {
         let (lo, hi) = self.path.span;
         for k in 0..4 {
             let over = self.overshoot(&trial, k, lo, hi);
-            if over > self.path.overshoot_before[k] + LIMIT_OVERSHOOT_DEG {
+            // A re-interpolated model DOF may leave its limits by the
+            // contract's slack more than the motion before the correction did.
+            if over > self.path.overshoot_before[k] + LIMIT_SLACK_DEG {
                 let why = if describe {
                     let (j, i) = self.sk.dof_owner(self.dofs[k]);
                     format!(
@@ -445,7 +447,7 @@ impl<'a> Problem<'a> {
             // and the interpolant through points of a spline is that spline):
             // reuse its frames unless rounding says otherwise.
             let same_elsewhere =
-                (0..pose.len()).all(|d| on_arm[d] || (pose[d] - self.path.poses[s][d]).abs() <= ANGLE_SLACK_DEG);
+                (0..pose.len()).all(|d| on_arm[d] || (pose[d] - self.path.poses[s][d]).abs() <= UNCHANGED_SLACK_DEG);
             let caps = if same_elsewhere {
                 let mut f = self.path.frames[s].clone();
                 forward_subtree(self.sk, &pose, &mut f, &self.arm.joints);
@@ -482,7 +484,7 @@ impl<'a> Problem<'a> {
     pub(super) fn check(&self, q: &[f64]) -> Result<(), String> {
         for d in (0..q.len()).map(DofId) {
             let (j, _) = self.sk.dof_owner(d);
-            if !self.dofs.contains(&d) && (q[d] - self.q_star[d]).abs() > ANGLE_SLACK_DEG {
+            if !self.dofs.contains(&d) && (q[d] - self.q_star[d]).abs() > UNCHANGED_SLACK_DEG {
                 return Err(format!(
                     "changes {} DOF {} from q* {} to {}",
                     self.sk.joints[j].name,

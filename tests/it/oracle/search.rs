@@ -307,10 +307,6 @@ pub(super) struct PathCache {
 /// How many recent failing samples the path check tries first.
 pub(super) const HOT_SAMPLES: usize = 4;
 
-/// A re-interpolated model DOF may leave its limits by this much more than
-/// the motion before the correction did (rounding of an extreme at a limit).
-pub(super) const LIMIT_OVERSHOOT_DEG: f64 = 1e-6;
-
 #[derive(Clone, Debug)]
 pub(super) struct Found {
     pub(super) q4: [f64; 4],
