@@ -3,7 +3,7 @@
 //! answers as tonic reads them, each holding its share of the memory
 //! budget until encoded.
 
-use super::planner::{admit, in_time, item_problem, run_plan};
+use super::jobs::{admit, in_time, item_problem, run_plan};
 use super::proto;
 use super::status::Failure;
 use crate::api::problem::Problem;
