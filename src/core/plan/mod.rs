@@ -43,7 +43,7 @@ use crate::core::collision::{capsules_into, pairs, Capsule, Pair};
 use crate::core::kinematics::{chain, forward_placed_into, Frames};
 use crate::core::placement::Placement;
 use crate::core::scene::{Keyframe, Scene};
-use crate::core::skeleton::{JointId, Skeleton};
+use crate::core::skeleton::{ArmId, JointId, Skeleton};
 use crate::core::spline::Spline;
 pub use bake::{grid_len, grid_times, rate_refusal};
 use candidates::Counters;
@@ -293,7 +293,7 @@ impl<'a> Planner<'a> {
         existing: Option<usize>,
         t_col: f64,
         pose: Vec<f64>,
-        arm: usize,
+        arm: ArmId,
         index: usize,
     ) -> bool {
         match existing {
@@ -378,7 +378,7 @@ impl<'a> Planner<'a> {
     /// After a correction of `arm`: every pair it moves is certified where
     /// the correction's path check certified it, and nowhere else (what an
     /// earlier correction proved of those pairs no longer holds).
-    fn take_certificate(&mut self, arm: usize, certificate: Option<&Certificate>) {
+    fn take_certificate(&mut self, arm: ArmId, certificate: Option<&Certificate>) {
         let arm = &self.sk.arms[arm];
         for (p, pair) in self.pairs.iter().enumerate() {
             if !correct::involves(arm, pair) {

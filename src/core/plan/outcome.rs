@@ -7,7 +7,7 @@ use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use crate::core::plan::warnings::Warning;
-use crate::core::skeleton::{JointId, LimbId};
+use crate::core::skeleton::{ArmId, JointId, LimbId};
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
 
@@ -68,8 +68,8 @@ impl PlannedKey {
 pub struct Correction {
     /// TCol, seconds: where the via posture was placed.
     pub time: f64,
-    /// Arm index.
-    pub arm: usize,
+    /// The corrected arm.
+    pub arm: ArmId,
     /// The task limb (the intersected limb whose extremity is nearest).
     pub limb: LimbId,
     /// What it keeps clear of.
@@ -92,8 +92,8 @@ pub struct Correction {
 /// A collision the planner could not remove.
 #[derive(Debug, Clone)]
 pub struct Unresolved {
-    /// Arm index, when the limb belongs to an arm.
-    pub arm: Option<usize>,
+    /// The limb's arm, when it belongs to one.
+    pub arm: Option<ArmId>,
     /// The limb in collision.
     pub limb: LimbId,
     /// Obstacle or body limb.

@@ -13,6 +13,7 @@ use crate::core::mobility::inertia;
 use crate::core::plan::candidates::{mark_path, Candidate, PathState, Search, Status, WORST_DIVERGENCE_DEG};
 use crate::core::plan::path::{PathCheck, PathVerdict, Watch};
 use crate::core::plan::Planner;
+use crate::core::skeleton::ArmId;
 use crate::core::spline::Spline;
 use nalgebra::DVector;
 
@@ -126,7 +127,7 @@ impl Planner<'_> {
     pub(super) fn select(
         &self,
         search: &mut Search,
-        arm_index: usize,
+        arm_index: ArmId,
         t_col: f64,
         spline: &Spline,
         check: &mut PathCheck,
@@ -199,7 +200,7 @@ impl Planner<'_> {
     /// Inertia-weighted joint-space length K0 → candidate → K1 over the
     /// arm's model DOFs (ds² = dqᵀ I dq, I at each leg's midpoint): a
     /// minimum-energy proxy for the assertive criterion (paper 5.3, 6).
-    fn path_length(&self, arm_index: usize, cand: &[f64], t_col: f64, spline: &Spline) -> f64 {
+    fn path_length(&self, arm_index: ArmId, cand: &[f64], t_col: f64, spline: &Spline) -> f64 {
         let sk = self.sk;
         let arm = &sk.arms[arm_index];
         let times = spline.times();

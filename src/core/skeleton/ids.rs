@@ -1,4 +1,4 @@
-//! Typed indices: [`JointId`], [`LimbId`] and [`DofId`] name the table
+//! Typed indices: [`JointId`], [`LimbId`], [`DofId`] and [`ArmId`] name the table
 //! they index, so a limb cannot be passed where a joint is expected, nor
 //! a DOF of a pose vector where a joint's own DOF number is (rapier's
 //! `RigidBodyHandle` is the model). The obstacle's
@@ -82,6 +82,11 @@ typed_index!(
     /// dimension of a spline, which also interpolates the arm's model DOFs
     /// alone.
     DofId
+);
+
+typed_index!(
+    /// An arm of a skeleton: its position in [`Skeleton::arms`](super::Skeleton::arms).
+    ArmId
 );
 
 typed_index!(

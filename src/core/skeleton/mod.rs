@@ -4,7 +4,7 @@
 //!
 //! [`SkeletonSpec`] is the JSON form, read and written with serde;
 //! [`Skeleton`] is the validated form the pipeline works on, with names
-//! resolved to typed indices ([`JointId`], [`LimbId`], [`DofId`]: module `ids`), axes normalised, limits in degrees and inertia
+//! resolved to typed indices ([`JointId`], [`LimbId`], [`DofId`], [`ArmId`]: module `ids`), axes normalised, limits in degrees and inertia
 //! tensors computed. [`Skeleton::from_spec`] validates in four steps, one
 //! module each: `joints` (the tree), `limbs`, `arms`, and `pairs`
 //! (the self-collision pairs).
@@ -17,7 +17,7 @@ mod pairs;
 mod spec;
 
 pub(crate) use ids::typed_index;
-pub use ids::{DofId, JointId, LimbId};
+pub use ids::{ArmId, DofId, JointId, LimbId};
 pub use spec::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 
 use crate::core::error::{Error, Errors, NameIndex};
@@ -250,8 +250,8 @@ impl Skeleton {
     }
 
     /// Index of the arm named `name`.
-    pub fn arm_index(&self, name: &str) -> Option<usize> {
-        self.arm_names.get(name)
+    pub fn arm_index(&self, name: &str) -> Option<ArmId> {
+        self.arm_names.get(name).map(ArmId)
     }
 
     /// The limb named `name`.
@@ -297,8 +297,8 @@ impl Skeleton {
     }
 
     /// The arm a limb belongs to, if any.
-    pub fn arm_of_limb(&self, limb: LimbId) -> Option<usize> {
-        self.arms.iter().position(|a| a.limbs.contains(&limb))
+    pub fn arm_of_limb(&self, limb: LimbId) -> Option<ArmId> {
+        self.arms.iter().position(|a| a.limbs.contains(&limb)).map(ArmId)
     }
 }
 
@@ -363,7 +363,7 @@ mod tests {
         for arm in &s.arms {
             assert_eq!(arm.dofs.len(), ARM_DOFS, "shoulder 3 DOFs + elbow flexion");
         }
-        assert_eq!(s.arm_index("left"), Some(1));
+        assert_eq!(s.arm_index("left"), Some(ArmId(1)));
         assert_eq!(s.limb_index("r_hand").map(|l| s.limbs[l].name.as_str()), Some("r_hand"));
         assert_eq!(s.joint_names().unknown("r_sholder"), "unknown joint 'r_sholder'; did you mean 'r_shoulder'?");
     }

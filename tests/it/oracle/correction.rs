@@ -155,7 +155,7 @@ pub(super) fn check_correction(case: &Case, k: usize) -> Checked {
 pub(super) fn first_collision(
     case: &Case,
     keys: &[(f64, Vec<f64>)],
-) -> Result<Option<(usize, LimbId, usize, f64, f64)>, String> {
+) -> Result<Option<(ArmId, LimbId, usize, f64, f64)>, String> {
     let sk = &case.sk;
     let keyframes: Vec<Value> = keys
         .iter()
@@ -184,7 +184,7 @@ pub(super) fn first_collision(
     if plan["status"] == "collision_free" {
         return Ok(None);
     }
-    let mut longest: Option<(usize, LimbId, usize, f64, f64)> = None;
+    let mut longest: Option<(ArmId, LimbId, usize, f64, f64)> = None;
     let mut other = Vec::new();
     for u in plan["unresolved"].as_array().expect("unresolved") {
         let (start, end) = (u["interval"][0].as_f64().expect("start"), u["interval"][1].as_f64().expect("end"));

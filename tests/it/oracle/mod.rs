@@ -110,7 +110,7 @@ use viapoint::core::kinematics::{forward, forward_subtree, Frames};
 use viapoint::core::limits::Limits;
 use viapoint::core::mobility::{classify, divergence, mobility, Ellipsoid, TaskPoint, PINV_RELATIVE_CUTOFF};
 use viapoint::core::scene::{DEFAULT_CLEARANCE, DEFAULT_PROXIMITY};
-use viapoint::core::skeleton::{builtin, Arm, DofId, JointId, LimbId, Skeleton, SkeletonSpec, LIMIT_SLACK_DEG};
+use viapoint::core::skeleton::{builtin, Arm, ArmId, DofId, JointId, LimbId, Skeleton, SkeletonSpec, LIMIT_SLACK_DEG};
 use viapoint::core::spline::Spline;
 
 /// The planner's selection may be this much less stable than the oracle's.
