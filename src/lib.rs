@@ -8,7 +8,8 @@
 //!
 //! ## Map of the crate
 //! The pure, deterministic planning core (no HTTP, no async):
-//! - [`core::skeleton`] — joints, DOFs, capsule limbs, arms; the built-in `adult-50th`.
+//! - [`core::skeleton`] — joints, DOFs, capsule limbs, arms, and their typed indices
+//!   ([`core::skeleton::JointId`] and kin); the built-in `adult-50th`.
 //! - [`core::kinematics`] — forward kinematics and point Jacobians.
 //! - [`core::ik`] — the arm's closed-form inverse kinematics over its swivel.
 //! - [`core::spline`] — clamped C2 cubic interpolation of keyframes.
