@@ -6,11 +6,12 @@
 use crate::api::convention::Convention;
 use crate::api::positions::PositionsOut;
 use crate::core::collision::{Obstacle, Other};
-use crate::core::kinematics::joint_rotation;
+use crate::core::kinematics::{forward_placed_into, joint_rotation, Frames};
 use crate::core::mobility::{Ellipsoid, TaskPoint};
 use crate::core::plan::{self, Interpolation, Outcome, Reason, Verdict, WarningKind};
 use crate::core::plan::{Candidate, Status};
-use crate::core::skeleton::Skeleton;
+use crate::core::scene::Scene;
+use crate::core::skeleton::{JointId, Skeleton};
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::ser::{SerializeMap, Serializer};
 use serde::Serialize;
@@ -32,21 +33,36 @@ impl Serialize for PoseOut {
 impl PoseOut {
     /// Every joint with DOFs.
     pub fn full(sk: &Skeleton, pose: &[f64]) -> Self {
-        let joints: Vec<usize> = (0..sk.joints.len()).filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
+        let joints: Vec<JointId> = sk.joint_ids().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
         Self::of(sk, pose, &joints)
     }
 
     /// The listed joints.
-    pub fn of(sk: &Skeleton, pose: &[f64], joints: &[usize]) -> Self {
+    pub fn of(sk: &Skeleton, pose: &[f64], joints: &[JointId]) -> Self {
         PoseOut(
             joints
                 .iter()
                 .map(|&j| {
                     let joint = &sk.joints[j];
-                    (joint.name.clone(), pose[joint.first_dof..joint.first_dof + joint.dofs.len()].to_vec())
+                    (joint.name.clone(), pose[joint.pose_span()].to_vec())
                 })
                 .collect(),
         )
+    }
+
+    /// The full pose vector of this pose as the answer writes it into
+    /// `pose`: the joints it names (every one the skeleton's: the answer was
+    /// written from it), the others at rest.
+    fn write_into(&self, sk: &Skeleton, pose: &mut [f64]) {
+        pose.fill(0.0);
+        for (name, angles) in &self.0 {
+            if let Some(j) = sk.joint_index(name) {
+                let joint = &sk.joints[j];
+                for (k, a) in angles.iter().enumerate().take(joint.dofs.len()) {
+                    pose[joint.dof(k)] = *a;
+                }
+            }
+        }
     }
 }
 
@@ -459,7 +475,7 @@ impl WarningOut {
 impl CorrectionOut {
     fn new(sk: &Skeleton, obstacles: &[Obstacle], c: &plan::Correction) -> Self {
         let arm = &sk.arms[c.arm];
-        let joints: Vec<usize> = arm.joints.iter().copied().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
+        let joints: Vec<JointId> = arm.joints.iter().copied().filter(|&j| !sk.joints[j].dofs.is_empty()).collect();
         let candidate = |c: &Candidate| CandidateOut {
             pose: PoseOut::of(sk, &c.pose, &joints),
             status: c.status,
@@ -528,6 +544,27 @@ impl Plan {
                 *d = convention.length_out(*d);
             }
             w.message = convention.text_out(&w.message);
+        }
+    }
+
+    /// Writes `positions` on every keyframe and frame, the answer to a
+    /// request in `convention` planned as `scene`: each pose as written (the
+    /// joints an input keyframe does not name at rest, as the contract
+    /// says), placed by the root at its time.
+    pub(crate) fn attach_positions(&mut self, scene: &Scene, convention: Convention) {
+        let sk = &scene.skeleton;
+        let mut frames = Frames::new(sk);
+        let mut pose = vec![0.0; sk.dof_count];
+        let mut at = |time: f64, written: &PoseOut| {
+            written.write_into(sk, &mut pose);
+            forward_placed_into(sk, &pose, scene.placement.at(time), &mut frames);
+            Some(PositionsOut::of(sk, &frames, convention))
+        };
+        for k in &mut self.keyframes {
+            k.positions = at(k.time, &k.pose);
+        }
+        for f in self.frames.iter_mut().flatten() {
+            f.positions = at(f.time, &f.pose);
         }
     }
 }

@@ -12,7 +12,7 @@
 use crate::core::collision::{Capsule, Other, Pair};
 use crate::core::kinematics::forward;
 use crate::core::scene::Keyframe;
-use crate::core::skeleton::Skeleton;
+use crate::core::skeleton::{DofId, JointId, LimbId, Skeleton};
 
 /// How far beyond twice the clearance (metres) a pair must stay whatever
 /// the arm does to be left out: the stages' thresholds are at most
@@ -25,7 +25,7 @@ pub const APART_MARGIN: f64 = 0.01;
 /// ([`crate::core::kinematics::chain`]).
 pub fn within_reach(
     sk: &Skeleton,
-    chains: &[Vec<usize>],
+    chains: &[Vec<JointId>],
     keyframes: &[Keyframe],
     pairs: Vec<Pair>,
     clearance: f64,
@@ -36,12 +36,12 @@ pub fn within_reach(
     let fixed: Vec<bool> = (0..sk.dof_count)
         .map(|d| {
             keyframes.iter().all(|k| k.pose[d].to_bits() == first.pose[d].to_bits())
-                && !sk.arms.iter().any(|arm| arm.dofs.contains(&d))
+                && !sk.arms.iter().any(|arm| arm.dofs.contains(&DofId(d)))
         })
         .collect();
-    let joint_fixed = |j: usize| {
+    let joint_fixed = |j: JointId| {
         let joint = &sk.joints[j];
-        (joint.first_dof..joint.first_dof + joint.dofs.len()).all(|d| fixed[d])
+        joint.pose_span().all(|d| fixed[d])
     };
     let frames = forward(sk, &first.pose);
     pairs
@@ -71,7 +71,7 @@ pub fn within_reach(
 /// can be from joint `shoulder`'s origin in any posture: the offsets of the joints below it down to the limb's,
 /// then the limb's own farthest point and radius. `None` when the limb
 /// does not hang below that joint.
-fn reach_from(sk: &Skeleton, chain: &[usize], shoulder: usize, l: usize) -> Option<f64> {
+fn reach_from(sk: &Skeleton, chain: &[JointId], shoulder: JointId, l: LimbId) -> Option<f64> {
     let limb = &sk.limbs[l];
     let at = chain.iter().position(|&j| j == shoulder)?;
     let below: f64 = chain[at + 1..].iter().map(|&j| sk.joints[j].offset.norm()).sum();
@@ -84,13 +84,13 @@ mod tests {
     use crate::core::collision::pairs;
     use crate::core::kinematics::chain;
 
-    fn chains(sk: &Skeleton) -> Vec<Vec<usize>> {
+    fn chains(sk: &Skeleton) -> Vec<Vec<JointId>> {
         sk.limbs.iter().map(|l| chain(sk, l.joint)).collect()
     }
     use crate::core::skeleton::builtin;
     use crate::core::testing::Rng;
 
-    fn keyframe(sk: &Skeleton, time: f64, set: &[(usize, f64)]) -> Keyframe {
+    fn keyframe(sk: &Skeleton, time: f64, set: &[(DofId, f64)]) -> Keyframe {
         let mut pose = vec![0.0; sk.dof_count];
         for &(d, v) in set {
             pose[d] = v;
@@ -122,7 +122,7 @@ mod tests {
             let f = forward(&sk, &pose);
             for p in &out {
                 let Other::Limb(b) = p.other else { panic!("only self-collision pairs are left out") };
-                let cap = |l: usize| Capsule::of(&sk.limbs[l], &f.joint[sk.limbs[l].joint]);
+                let cap = |l: LimbId| Capsule::of(&sk.limbs[l], &f.joint[sk.limbs[l].joint]);
                 let d = cap(p.limb).distance(&cap(b));
                 assert!(d >= 2.0 * 0.005 + APART_MARGIN, "{} – {} at {d}", sk.limbs[p.limb].name, sk.limbs[b].name);
             }
@@ -134,7 +134,7 @@ mod tests {
         // The right knee bends between the keyframes: the right shank and
         // foot are no longer fixed relative to the arms' frames.
         let sk = builtin("adult-50th").unwrap();
-        let knee = sk.joints.iter().position(|j| j.name == "r_knee").unwrap();
+        let knee = sk.joint_index("r_knee").unwrap();
         let d = sk.joints[knee].first_dof;
         let still = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[])];
         let bent = [keyframe(&sk, 0.0, &[]), keyframe(&sk, 1.0, &[(d, 40.0)])];

@@ -7,6 +7,7 @@ use crate::core::collision::Other;
 use crate::core::mobility::TaskPoint;
 use crate::core::plan::candidates::Candidate;
 use crate::core::plan::warnings::Warning;
+use crate::core::skeleton::{ArmId, JointId, LimbId};
 use nalgebra::{Isometry3, UnitQuaternion};
 use serde::Serialize;
 
@@ -50,7 +51,7 @@ pub struct PlannedKey {
     pub pose: Vec<f64>,
     /// For an input keyframe, the joints its request named (echoed as given);
     /// `None` for an inserted one.
-    pub given: Option<Vec<usize>>,
+    pub given: Option<Vec<JointId>>,
     /// Index into [`Outcome::corrections`] of the correction that last set it.
     pub correction: Option<usize>,
 }
@@ -67,10 +68,10 @@ impl PlannedKey {
 pub struct Correction {
     /// TCol, seconds: where the via posture was placed.
     pub time: f64,
-    /// Arm index.
-    pub arm: usize,
+    /// The corrected arm.
+    pub arm: ArmId,
     /// The task limb (the intersected limb whose extremity is nearest).
-    pub limb: usize,
+    pub limb: LimbId,
     /// What it keeps clear of.
     pub other: Other,
     /// Hand or elbow.
@@ -91,10 +92,10 @@ pub struct Correction {
 /// A collision the planner could not remove.
 #[derive(Debug, Clone)]
 pub struct Unresolved {
-    /// Arm index, when the limb belongs to an arm.
-    pub arm: Option<usize>,
-    /// Limb index.
-    pub limb: usize,
+    /// The limb's arm, when it belongs to one.
+    pub arm: Option<ArmId>,
+    /// The limb in collision.
+    pub limb: LimbId,
     /// Obstacle or body limb.
     pub other: Other,
     /// Seconds.

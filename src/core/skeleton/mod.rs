@@ -4,17 +4,20 @@
 //!
 //! [`SkeletonSpec`] is the JSON form, read and written with serde;
 //! [`Skeleton`] is the validated form the pipeline works on, with names
-//! resolved to indices, axes normalised, limits in degrees and inertia
+//! resolved to typed indices ([`JointId`], [`LimbId`], [`DofId`], [`ArmId`]: module `ids`), axes normalised, limits in degrees and inertia
 //! tensors computed. [`Skeleton::from_spec`] validates in four steps, one
 //! module each: `joints` (the tree), `limbs`, `arms`, and `pairs`
 //! (the self-collision pairs).
 
 mod arms;
+mod ids;
 mod joints;
 mod limbs;
 mod pairs;
 mod spec;
 
+pub(crate) use ids::typed_index;
+pub use ids::{ArmId, DofId, JointId, LimbId};
 pub use spec::{ArmSpec, DofSpec, InertiaSpec, JointSpec, LimbSpec, SkeletonSpec};
 
 use crate::core::error::{Error, Errors, NameIndex};
@@ -95,12 +98,12 @@ pub struct Skeleton {
     pub limbs: Vec<Limb>,
     /// Arms, in declared order.
     pub arms: Vec<Arm>,
-    /// Joint indices, every parent before its children.
-    pub fk_order: Vec<usize>,
+    /// The joints, every parent before its children.
+    pub fk_order: Vec<JointId>,
     /// Total DOF count: the length of a pose vector.
     pub dof_count: usize,
     /// Limb pairs checked for self-collision: (arm limb, other limb).
-    pub self_pairs: Vec<(usize, usize)>,
+    pub self_pairs: Vec<(LimbId, LimbId)>,
     /// The JSON it was built from, for echoing.
     pub spec: SkeletonSpec,
     joint_names: NameIndex,
@@ -113,14 +116,26 @@ pub struct Skeleton {
 pub struct Joint {
     /// Name.
     pub name: String,
-    /// Parent joint index.
-    pub parent: Option<usize>,
+    /// Parent joint.
+    pub parent: Option<JointId>,
     /// Origin in the parent frame at rest, metres.
     pub offset: Vector3<f64>,
     /// DOFs in application order.
     pub dofs: Vec<Dof>,
-    /// Index of this joint's first DOF in a pose vector.
-    pub first_dof: usize,
+    /// This joint's first DOF in a pose vector; the others follow it.
+    pub first_dof: DofId,
+}
+
+impl Joint {
+    /// The pose-vector index of this joint's `k`-th DOF.
+    pub fn dof(&self, k: usize) -> DofId {
+        DofId(self.first_dof.0 + k)
+    }
+
+    /// This joint's DOFs in a pose vector, in order: `&pose[joint.pose_span()]`.
+    pub fn pose_span(&self) -> std::ops::Range<usize> {
+        self.first_dof.0..self.first_dof.0 + self.dofs.len()
+    }
 }
 
 /// A validated DOF: unit axis, limits in degrees.
@@ -141,8 +156,8 @@ pub struct Dof {
 pub struct Limb {
     /// Name.
     pub name: String,
-    /// Carrying joint index.
-    pub joint: usize,
+    /// Carrying joint.
+    pub joint: JointId,
     /// Segment start, carrying joint frame.
     pub start: Point3<f64>,
     /// Segment end, carrying joint frame.
@@ -157,32 +172,41 @@ pub struct Limb {
     pub inertia: Matrix3<f64>,
 }
 
+/// The arm model's DOFs (`Arm::dofs`): the shoulder's three, then the
+/// elbow's flexion; an arm whose shoulder has fewer has fewer.
+pub const ARM_DOFS: usize = 4;
+
+/// Where the elbow's flexion stands among the [`ARM_DOFS`] (after the
+/// shoulder's three), in `Arm::dofs` and in the closed forms' postures
+/// (`ik::ArmAngles`).
+pub const FLEXION: usize = 3;
+
 /// A validated arm (docs/contract.md §2): the mobility model's chain.
 #[derive(Debug, Clone)]
 pub struct Arm {
     /// Name.
     pub name: String,
-    /// Shoulder joint index.
-    pub shoulder: usize,
-    /// Elbow joint index.
-    pub elbow: usize,
-    /// Wrist joint index.
-    pub wrist: Option<usize>,
-    /// Upper-arm limb index.
-    pub upper: usize,
-    /// Forearm limb index.
-    pub lower: usize,
-    /// Hand limb index.
-    pub hand: Option<usize>,
-    /// Pose-vector indices of the model's DOFs: the shoulder's DOFs, then the
+    /// Shoulder joint.
+    pub shoulder: JointId,
+    /// Elbow joint.
+    pub elbow: JointId,
+    /// Wrist joint.
+    pub wrist: Option<JointId>,
+    /// Upper-arm limb.
+    pub upper: LimbId,
+    /// Forearm limb.
+    pub lower: LimbId,
+    /// Hand limb.
+    pub hand: Option<LimbId>,
+    /// The model's DOFs in a pose vector: the shoulder's DOFs, then the
     /// elbow's first DOF (flexion). Every other arm DOF is frozen.
-    pub dofs: Vec<usize>,
+    pub dofs: Vec<DofId>,
     /// Every joint from the shoulder down (the shoulder's subtree), parents first.
-    pub joints: Vec<usize>,
+    pub joints: Vec<JointId>,
     /// Every limb carried by those joints: the limbs that move with the arm.
-    pub limbs: Vec<usize>,
+    pub limbs: Vec<LimbId>,
     /// The limb whose distal end is the hand point (hand, else forearm).
-    pub hand_point_limb: usize,
+    pub hand_point_limb: LimbId,
 }
 
 impl Skeleton {
@@ -215,19 +239,24 @@ impl Skeleton {
         })
     }
 
-    /// Index of the joint named `name`.
-    pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.joint_names.get(name)
+    /// The joint named `name`.
+    pub fn joint_index(&self, name: &str) -> Option<JointId> {
+        self.joint_names.get(name).map(JointId)
+    }
+
+    /// Every joint, in declared order.
+    pub fn joint_ids(&self) -> impl Iterator<Item = JointId> {
+        (0..self.joints.len()).map(JointId)
     }
 
     /// Index of the arm named `name`.
-    pub fn arm_index(&self, name: &str) -> Option<usize> {
-        self.arm_names.get(name)
+    pub fn arm_index(&self, name: &str) -> Option<ArmId> {
+        self.arm_names.get(name).map(ArmId)
     }
 
-    /// Index of the limb named `name`.
-    pub fn limb_index(&self, name: &str) -> Option<usize> {
-        self.limb_names.get(name)
+    /// The limb named `name`.
+    pub fn limb_index(&self, name: &str) -> Option<LimbId> {
+        self.limb_names.get(name).map(LimbId)
     }
 
     /// The joint names, for lookups that report unknown names.
@@ -240,30 +269,36 @@ impl Skeleton {
         &self.arm_names
     }
 
+    /// Every limb, in declared order.
+    pub fn limb_ids(&self) -> impl Iterator<Item = LimbId> {
+        (0..self.limbs.len()).map(LimbId)
+    }
+
     /// The limb names, for lookups that report unknown names.
     pub fn limb_names(&self) -> &NameIndex {
         &self.limb_names
     }
 
-    /// `(joint, dof)` of a pose-vector index.
-    pub fn dof_owner(&self, dof: usize) -> (usize, usize) {
+    /// `(joint, dof)` of a pose-vector index: the joint and the DOF's
+    /// number among the joint's own.
+    pub fn dof_owner(&self, dof: DofId) -> (JointId, usize) {
         for (j, joint) in self.joints.iter().enumerate() {
-            if dof < joint.first_dof + joint.dofs.len() {
-                return (j, dof - joint.first_dof);
+            if joint.pose_span().contains(&dof.0) {
+                return (JointId(j), dof.0 - joint.first_dof.0);
             }
         }
         // A pose index is always below dof_count, which the loop covers.
-        unreachable!("dof index {dof} out of range")
+        unreachable!("dof index {dof:?} out of range")
     }
 
     /// Whether joint `a` lies on the path from joint `j` up to the root (inclusive of `j`).
-    pub fn is_ancestor_or_self(&self, a: usize, j: usize) -> bool {
+    pub fn is_ancestor_or_self(&self, a: JointId, j: JointId) -> bool {
         joints::is_descendant(&self.joints, j, a) || a == j
     }
 
     /// The arm a limb belongs to, if any.
-    pub fn arm_of_limb(&self, limb: usize) -> Option<usize> {
-        self.arms.iter().position(|a| a.limbs.contains(&limb))
+    pub fn arm_of_limb(&self, limb: LimbId) -> Option<ArmId> {
+        self.arms.iter().position(|a| a.limbs.contains(&limb)).map(ArmId)
     }
 }
 
@@ -326,9 +361,9 @@ mod tests {
         assert_eq!(s.limbs.len(), 19, "the paper's figure has 19 limbs");
         assert_eq!(s.arms.len(), 2);
         for arm in &s.arms {
-            assert_eq!(arm.dofs.len(), 4, "shoulder 3 DOFs + elbow flexion");
+            assert_eq!(arm.dofs.len(), ARM_DOFS, "shoulder 3 DOFs + elbow flexion");
         }
-        assert_eq!(s.arm_index("left"), Some(1));
+        assert_eq!(s.arm_index("left"), Some(ArmId(1)));
         assert_eq!(s.limb_index("r_hand").map(|l| s.limbs[l].name.as_str()), Some("r_hand"));
         assert_eq!(s.joint_names().unknown("r_sholder"), "unknown joint 'r_sholder'; did you mean 'r_shoulder'?");
     }

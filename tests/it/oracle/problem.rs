@@ -12,7 +12,7 @@ pub(super) fn write_pose(sk: &Skeleton, pose: &Value, q: &mut [f64]) {
     for (name, angles) in pose.as_object().expect("pose object") {
         let j = &sk.joints[sk.joint_index(name).unwrap_or_else(|| panic!("unknown joint {name}"))];
         for (i, a) in angles.as_array().expect("angles").iter().enumerate() {
-            q[j.first_dof + i] = a.as_f64().expect("angle");
+            q[j.dof(i)] = a.as_f64().expect("angle");
         }
     }
 }
@@ -41,17 +41,17 @@ pub(super) struct Problem<'a> {
     pub(super) o: usize,
     pub(super) task: TaskPoint,
     /// The limb whose distance to O `proximity` bounds.
-    pub(super) task_limb: usize,
+    pub(super) task_limb: LimbId,
     pub(super) clearance: f64,
     pub(super) proximity: f64,
     /// Self-collision pairs that involve a limb of the arm (none when
     /// self-collision is off).
-    pub(super) self_pairs: Vec<(usize, usize)>,
+    pub(super) self_pairs: Vec<(LimbId, LimbId)>,
     /// Pose-vector indices of the arm's four model DOFs, and their limits.
-    pub(super) dofs: [usize; 4],
+    pub(super) dofs: [DofId; 4],
     pub(super) limits: [(f64, f64); 4],
     /// The arm's joints that the elbow flexion moves, parents first.
-    pub(super) below_elbow: Vec<usize>,
+    pub(super) below_elbow: Vec<JointId>,
     /// T, and the keyframes in force when the correction was made.
     pub(super) t: f64,
     pub(super) keys: Vec<(f64, Vec<f64>)>,
@@ -94,8 +94,8 @@ pub(super) struct PathCheck {
 /// obstacle other than O, or a self-collision pair.
 #[derive(Clone, Copy)]
 pub(super) enum Watched {
-    Obstacle(usize, usize),
-    Limbs(usize, usize),
+    Obstacle(LimbId, usize),
+    Limbs(LimbId, LimbId),
 }
 
 impl<'a> Problem<'a> {
@@ -123,7 +123,7 @@ impl<'a> Problem<'a> {
         } else {
             Vec::new()
         };
-        let dofs: [usize; 4] = arm.dofs.clone().try_into().expect("four model DOFs");
+        let dofs: [DofId; 4] = arm.dofs.clone().try_into().expect("four model DOFs");
         let limits = dofs.map(|d| {
             let (j, k) = sk.dof_owner(d);
             (sk.joints[j].dofs[k].min_deg, sk.joints[j].dofs[k].max_deg)
@@ -131,7 +131,7 @@ impl<'a> Problem<'a> {
         let below_elbow = arm.joints.iter().copied().filter(|&j| sk.is_ancestor_or_self(arm.elbow, j)).collect();
         let q_star = spline(&keys).eval(t);
         let frames_star = forward(sk, &q_star);
-        let caps_star = (0..sk.limbs.len()).map(|l| limb(sk, &frames_star, l)).collect();
+        let caps_star = sk.limb_ids().map(|l| limb(sk, &frames_star, l)).collect();
         let mut p = Problem {
             sk,
             arm,
@@ -201,7 +201,7 @@ impl<'a> Problem<'a> {
     }
 
     pub(super) fn all_caps(&self, f: &Frames) -> Vec<Limb> {
-        (0..self.sk.limbs.len()).map(|l| limb(self.sk, f, l)).collect()
+        self.sk.limb_ids().map(|l| limb(self.sk, f, l)).collect()
     }
 
     pub(super) fn proximity_ok(&self, caps: &[Limb]) -> bool {
@@ -211,7 +211,7 @@ impl<'a> Problem<'a> {
     /// Limb `l` clear of every obstacle and of the body limbs it is paired
     /// with; with `outside_arm_only`, only the pairs whose other limb is off
     /// the arm (those do not depend on the elbow).
-    pub(super) fn limb_clear(&self, caps: &[Limb], l: usize, outside_arm_only: bool) -> bool {
+    pub(super) fn limb_clear(&self, caps: &[Limb], l: LimbId, outside_arm_only: bool) -> bool {
         if !self.obstacles.iter().all(|o| o.clear(&caps[l], self.clearance)) {
             return false;
         }
@@ -302,7 +302,7 @@ impl<'a> Problem<'a> {
     }
 
     pub(super) fn within_limits(&self, q4: &[f64; 4]) -> bool {
-        q4.iter().zip(&self.limits).all(|(&a, &(lo, hi))| a >= lo - ANGLE_SLACK_DEG && a <= hi + ANGLE_SLACK_DEG)
+        q4.iter().zip(&self.limits).all(|(&a, &(lo, hi))| a >= lo - LIMIT_SLACK_DEG && a <= hi + LIMIT_SLACK_DEG)
     }
 
     // --- the path check ----------------------------------------------------
@@ -314,7 +314,7 @@ impl<'a> Problem<'a> {
             Some(k) => {
                 for &j in &self.arm.joints {
                     let joint = &self.sk.joints[j];
-                    let r = joint.first_dof..joint.first_dof + joint.dofs.len();
+                    let r = joint.pose_span();
                     keys[k].1[r.clone()].copy_from_slice(&q[r]);
                 }
                 (keys, k)
@@ -396,7 +396,7 @@ impl<'a> Problem<'a> {
             if times[seg + 1] <= lo || times[seg] >= hi {
                 continue;
             }
-            for (_, v) in spline.interior_extremes(seg, self.dofs[k]) {
+            for (_, v) in spline.interior_extremes(seg, self.dofs[k].index()) {
                 worst = worst.max(v - max).max(min - v);
             }
         }
@@ -421,7 +421,9 @@ impl<'a> Problem<'a> {
         let (lo, hi) = self.path.span;
         for k in 0..4 {
             let over = self.overshoot(&trial, k, lo, hi);
-            if over > self.path.overshoot_before[k] + LIMIT_OVERSHOOT_DEG {
+            // A re-interpolated model DOF may leave its limits by the
+            // contract's slack more than the motion before the correction did.
+            if over > self.path.overshoot_before[k] + LIMIT_SLACK_DEG {
                 let why = if describe {
                     let (j, i) = self.sk.dof_owner(self.dofs[k]);
                     format!(
@@ -437,7 +439,7 @@ impl<'a> Problem<'a> {
         let watched = self.watched();
         let o = &self.obstacles[self.o];
         let on_arm: Vec<bool> =
-            (0..self.sk.dof_count).map(|d| self.arm.joints.contains(&self.sk.dof_owner(d).0)).collect();
+            (0..self.sk.dof_count).map(|d| self.arm.joints.contains(&self.sk.dof_owner(DofId(d)).0)).collect();
         for &s in hot.iter().chain(self.path.order.iter().filter(|s| !hot.contains(s))) {
             let t = self.path.samples[s];
             let pose = trial.eval(t);
@@ -445,7 +447,7 @@ impl<'a> Problem<'a> {
             // and the interpolant through points of a spline is that spline):
             // reuse its frames unless rounding says otherwise.
             let same_elsewhere =
-                (0..pose.len()).all(|d| on_arm[d] || (pose[d] - self.path.poses[s][d]).abs() <= ANGLE_SLACK_DEG);
+                (0..pose.len()).all(|d| on_arm[d] || (pose[d] - self.path.poses[s][d]).abs() <= UNCHANGED_SLACK_DEG);
             let caps = if same_elsewhere {
                 let mut f = self.path.frames[s].clone();
                 forward_subtree(self.sk, &pose, &mut f, &self.arm.joints);
@@ -480,12 +482,15 @@ impl<'a> Problem<'a> {
 
     /// Every rule, for a full pose: the first one broken.
     pub(super) fn check(&self, q: &[f64]) -> Result<(), String> {
-        for d in 0..q.len() {
+        for d in (0..q.len()).map(DofId) {
             let (j, _) = self.sk.dof_owner(d);
-            if !self.dofs.contains(&d) && (q[d] - self.q_star[d]).abs() > ANGLE_SLACK_DEG {
+            if !self.dofs.contains(&d) && (q[d] - self.q_star[d]).abs() > UNCHANGED_SLACK_DEG {
                 return Err(format!(
-                    "changes {} DOF {d} from q* {} to {}",
-                    self.sk.joints[j].name, self.q_star[d], q[d]
+                    "changes {} DOF {} from q* {} to {}",
+                    self.sk.joints[j].name,
+                    d.index(),
+                    self.q_star[d],
+                    q[d]
                 ));
             }
         }

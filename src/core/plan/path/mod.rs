@@ -29,7 +29,7 @@ use crate::core::collision::{
 use crate::core::kinematics::{forward_placed_into, forward_subtree, Frames};
 use crate::core::placement::Placement;
 use crate::core::plan::verify::certified_between;
-use crate::core::skeleton::{Arm, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, DofId, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use crate::core::spline::Spline;
 
 /// Grid steps on each side of the via point, between it and its
@@ -74,7 +74,7 @@ pub struct Motion<'a> {
     pub root_levers: &'a [f64],
     /// Per limb: its joints from the root down (see
     /// [`crate::core::kinematics::chain`]), to place one limb alone.
-    pub chains: &'a [Vec<usize>],
+    pub chains: &'a [Vec<JointId>],
 }
 
 /// The figure as detection placed it, for a path check in the world's
@@ -86,7 +86,7 @@ pub struct Sampled<'s> {
     /// The joints the animation moves, forward-kinematics order, when the
     /// placement stands still: every other joint's frame is the same at
     /// any instant as at the samples.
-    pub moving: Option<&'s [usize]>,
+    pub moving: Option<&'s [JointId]>,
 }
 
 /// One correction's path check: the animation before it, at the instants
@@ -120,7 +120,7 @@ pub struct PathCheck<'a> {
     /// value of a DOF by δ moves that DOF by `basis(t)·δ` at `t`.
     basis: Spline,
     /// The joints above the shoulder, root first: where the arm hangs from.
-    above_shoulder: Vec<usize>,
+    above_shoulder: Vec<JointId>,
     /// The animation before the correction (for the other DOFs' speeds).
     spline: Spline,
     /// The placement over time.
@@ -128,7 +128,7 @@ pub struct PathCheck<'a> {
     /// Per limb and DOF: the lever-arm bound of verification.
     levers: &'a [Vec<f64>],
     /// Per limb: its joints from the root down.
-    chains: &'a [Vec<usize>],
+    chains: &'a [Vec<JointId>],
     /// Per interval between checked instants and per limb: the speed bound
     /// (m/s) its points get from the DOFs outside the arm's model.
     other_speeds: Vec<Vec<f64>>,
@@ -141,7 +141,7 @@ pub struct PathCheck<'a> {
     /// Per model DOF of the arm: its joint, and the model DOFs on joints
     /// below it (they alone, with the DOFs outside the model, change how
     /// far the arm's points are from that joint).
-    model_joints: Vec<usize>,
+    model_joints: Vec<JointId>,
     below: Vec<Vec<usize>>,
     /// Exact distance queries made, for the answer's stats.
     pub queries: u64,
@@ -151,7 +151,7 @@ pub struct PathCheck<'a> {
     /// What the last watch placed, for the differences at the same pose.
     watched: screen::Watched,
     /// The limbs outside the arm that the checked pairs read.
-    body_limbs: Vec<usize>,
+    body_limbs: Vec<LimbId>,
     /// The frame the arm hangs from, when it is the same at every instant
     /// (the placement and every joint above the shoulder stand still).
     still_above: Option<nalgebra::Isometry3<f64>>,
@@ -190,7 +190,7 @@ impl<'a> PathCheck<'a> {
     ) -> Self {
         let Motion { placement, levers, root_levers, chains } = motion;
         let pairs = pairs.to_vec();
-        let mut body_limbs: Vec<usize> =
+        let mut body_limbs: Vec<LimbId> =
             pairs.iter().flat_map(|&p| place::pair_limbs(p)).filter(|l| !arm.limbs.contains(l)).collect();
         body_limbs.sort_unstable();
         body_limbs.dedup();
@@ -260,7 +260,7 @@ impl<'a> PathCheck<'a> {
                 .map(|&d| {
                     let (j, k) = sk.dof_owner(d);
                     let dof = &sk.joints[j].dofs[k];
-                    (dof.min_deg, dof.max_deg, overshoot(spline, d, dof.min_deg, dof.max_deg).0)
+                    (dof.min_deg, dof.max_deg, overshoot(spline, d.index(), dof.min_deg, dof.max_deg).0)
                 })
                 .collect(),
             queries: 0,
@@ -294,7 +294,9 @@ impl<'a> PathCheck<'a> {
         // The DOFs outside the arm's model that move at all: the others add
         // nothing to any bound (a sum over these alone is the same sum).
         let others: Vec<usize> = (0..sk.dof_count)
-            .filter(|d| !arm.dofs.contains(d) && (0..spline.segments()).any(|seg| spline.max_speed(seg, *d) > 0.0))
+            .filter(|d| {
+                !arm.dofs.contains(&DofId(*d)) && (0..spline.segments()).any(|seg| spline.max_speed(seg, *d) > 0.0)
+            })
             .collect();
         this.other_speeds = (0..this.times.len().saturating_sub(1))
             .map(|i| {
