@@ -53,7 +53,7 @@ impl Planner<'_> {
             obstacles: &local,
             other: iv.pair.other,
             point: task.point,
-            limb: task.extremity_limb.index(),
+            limb: task.extremity_limb,
             q_star: &q_star,
             velocity: to_figure.rotation * task.velocity,
             pairs: &arm_pairs,

@@ -59,7 +59,7 @@ impl Generator<'_, '_, '_> {
     pub(super) fn certify_runs(
         &mut self,
         runs: Vec<Vec<usize>>,
-        dofs: &[usize],
+        dofs: &[DofId],
         known: &HashMap<usize, Option<(usize, bool)>>,
     ) -> Descended {
         let mut best: Option<(f64, bool)> = None;
@@ -116,7 +116,7 @@ impl Generator<'_, '_, '_> {
     }
 
     /// One run's certified posture, if any, all steps at once.
-    pub(super) fn certify_run(&mut self, run: &[usize], dofs: &[usize]) -> Option<(usize, bool)> {
+    pub(super) fn certify_run(&mut self, run: &[usize], dofs: &[DofId]) -> Option<(usize, bool)> {
         let mut c = Certifying::new(run.to_vec());
         loop {
             if let Some(result) = self.step(&mut c, dofs) {
@@ -128,7 +128,7 @@ impl Generator<'_, '_, '_> {
     /// One step of a run's certification (see [`Generator::certify_runs`]):
     /// the path check of its latest descent's end, and on failure a
     /// re-descent watching where it failed; its verdict once it has one.
-    fn step(&mut self, c: &mut Certifying, dofs: &[usize]) -> Option<Option<(usize, bool)>> {
+    fn step(&mut self, c: &mut Certifying, dofs: &[DofId]) -> Option<Option<(usize, bool)>> {
         // The descent's end, where its path is known to fail (it then goes
         // on from there), else its most stable valid iterate.
         let last = c.tail.last().copied().filter(|i| self.failed_at.contains_key(i));

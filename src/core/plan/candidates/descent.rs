@@ -134,14 +134,14 @@ fn sum_of_squares(r: &[f64]) -> f64 {
 impl Generator<'_, '_, '_> {
     /// The model DOFs a descent moves: all four for the hand task; for the
     /// elbow task the shoulder's, the forearm staying at q*'s flexion.
-    fn descent_dofs(&self) -> Vec<usize> {
+    fn descent_dofs(&self) -> Vec<DofId> {
         let dofs = &self.setup.arm.dofs;
         let n = dofs.len().min(4);
         let n = match self.setup.point {
             TaskPoint::Hand => n,
             TaskPoint::Elbow => n.saturating_sub(1),
         };
-        dofs[..n].iter().map(|d| d.index()).collect()
+        dofs[..n].to_vec()
     }
 
     /// The descent stage: whether it found a posture whose path clears (the
@@ -184,7 +184,7 @@ impl Generator<'_, '_, '_> {
     }
 
     /// The most stable valid postures of the grid, one per basin.
-    fn starts(&self, dofs: &[usize]) -> Vec<usize> {
+    fn starts(&self, dofs: &[DofId]) -> Vec<usize> {
         let mut order: Vec<usize> = (0..self.out.len()).filter(|&i| self.out[i].status == Status::Valid).collect();
         order.sort_by(|&a, &b| objective(&self.out[a]).total_cmp(&objective(&self.out[b])).then(a.cmp(&b)));
         // For the elbow task the upper arm's direction is the basin: the
@@ -216,12 +216,12 @@ impl Generator<'_, '_, '_> {
 
     /// One descent from candidate `start`: the candidates it went through,
     /// in order (the start first).
-    pub(super) fn descent(&mut self, start: usize, dofs: &[usize], watches: &[Watch], weight: f64) -> Vec<usize> {
+    pub(super) fn descent(&mut self, start: usize, dofs: &[DofId], watches: &[Watch], weight: f64) -> Vec<usize> {
         let sk = self.setup.sk;
         let limits: Vec<(f64, f64)> = dofs
             .iter()
             .map(|&d| {
-                let (j, k) = sk.dof_owner(DofId(d));
+                let (j, k) = sk.dof_owner(d);
                 (sk.joints[j].dofs[k].min_deg, sk.joints[j].dofs[k].max_deg)
             })
             .collect();

@@ -47,7 +47,7 @@ use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence_of, preference, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
-use crate::core::skeleton::{Arm, DofId, JointId, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, DofId, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -204,7 +204,7 @@ pub struct Setup<'a> {
     pub point: TaskPoint,
     /// The limb that ends at the task point (upper arm for the elbow, the
     /// hand-point limb for the hand): its gap is what `proximity` bounds.
-    pub limb: usize,
+    pub limb: LimbId,
     /// Interpolated pose at TCol, degrees.
     pub q_star: &'a [f64],
     /// World velocity of the task extremity at TCol, m/s.
