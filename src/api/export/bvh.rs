@@ -122,7 +122,7 @@ pub fn write_bvh(sk: &Skeleton, clip: &Clip, rate_hz: f64) -> String {
                     line.extend(padding(c).map(|_| 0.0));
                 }
                 Channels::Zxy => {
-                    let mut r = super::gltf::local_rotation(sk, j, pose);
+                    let mut r = crate::core::kinematics::local_rotation(sk, pose, j);
                     if let (true, Some(roots)) = (j == root, &clip.root) {
                         r = roots[f].rotation * r;
                     }

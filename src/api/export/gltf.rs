@@ -23,8 +23,8 @@
 //! `asset.extras.time_origin_s`.
 
 use super::{mesh, Clip, ExportScene, Marker};
-use crate::core::kinematics::forward;
-use crate::core::skeleton::{JointId, Skeleton};
+use crate::core::kinematics::{forward, local_rotation};
+use crate::core::skeleton::Skeleton;
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use serde_json::{json, Map, Value};
 
@@ -134,15 +134,6 @@ impl Bin {
 /// Positions as f32 triples.
 fn positions(v: &[Point3<f64>]) -> Vec<f32> {
     v.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect()
-}
-
-/// A joint's local rotation at a pose: the product of its DOF rotations in
-/// declared order (docs/contract.md §2.1).
-pub fn local_rotation(sk: &Skeleton, joint: JointId, pose: &[f64]) -> UnitQuaternion<f64> {
-    let j = &sk.joints[joint];
-    j.dofs.iter().enumerate().fold(UnitQuaternion::identity(), |r, (k, dof)| {
-        r * UnitQuaternion::from_axis_angle(&dof.axis, pose[j.dof(k)].to_radians())
-    })
 }
 
 /// Writes the scene as a `.glb` file.
@@ -326,7 +317,7 @@ fn animation(sk: &Skeleton, clip: &Clip, input: usize, bin: &mut Bin) -> Value {
         let mut prev: Option<UnitQuaternion<f64>> = None;
         let mut translations: Vec<f32> = Vec::new();
         for (s, pose) in clip.poses.iter().enumerate() {
-            let mut q = local_rotation(sk, j, pose);
+            let mut q = local_rotation(sk, pose, j);
             if let (true, Some(roots)) = (placed, &clip.root) {
                 q = roots[s].rotation * q;
                 let p = roots[s] * Point3::from(joint.offset);

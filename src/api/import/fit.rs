@@ -51,7 +51,7 @@ pub fn fit_pose(
                 q[joint.dof(k)] = kept;
             }
         }
-        world[j] = parent * crate::api::export::gltf::local_rotation(sk, j, &q);
+        world[j] = parent * crate::core::kinematics::local_rotation(sk, &q, j);
     }
     q
 }

@@ -152,7 +152,7 @@ pub fn build(glb: &Glb<'_>, tree: &Tree, found: &Found, builtin: &Skeleton) -> R
             for (k, (_, kept)) in split(&axes, &limits, &arc).into_iter().enumerate() {
                 rest_pose[jt.dof(k)] = if kept.abs() < SCALE_SNAP { 0.0 } else { kept };
             }
-            local = crate::api::export::gltf::local_rotation(builtin, j, &rest_pose);
+            local = crate::core::kinematics::local_rotation(builtin, &rest_pose, j);
         }
         world[j] = parent * local;
     }
