@@ -207,7 +207,7 @@ pub struct Reach {
 impl Reach {
     /// The reach of `sk`'s arms.
     pub fn of(sk: &Skeleton) -> Self {
-        let root = (0..sk.joints.len()).find(|&j| sk.joints[j].parent.is_none()).unwrap_or(0);
+        let root = sk.root();
         let radius = sk
             .arms
             .iter()

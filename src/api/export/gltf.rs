@@ -145,7 +145,7 @@ pub fn write_glb(scene: &ExportScene<'_>) -> Vec<u8> {
     // Materials are added as first used: validators flag unused ones.
     let mut materials = vec![material("body", [0.80, 0.62, 0.50, 1.0], false)];
     // Node j is joint j: the glTF node indices are the joints' positions.
-    let root = sk.fk_order[0].index();
+    let root = sk.root().index();
 
     // Joint nodes: node j is joint j, at its rest offset.
     for j in &sk.joints {

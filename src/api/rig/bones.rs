@@ -232,7 +232,7 @@ pub fn by_name(glb: &Glb<'_>, map: &BoneMap, builtin: &Skeleton) -> Result<Found
     }
     e.finish().map_err(Problem::from)?;
     let root = root.unwrap_or(0);
-    bones.insert(builtin.fk_order[0], root);
+    bones.insert(builtin.root(), root);
     Ok(Found { root, bones, paths: BTreeMap::new() })
 }
 
@@ -264,7 +264,7 @@ fn by_humanoid_names(glb: &Glb<'_>, builtin: &Skeleton) -> Result<Found, Problem
     }
     e.finish().map_err(Problem::from)?;
     let root = root.unwrap_or(0);
-    bones.insert(builtin.fk_order[0], root);
+    bones.insert(builtin.root(), root);
     Ok(Found { root, bones, paths: BTreeMap::new() })
 }
 
@@ -370,7 +370,7 @@ fn by_vrm(glb: &Glb<'_>, builtin: &Skeleton) -> Result<Found, Problem> {
     }
     e.finish().map_err(Problem::from)?;
     let (root, root_path) = root.unwrap_or((0, base));
-    bones.insert(builtin.fk_order[0], root);
-    paths.insert(builtin.fk_order[0], root_path);
+    bones.insert(builtin.root(), root);
+    paths.insert(builtin.root(), root_path);
     Ok(Found { root, bones, paths })
 }

@@ -244,6 +244,12 @@ impl Skeleton {
         self.joint_names.get(name).map(JointId)
     }
 
+    /// The root joint (validation admits exactly one): the first in
+    /// `fk_order`, as every parent comes before its children.
+    pub fn root(&self) -> JointId {
+        self.fk_order[0]
+    }
+
     /// Every joint, in declared order.
     pub fn joint_ids(&self) -> impl Iterator<Item = JointId> {
         (0..self.joints.len()).map(JointId)

@@ -47,7 +47,7 @@ use crate::core::ik::{any_perpendicular, solve_ik, ArmAngles, ArmIk};
 use crate::core::kinematics::{forward, forward_subtree, Frames};
 use crate::core::mobility::{divergence_of, preference, task_point, Ellipsoid, TaskPoint};
 use crate::core::plan::path::{PathJudge, PathVerdict, Watch};
-use crate::core::skeleton::{Arm, DofId, JointId, LimbId, Skeleton, LIMIT_SLACK_DEG};
+use crate::core::skeleton::{Arm, DofId, LimbId, Skeleton, LIMIT_SLACK_DEG};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -395,7 +395,7 @@ impl<'s, 'c, 'p> Generator<'s, 'c, 'p> {
             TaskPoint::Elbow => sk.limbs[setup.arm.upper].radius.max(sk.limbs[setup.arm.lower].radius),
             TaskPoint::Hand => sk.limbs[setup.arm.hand_point_limb].radius,
         };
-        let root = JointId((0..sk.joints.len()).find(|&j| sk.joints[j].parent.is_none()).unwrap_or(0));
+        let root = sk.root();
         let left = frames.figure_direction(Vector3::x());
         let side = if (frames.origin(setup.arm.shoulder) - frames.origin(root)).dot(&left) <= 0.0 { 1.0 } else { -1.0 };
         Self {
